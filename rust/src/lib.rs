@@ -1,0 +1,14 @@
+//! shadowmap core: hand models, kinematics, collision, retargeting, rendering.
+//!
+//! Pure Rust; the Python bindings live in [`py`] behind the `python` feature.
+pub mod error;
+pub mod joint_order;
+pub mod kinematics;
+pub mod model;
+
+#[cfg(feature = "python")]
+mod py;
+
+pub use error::{Error, Result};
+pub use kinematics::Data;
+pub use model::{HandModel, LoadOptions};
