@@ -4,6 +4,7 @@
 pub mod error;
 pub mod joint_order;
 pub mod kinematics;
+pub mod collision;
 pub mod model;
 
 #[cfg(feature = "python")]
