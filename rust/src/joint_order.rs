@@ -45,7 +45,9 @@ pub fn teachnet_to_canonical_index() -> [usize; 22] {
 
 /// The common prefix (`rh_`, `""`) if `names` holds all 24 Shadow joints under it.
 pub fn detect_shadow_prefix<'a>(names: impl Iterator<Item = &'a str> + Clone) -> Option<String> {
-    let first = names.clone().find_map(|n| n.strip_suffix("WRJ2").map(str::to_string))?;
+    let first = names
+        .clone()
+        .find_map(|n| n.strip_suffix("WRJ2").map(str::to_string))?;
     let all = SHADOW_JOINTS
         .iter()
         .all(|j| names.clone().any(|n| n == format!("{first}{j}")));

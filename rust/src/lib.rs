@@ -10,5 +10,5 @@ pub mod model;
 mod py;
 
 pub use error::{Error, Result};
-pub use kinematics::Data;
+pub use kinematics::{Data, Frame};
 pub use model::{HandModel, LoadOptions};

@@ -20,9 +20,10 @@ pub fn from_robot(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<HandMode
         }
     }
     let link_of = |name: &str, joint: &str| {
-        index.get(name).copied().ok_or_else(|| {
-            Error::Urdf(format!("joint '{joint}' refers to unknown link '{name}'"))
-        })
+        index
+            .get(name)
+            .copied()
+            .ok_or_else(|| Error::Urdf(format!("joint '{joint}' refers to unknown link '{name}'")))
     };
 
     // Parent joint per link; a second parent means a cycle or a graph, not a tree.
@@ -39,13 +40,21 @@ pub fn from_robot(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<HandMode
         }
         children[p].push(j);
     }
-    let roots: Vec<usize> = (0..robot.links.len()).filter(|&l| parent_joint[l].is_none()).collect();
+    let roots: Vec<usize> = (0..robot.links.len())
+        .filter(|&l| parent_joint[l].is_none())
+        .collect();
     let root = match roots.as_slice() {
         [r] => *r,
-        [] => return Err(Error::Urdf("the URDF's joints form a cycle: no root link".into())),
+        [] => {
+            return Err(Error::Urdf(
+                "the URDF's joints form a cycle: no root link".into(),
+            ))
+        }
         many => {
             let names: Vec<&str> = many.iter().map(|&l| robot.links[l].name.as_str()).collect();
-            return Err(Error::Urdf(format!("URDF has several root links: {names:?}")));
+            return Err(Error::Urdf(format!(
+                "URDF has several root links: {names:?}"
+            )));
         }
     };
 
@@ -59,7 +68,9 @@ pub fn from_robot(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<HandMode
         }
     }
     if order.len() != robot.joints.len() {
-        return Err(Error::Urdf("the URDF's joints form a cycle not reachable from the root".into()));
+        return Err(Error::Urdf(
+            "the URDF's joints form a cycle not reachable from the root".into(),
+        ));
     }
 
     let kind_of = |joint: &urdf_rs::Joint| match joint.joint_type {
@@ -94,8 +105,11 @@ pub fn from_robot(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<HandMode
             dof_joints.push(j);
         }
     }
-    let dof_of: HashMap<&str, usize> =
-        dof_joints.iter().enumerate().map(|(i, j)| (j.name.as_str(), i)).collect();
+    let dof_of: HashMap<&str, usize> = dof_joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| (j.name.as_str(), i))
+        .collect();
     let mut lower = Vec::with_capacity(dof_joints.len());
     let mut upper = Vec::with_capacity(dof_joints.len());
     for j in &dof_joints {
@@ -147,7 +161,10 @@ pub fn from_robot(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<HandMode
         if !origin.translation.vector.iter().all(|v| v.is_finite())
             || !origin.rotation.coords.iter().all(|v| v.is_finite())
         {
-            return Err(Error::Urdf(format!("joint '{}' has a non-finite origin", uj.name)));
+            return Err(Error::Urdf(format!(
+                "joint '{}' has a non-finite origin",
+                uj.name
+            )));
         }
         joints.push(Joint {
             name: uj.name.clone(),
@@ -173,8 +190,17 @@ pub fn from_robot(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<HandMode
             }
             out
         };
-        let collision = shapes(l.collision.iter().map(|c| (&c.geometry, &c.origin)).collect(), "collision");
-        let visual = shapes(l.visual.iter().map(|v| (&v.geometry, &v.origin)).collect(), "visual");
+        let collision = shapes(
+            l.collision
+                .iter()
+                .map(|c| (&c.geometry, &c.origin))
+                .collect(),
+            "collision",
+        );
+        let visual = shapes(
+            l.visual.iter().map(|v| (&v.geometry, &v.origin)).collect(),
+            "visual",
+        );
         links.push(Link {
             name: l.name.clone(),
             parent_joint: parent_joint[i].map(|j| new_index[j]),

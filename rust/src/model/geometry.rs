@@ -9,13 +9,26 @@ use super::urdf::LoadOptions;
 /// fast paths, tests) beside the parry shape.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Primitive {
-    Box { half_extents: [f64; 3] },
-    Sphere { radius: f64 },
+    Box {
+        half_extents: [f64; 3],
+    },
+    Sphere {
+        radius: f64,
+    },
     /// Along the shape frame's z axis, centred.
-    Cylinder { radius: f64, half_length: f64 },
+    Cylinder {
+        radius: f64,
+        half_length: f64,
+    },
     /// Along the shape frame's z axis, centred; `half_length` of the straight part.
-    Capsule { radius: f64, half_length: f64 },
-    Mesh { path: String, triangles: usize },
+    Capsule {
+        radius: f64,
+        half_length: f64,
+    },
+    Mesh {
+        path: String,
+        triangles: usize,
+    },
 }
 
 #[derive(Clone)]
@@ -81,19 +94,28 @@ pub fn build_shape(
         }
         urdf_rs::Geometry::Sphere { radius } => {
             let r = positive(*radius, "sphere radius")?;
-            (Primitive::Sphere { radius: r }, SharedShape::ball(r as f32), origin)
+            (
+                Primitive::Sphere { radius: r },
+                SharedShape::ball(r as f32),
+                origin,
+            )
         }
         urdf_rs::Geometry::Cylinder { radius, length } => {
             let r = positive(*radius, "cylinder radius")?;
             let h = positive(*length, "cylinder length")? / 2.0;
             // parry's cylinder runs along y, URDF's along z.
-            let to_y = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+            let to_y =
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
             let shape = SharedShape::cylinder(h as f32, r as f32);
             let prim = Primitive::Cylinder {
                 radius: r,
                 half_length: h,
             };
-            (prim, shape, origin * Isometry3::from_parts(Translation3::identity(), to_y))
+            (
+                prim,
+                shape,
+                origin * Isometry3::from_parts(Translation3::identity(), to_y),
+            )
         }
         urdf_rs::Geometry::Capsule { radius, length } => {
             let r = positive(*radius, "capsule radius")?;
@@ -121,4 +143,3 @@ pub fn build_shape(
         shape,
     })
 }
-

@@ -1,8 +1,8 @@
 //! The immutable hand model: links, joints, limits and link geometry, built
 //! from a URDF. Scratch state for computations lives in [`crate::Data`].
 mod build;
-mod mesh;
 pub mod geometry;
+mod mesh;
 mod urdf;
 
 use nalgebra::{Isometry3, Unit, Vector3};
@@ -121,7 +121,9 @@ impl HandModel {
     pub fn dof_index(&self, name: &str) -> Result<usize> {
         let found = self.dof_names.iter().position(|n| n == name).or_else(|| {
             let p = self.shadow_prefix.as_deref()?;
-            self.dof_names.iter().position(|n| *n == format!("{p}{name}"))
+            self.dof_names
+                .iter()
+                .position(|n| *n == format!("{p}{name}"))
         });
         found.ok_or_else(|| Error::UnknownJoint(name.to_string()))
     }

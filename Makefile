@@ -1,0 +1,50 @@
+# Two commands for a fresh clone: `make demo` and `make test`.
+# Set-up steps are file targets, so nothing expensive reruns when unchanged.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+EXT := python/shadowmap/_core.abi3.so
+RUST_SRC := $(shell find rust/src -name '*.rs') Cargo.toml assets/shadow_hand_right.urdf
+OUT ?= out
+export PYTHONPATH := $(CURDIR)/python
+
+.PHONY: demo test build venv lint fmt bench clean
+
+$(STAMP): requirements.txt
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements.txt
+	touch $@
+
+venv: $(STAMP)
+
+# Release build of the extension, in place (python/shadowmap/_core.abi3.so).
+$(EXT): $(RUST_SRC) $(STAMP)
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --skip-install -q
+	touch $@
+
+build: $(EXT)
+
+test: build
+	cargo test --release -q
+	$(PY) -m pytest tests
+
+demo: build
+	$(PY) -m shadowmap demo --out $(OUT)
+
+lint: $(STAMP)
+	cargo fmt --check
+	cargo clippy --release --all-targets --features python -- -D warnings
+	$(VENV)/bin/ruff check python tests bench
+	$(VENV)/bin/ruff format --check python tests bench
+
+fmt: $(STAMP)
+	cargo fmt
+	$(VENV)/bin/ruff format python tests bench
+
+bench: build
+	cargo bench --bench fk
+	$(PY) bench/bench_fk.py
+
+clean:
+	rm -rf target $(EXT) $(OUT)

@@ -1,0 +1,31 @@
+"""shadowmap: vision-based teleoperation of the Shadow Dexterous Hand.
+
+A Rust core (kinematics, retargeting, collision, rendering) behind a small
+typed Python API.
+"""
+
+from ._core import HandModel, ShadowmapError, __version__
+from .hand import (
+    FINGERS,
+    JOINT_NAMES,
+    KEYPOINT_LINKS,
+    KEYPOINT_NAMES,
+    TEACHNET_JOINT_NAMES,
+    ShadowHand,
+    from_teachnet,
+    to_teachnet,
+)
+
+__all__ = [
+    "FINGERS",
+    "JOINT_NAMES",
+    "KEYPOINT_LINKS",
+    "KEYPOINT_NAMES",
+    "TEACHNET_JOINT_NAMES",
+    "HandModel",
+    "ShadowHand",
+    "ShadowmapError",
+    "__version__",
+    "from_teachnet",
+    "to_teachnet",
+]

@@ -1,0 +1,3 @@
+from shadowmap.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Human hand data: BigHand2.2M, synthetic hands, crops."""

@@ -1,0 +1,140 @@
+"""Hand crops (DeepPrior++ metric cube) and the one depth normalisation.
+
+Human images (depth in mm) and robot renders (depth in m) both pass through
+:func:`normalize_depth`, so the network sees the same encoding for both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .camera import Intrinsics
+
+
+@dataclass(frozen=True)
+class CropSpec:
+    """A metric cube around the hand and the network resolution.
+
+    ``cube`` is in the depth unit of the images it is used with; the default
+    250 mm is ``CropSpec()`` for mm images and ``CropSpec().in_metres()`` for
+    renders in metres.
+    """
+
+    cube: tuple[float, float, float] = (250.0, 250.0, 250.0)
+    size: int = 100
+
+    def __post_init__(self) -> None:
+        if len(self.cube) != 3 or not all(np.isfinite(c) and c > 0 for c in self.cube):
+            raise ValueError(f"CropSpec.cube must be three positive sizes, got {self.cube}")
+        if not 8 <= self.size <= 1024:
+            raise ValueError(f"CropSpec.size must be in 8..1024, got {self.size}")
+
+    def in_metres(self) -> CropSpec:
+        return CropSpec(tuple(c / 1000.0 for c in self.cube), self.size)  # type: ignore[arg-type]
+
+
+#: The project's crop: 250 mm cube, 100x100 (TeachNet's input size).
+DEFAULT_CROP = CropSpec()
+
+
+def normalize_depth(depth: ArrayLike, center_z: float, cube_z: float) -> NDArray[np.float32]:
+    """Depth crop to the network encoding: ``(d - z) / (cube_z / 2)`` in [-1, 1].
+
+    ``depth`` and ``center_z``/``cube_z`` share one unit; 0 means no data and
+    becomes background (+1), as do depths beyond the cube's far face. Depths
+    in front of the near face are clipped to -1.
+    """
+    d = np.asarray(depth, dtype=np.float32)
+    if not (np.isfinite(center_z) and center_z > 0 and np.isfinite(cube_z) and cube_z > 0):
+        raise ValueError(f"normalize_depth: bad centre depth {center_z} or cube {cube_z}")
+    half = np.float32(cube_z / 2.0)
+    out = (d - np.float32(center_z)) / half
+    out = np.clip(out, -1.0, 1.0)
+    out[(d <= 0) | ~np.isfinite(d)] = 1.0
+    return out.astype(np.float32, copy=False)
+
+
+def crop_window(center_uvz: ArrayLike, intr: Intrinsics, spec: CropSpec) -> NDArray[np.float64]:
+    """Pixel window (u0, v0, u1, v1) the cube covers at the centre's depth."""
+    u, v, z = np.asarray(center_uvz, dtype=np.float64)
+    if not (np.isfinite([u, v, z]).all() and z > 0):
+        raise ValueError(f"crop centre must be finite with positive depth, got {(u, v, z)}")
+    hu = spec.cube[0] / 2.0 * intr.fx / z
+    hv = spec.cube[1] / 2.0 * intr.fy / z
+    return np.array([u - hu, v - hv, u + hu, v + hv])
+
+
+def crop_depth(
+    depth: ArrayLike, center_uvz: ArrayLike, intr: Intrinsics, spec: CropSpec = DEFAULT_CROP
+) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+    """Cuts the cube around ``center_uvz`` out of a full depth image.
+
+    Returns the (size, size) crop, still in depth units (0 = background,
+    outside the image too), and the 2x3 affine map from image pixels to crop
+    pixels (for keypoints). Nearest-neighbour resampling: depth must not be
+    blended across the hand's silhouette.
+    """
+    d = np.asarray(depth, dtype=np.float32)
+    if d.ndim != 2:
+        raise ValueError(f"depth: expected a 2-D image, got shape {d.shape}")
+    u0, v0, u1, v1 = crop_window(center_uvz, intr, spec)
+    n = spec.size
+    sx, sy = n / (u1 - u0), n / (v1 - v0)
+    # Pixel i covers [i - 0.5, i + 0.5]; the window's edges map to the crop's.
+    affine = np.array([[sx, 0.0, -u0 * sx - 0.5], [0.0, sy, -v0 * sy - 0.5]])
+    out = cv2.warpAffine(
+        d, affine, (n, n), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0
+    )
+    return out, affine
+
+
+def locate_hand(
+    depth: ArrayLike,
+    intr: Intrinsics,
+    spec: CropSpec = DEFAULT_CROP,
+    near: float = 100.0,
+    far: float = 1500.0,
+    min_pixels: int = 200,
+    iterations: int = 3,
+) -> NDArray[np.float64] | None:
+    """Hand centre (u, v, z) from depth alone, or None if no hand is found.
+
+    DeepPrior++ style: the hand is taken as the nearest object; start from
+    the pixels within one cube depth of the nearest valid depth, then
+    re-centre the centre of mass on the pixels inside the metric cube a few
+    times. Depth units as ``near``/``far``/``spec.cube``.
+    """
+    d = np.asarray(depth, dtype=np.float32)
+    if d.ndim != 2:
+        raise ValueError(f"depth: expected a 2-D image, got shape {d.shape}")
+    valid = (d > near) & (d < far) & np.isfinite(d)
+    if valid.sum() < min_pixels:
+        return None
+    vals = d[valid]
+    # A low percentile, not the minimum, so that speckle does not decide.
+    z_near = float(np.percentile(vals, 0.5))
+    band = valid & (d <= z_near + spec.cube[2])
+    vs, us = np.nonzero(band)
+    if len(us) < min_pixels:
+        return None
+    zs = d[vs, us]
+    c = np.array([us.mean(), vs.mean(), zs.mean()])
+    vs_all, us_all = np.nonzero(valid)
+    zs_all = d[vs_all, us_all]
+    for _ in range(iterations):
+        u0, v0, u1, v1 = crop_window(c, intr, spec)
+        inside = (
+            (us_all >= u0)
+            & (us_all < u1)
+            & (vs_all >= v0)
+            & (vs_all < v1)
+            & (np.abs(zs_all - c[2]) <= spec.cube[2] / 2.0)
+        )
+        if inside.sum() < min_pixels:
+            break
+        c = np.array([us_all[inside].mean(), vs_all[inside].mean(), np.median(zs_all[inside])])
+    return c

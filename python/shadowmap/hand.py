@@ -1,0 +1,57 @@
+"""The Shadow hand model and the project's joint-order conversions."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._core import HandModel
+
+#: Canonical joint order of the whole project (24 joints).
+JOINT_NAMES: tuple[str, ...] = tuple(_core.SHADOW_JOINTS)
+#: Output order of the released TeachNet network (22 joints, no wrist).
+TEACHNET_JOINT_NAMES: tuple[str, ...] = tuple(_core.TEACHNET_JOINTS)
+#: Finger prefixes, thumb last.
+FINGERS: tuple[str, ...] = tuple(_core.FINGERS)
+_KINDS = (("mcp", "proximal"), ("pip", "middle"), ("dip", "distal"), ("tip", "tip"))
+#: The 20 named keypoints, per finger MCP, PIP, DIP, TIP.
+KEYPOINT_NAMES: tuple[str, ...] = tuple(f"{f}_{k}" for f in FINGERS for k, _ in _KINDS)
+#: The Shadow link whose origin marks each keypoint.
+KEYPOINT_LINKS: tuple[str, ...] = tuple(f"{f}{link}" for f in FINGERS for _, link in _KINDS)
+
+_TEACHNET_INDEX = np.array([JOINT_NAMES.index(n) for n in TEACHNET_JOINT_NAMES])
+
+
+class ShadowHand(HandModel):
+    """The right Shadow Dexterous Hand.
+
+    ``ShadowHand()`` loads the bundled URDF (primitive geometry);
+    ``ShadowHand(urdf, package_paths=[...])`` loads any URDF file or XML text,
+    e.g. the official sr_description with ``package://`` meshes.
+    """
+
+    def keypoints(self, q: ArrayLike, frame: str | None = "palm") -> NDArray[np.float64]:
+        """The 20 keypoints (``KEYPOINT_NAMES`` order) in ``frame``: (..., 20, 3) m."""
+        return self.link_positions(q, list(KEYPOINT_LINKS), frame=frame)
+
+
+def to_teachnet(q: ArrayLike) -> NDArray[np.float64]:
+    """Canonical (..., 24) joint vectors to TeachNet's (..., 22) order (wrist dropped)."""
+    q = np.asarray(q, dtype=np.float64)
+    if q.shape[-1:] != (len(JOINT_NAMES),):
+        raise ValueError(f"q: expected last dimension {len(JOINT_NAMES)}, got shape {q.shape}")
+    return q[..., _TEACHNET_INDEX]
+
+
+def from_teachnet(q22: ArrayLike, wrist: tuple[float, float] = (0.0, 0.0)) -> NDArray[np.float64]:
+    """TeachNet's (..., 22) order to canonical (..., 24); the wrist gets ``wrist``."""
+    q22 = np.asarray(q22, dtype=np.float64)
+    if q22.shape[-1:] != (len(TEACHNET_JOINT_NAMES),):
+        raise ValueError(
+            f"q: expected last dimension {len(TEACHNET_JOINT_NAMES)}, got shape {q22.shape}"
+        )
+    out = np.empty(q22.shape[:-1] + (len(JOINT_NAMES),))
+    out[..., 0], out[..., 1] = wrist
+    out[..., _TEACHNET_INDEX] = q22
+    return out

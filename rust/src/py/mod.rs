@@ -1,0 +1,28 @@
+//! Thin pyo3 layer over the core: validation, NumPy conversion, GIL release.
+//! Each concept has its own file; this one registers them as `shadowmap._core`.
+pub mod convert;
+mod hand;
+
+use pyo3::prelude::*;
+
+pyo3::create_exception!(
+    _core,
+    ShadowmapError,
+    pyo3::exceptions::PyValueError,
+    "Invalid input or model (names what is wrong and where)."
+);
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("ShadowmapError", m.py().get_type::<ShadowmapError>())?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("SHADOW_JOINTS", crate::joint_order::SHADOW_JOINTS.to_vec())?;
+    m.add(
+        "TEACHNET_JOINTS",
+        crate::joint_order::TEACHNET_JOINTS.to_vec(),
+    )?;
+    m.add("FINGERS", crate::joint_order::FINGERS.to_vec())?;
+    m.add("SHADOW_HAND_URDF", crate::model::SHADOW_HAND_URDF)?;
+    m.add_class::<hand::HandModel>()?;
+    Ok(())
+}
