@@ -7,7 +7,7 @@ use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use pyo3::types::PyString;
 
-use super::convert::{detached, err, f64_array, rows_of, to_numpy, value_err};
+use super::convert::{detached, err, f64_array, rows_of, to_numpy, value_err, F64Array};
 use crate::kinematics::{Data, Frame};
 use crate::model::{HandModel as Model, LoadOptions};
 
@@ -40,7 +40,7 @@ impl HandModel {
     }
 
     /// Validated joint rows of `q`: (batch dims, flat values).
-    pub fn configs(&self, q: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, Vec<f64>)> {
+    pub fn configs<'py>(&self, q: &Bound<'py, PyAny>) -> PyResult<(Vec<usize>, F64Array<'py>)> {
         let arr = f64_array(q, "q")?;
         let (lead, _) = rows_of(
             &arr.shape,
@@ -48,7 +48,7 @@ impl HandModel {
             "q",
             "joint values in joint_names order",
         )?;
-        Ok((lead, arr.slice()?.to_vec()))
+        Ok((lead, arr))
     }
 }
 
@@ -144,7 +144,8 @@ impl HandModel {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let ids = self.links_of(links)?;
         let frame = self.frame_of(frame)?;
-        let (lead, qs) = self.configs(q)?;
+        let (lead, arr) = self.configs(q)?;
+        let qs = arr.slice()?;
         let rows: usize = lead.iter().product();
         let model = &self.model;
         let out = detached(py, || {
@@ -168,7 +169,8 @@ impl HandModel {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let ids = self.links_of(links)?;
         let frame = self.frame_of(frame)?;
-        let (lead, qs) = self.configs(q)?;
+        let (lead, arr) = self.configs(q)?;
+        let qs = arr.slice()?;
         let rows: usize = lead.iter().product();
         let model = &self.model;
         let out = detached(py, || {
@@ -222,8 +224,8 @@ impl HandModel {
         }
         let (_, ang) = self.jacobian_parts(q, link, frame)?;
         let mut data = Data::new(&self.model);
-        let (_, qs) = self.configs(q)?;
-        self.model.forward(&qs, &mut data);
+        let (_, arr) = self.configs(q)?;
+        self.model.forward(arr.slice()?, &mut data);
         let l = self.model.link_index(link).map_err(err)?;
         let rot = match self.frame_of(frame)? {
             Frame::Root => data.poses[l].rotation,
@@ -262,7 +264,8 @@ impl HandModel {
         link: &str,
         frame: Option<&str>,
     ) -> PyResult<(Columns, Columns)> {
-        let (lead, qs) = self.configs(q)?;
+        let (lead, arr) = self.configs(q)?;
+        let qs = arr.slice()?;
         if !lead.is_empty() {
             return Err(value_err(format!(
                 "q: the Jacobian takes one configuration of shape ({},), got a batch",
@@ -273,7 +276,7 @@ impl HandModel {
         let frame = self.frame_of(frame)?;
         let m = &self.model;
         let mut data = Data::new(m);
-        m.forward(&qs, &mut data);
+        m.forward(qs, &mut data);
         let p = data.poses[l].translation.vector;
         let mut lin = vec![Vector3::zeros(); m.dof()];
         let mut ang = vec![Vector3::zeros(); m.dof()];
