@@ -24,20 +24,34 @@ impl HandModel {
     pub fn forward(&self, q: &[f64], data: &mut Data) {
         debug_assert_eq!(q.len(), self.dof());
         data.poses[self.root] = Isometry3::identity();
-        for (j, joint) in self.joints.iter().enumerate() {
-            let frame = data.poses[joint.parent] * joint.origin;
-            data.poses[joint.child] = match joint.kind {
-                JointKind::Fixed => frame,
-                JointKind::Revolute => {
-                    let r = UnitQuaternion::from_axis_angle(&joint.axis, self.joint_value(j, q));
-                    Isometry3::from_parts(frame.translation, frame.rotation * r)
-                }
-                JointKind::Prismatic => {
-                    let t = joint.axis.into_inner() * self.joint_value(j, q);
-                    frame * Translation3::from(t)
-                }
-            };
+        for j in 0..self.joints.len() {
+            self.forward_joint(j, q, data);
         }
+    }
+
+    /// Re-poses only the child links of `joints` (topologically sorted), for
+    /// solvers that move a few dofs while the rest of `data` stays valid.
+    pub fn forward_joints(&self, joints: &[usize], q: &[f64], data: &mut Data) {
+        for &j in joints {
+            self.forward_joint(j, q, data);
+        }
+    }
+
+    #[inline]
+    fn forward_joint(&self, j: usize, q: &[f64], data: &mut Data) {
+        let joint = &self.joints[j];
+        let frame = data.poses[joint.parent] * joint.origin;
+        data.poses[joint.child] = match joint.kind {
+            JointKind::Fixed => frame,
+            JointKind::Revolute => {
+                let r = UnitQuaternion::from_axis_angle(&joint.axis, self.joint_value(j, q));
+                Isometry3::from_parts(frame.translation, frame.rotation * r)
+            }
+            JointKind::Prismatic => {
+                let t = joint.axis.into_inner() * self.joint_value(j, q);
+                frame * Translation3::from(t)
+            }
+        };
     }
 
     /// World axis and origin of moving joint `j` after [`HandModel::forward`].

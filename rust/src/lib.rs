@@ -6,6 +6,7 @@ pub mod joint_order;
 pub mod kinematics;
 pub mod collision;
 pub mod model;
+pub mod retarget;
 
 #[cfg(feature = "python")]
 mod py;

@@ -1,0 +1,295 @@
+//! Box-constrained Levenberg-Marquardt over a subset of variables, with
+//! analytic Jacobians and an active set for variables pinned at a bound.
+use nalgebra::Vector3;
+
+use super::problem::{GoalKind, Problem};
+use crate::collision::{CollisionWorkspace, PairDistance, SelfCollision};
+use crate::kinematics::Data;
+use crate::model::HandModel;
+
+/// Collision term `sqrt(weight) * max(0, margin - d)` for the pairs in `mask`.
+pub struct CollisionTerm<'a> {
+    pub sc: &'a SelfCollision,
+    pub mask: &'a [bool],
+    pub margin: f64,
+    pub weight: f64,
+}
+
+/// One sub-problem: which variables move, which goals count.
+pub struct Sub<'a> {
+    pub vars: &'a [usize],
+    pub goals: &'a [usize],
+    /// Joints to re-pose; `None` re-poses everything.
+    pub joints: Option<&'a [usize]>,
+    pub collision: Option<CollisionTerm<'a>>,
+    /// Pull towards `x_ref` with this weight (rad^-2), for `make_safe`.
+    pub reg: Option<(&'a [f64], f64)>,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LmResult {
+    pub cost: f64,
+    pub iterations: usize,
+    pub converged: bool,
+}
+
+/// Scratch for the solver; sized once, reused for every frame.
+#[derive(Debug, Clone)]
+pub struct Workspace {
+    pub q: Vec<f64>,
+    pub data: Data,
+    pub cws: CollisionWorkspace,
+    pub pairs: Vec<PairDistance>,
+    jp: Vec<Vector3<f64>>,
+    jq: Vec<Vector3<f64>>,
+    r: Vec<f64>,
+    jac: Vec<f64>,
+    h: Vec<f64>,
+    g: Vec<f64>,
+    a: Vec<f64>,
+    step: Vec<f64>,
+    xt: Vec<f64>,
+    free: Vec<usize>,
+}
+
+impl Workspace {
+    pub fn new(model: &HandModel, sc: &SelfCollision) -> Self {
+        let n = model.dof();
+        Workspace {
+            q: vec![0.0; n],
+            data: Data::new(model),
+            cws: sc.workspace(),
+            pairs: Vec::with_capacity(sc.pairs.len()),
+            jp: vec![Vector3::zeros(); n],
+            jq: vec![Vector3::zeros(); n],
+            r: Vec::with_capacity(256),
+            jac: Vec::with_capacity(256 * n),
+            h: vec![0.0; n * n],
+            g: vec![0.0; n],
+            a: vec![0.0; n * n],
+            step: vec![0.0; n],
+            xt: vec![0.0; n],
+            free: Vec::with_capacity(n),
+        }
+    }
+}
+
+/// Sum over the dofs a variable drives of `mult * cols[dof]`.
+#[inline]
+fn var_col(p: &Problem, v: usize, cols: &[Vector3<f64>]) -> Vector3<f64> {
+    let var = &p.vars[v];
+    let mut c = cols[var.dof];
+    for &(d, r) in &var.tied {
+        c += cols[d] * r;
+    }
+    c
+}
+
+/// Cost `0.5 |r|^2` at `x`; fills residuals and the Jacobian (rows x n).
+pub fn evaluate(
+    model: &HandModel,
+    p: &Problem,
+    targets: &[Vector3<f64>],
+    sub: &Sub,
+    x: &[f64],
+    ws: &mut Workspace,
+) -> f64 {
+    let n = sub.vars.len();
+    p.apply(sub.vars, x, &mut ws.q);
+    match sub.joints {
+        Some(js) => model.forward_joints(js, &ws.q, &mut ws.data),
+        None => model.forward(&ws.q, &mut ws.data),
+    }
+    ws.r.clear();
+    ws.jac.clear();
+    for &gi in sub.goals {
+        let goal = &p.goals[gi];
+        let pose = ws.data.poses[goal.link];
+        let sw = goal.weight.sqrt();
+        match goal.kind {
+            GoalKind::Position => {
+                let pt = pose.translation.vector;
+                let e = (pt - targets[gi]) * sw;
+                model.point_jacobian(&ws.data, goal.link, &pt, &mut ws.jp);
+                for row in 0..3 {
+                    ws.r.push(e[row]);
+                    for &v in sub.vars {
+                        ws.jac.push(sw * var_col(p, v, &ws.jp)[row]);
+                    }
+                }
+            }
+            GoalKind::Direction { axis, scale } => {
+                let dir = pose.rotation * axis;
+                let s = sw * scale;
+                let e = (dir - targets[gi]) * s;
+                model.angular_jacobian(&ws.data, goal.link, &mut ws.jp);
+                for row in 0..3 {
+                    ws.r.push(e[row]);
+                    for &v in sub.vars {
+                        ws.jac.push(s * var_col(p, v, &ws.jp).cross(&dir)[row]);
+                    }
+                }
+            }
+        }
+    }
+    if let Some(c) = &sub.collision {
+        c.sc.pose(&ws.data, &mut ws.cws);
+        ws.pairs.clear();
+        let mask = c.mask;
+        c.sc.distances(&ws.cws, c.margin, |k| mask[k], &mut ws.pairs);
+        let sw = c.weight.sqrt();
+        for k in 0..ws.pairs.len() {
+            let pd = ws.pairs[k];
+            let (la, lb) = c.sc.pair_links(pd.pair);
+            ws.r.push(sw * (c.margin - pd.sep.distance));
+            model.point_jacobian(&ws.data, la, &pd.sep.point_a, &mut ws.jp);
+            model.point_jacobian(&ws.data, lb, &pd.sep.point_b, &mut ws.jq);
+            for &v in sub.vars {
+                let dd = pd.sep.normal.dot(&(var_col(p, v, &ws.jq) - var_col(p, v, &ws.jp)));
+                ws.jac.push(-sw * dd);
+            }
+        }
+    }
+    if let Some((xr, w)) = sub.reg {
+        let sw = w.sqrt();
+        for k in 0..n {
+            ws.r.push(sw * (x[k] - xr[k]));
+            for j in 0..n {
+                ws.jac.push(if j == k { sw } else { 0.0 });
+            }
+        }
+    }
+    0.5 * ws.r.iter().map(|v| v * v).sum::<f64>()
+}
+
+/// In-place Cholesky solve of the SPD `a` (n x n, row-major) `x = a^-1 b`.
+fn cholesky_solve(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= a[i * n + k] * b[k];
+        }
+        b[i] = s / a[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= a[k * n + i] * b[k];
+        }
+        b[i] = s / a[i * n + i];
+    }
+    true
+}
+
+/// Minimises from `x` (in/out, clamped into bounds). On return the
+/// workspace's `q`/`data` hold the returned `x`.
+pub fn solve(
+    model: &HandModel,
+    p: &Problem,
+    targets: &[Vector3<f64>],
+    sub: &Sub,
+    x: &mut [f64],
+    max_iterations: usize,
+    ws: &mut Workspace,
+) -> LmResult {
+    let n = sub.vars.len();
+    for (k, &v) in sub.vars.iter().enumerate() {
+        x[k] = x[k].clamp(p.vars[v].lo, p.vars[v].hi);
+    }
+    let mut cost = evaluate(model, p, targets, sub, x, ws);
+    let mut lambda = 1e-3;
+    let mut res = LmResult {
+        cost,
+        iterations: 0,
+        converged: false,
+    };
+    let mut at_x = true;
+    while res.iterations < max_iterations && !res.converged {
+        res.iterations += 1;
+        let rows = ws.r.len();
+        for i in 0..n {
+            ws.g[i] = (0..rows).map(|r| ws.jac[r * n + i] * ws.r[r]).sum();
+            for j in 0..=i {
+                let h: f64 = (0..rows).map(|r| ws.jac[r * n + i] * ws.jac[r * n + j]).sum();
+                ws.h[i * n + j] = h;
+                ws.h[j * n + i] = h;
+            }
+        }
+        // Active set: a variable at a bound whose gradient pushes it out stays put.
+        ws.free.clear();
+        for (k, &v) in sub.vars.iter().enumerate() {
+            let var = &p.vars[v];
+            let pinned = (x[k] <= var.lo && ws.g[k] > 0.0) || (x[k] >= var.hi && ws.g[k] < 0.0);
+            if !pinned {
+                ws.free.push(k);
+            }
+        }
+        let gmax = ws.free.iter().map(|&k| ws.g[k].abs()).fold(0.0, f64::max);
+        if cost < 1e-20 || gmax < 1e-15 {
+            res.converged = true;
+            break;
+        }
+        loop {
+            let m = ws.free.len();
+            for (i, &fi) in ws.free.iter().enumerate() {
+                for (j, &fj) in ws.free.iter().enumerate() {
+                    ws.a[i * m + j] = ws.h[fi * n + fj];
+                }
+                ws.a[i * m + i] += lambda * ws.h[fi * n + fi].max(1e-9);
+                ws.step[i] = -ws.g[fi];
+            }
+            let ok = cholesky_solve(&mut ws.a[..m * m], m, &mut ws.step[..m]);
+            ws.xt[..n].copy_from_slice(&x[..n]);
+            if ok {
+                for (i, &fi) in ws.free.iter().enumerate() {
+                    let var = &p.vars[sub.vars[fi]];
+                    ws.xt[fi] = (x[fi] + ws.step[i]).clamp(var.lo, var.hi);
+                }
+            }
+            let xt = std::mem::take(&mut ws.xt);
+            let trial = if ok { evaluate(model, p, targets, sub, &xt[..n], ws) } else { f64::INFINITY };
+            at_x = false;
+            if trial < cost {
+                let dx = (0..n).map(|k| (xt[k] - x[k]).abs()).fold(0.0, f64::max);
+                let gain = cost - trial;
+                x[..n].copy_from_slice(&xt[..n]);
+                ws.xt = xt;
+                at_x = true;
+                cost = trial;
+                lambda = (lambda * 0.3).max(1e-12);
+                res.converged = dx < 1e-11 || gain <= 1e-12 * cost;
+                break;
+            }
+            ws.xt = xt;
+            lambda *= 6.0;
+            if lambda > 1e8 {
+                // No descent direction left: a (constrained) stationary point.
+                res.converged = true;
+                break;
+            }
+        }
+    }
+    if !at_x {
+        cost = evaluate(model, p, targets, sub, x, ws);
+    }
+    res.cost = cost;
+    res
+}

@@ -1,0 +1,412 @@
+//! Human keypoints to Shadow joint angles: TeachNet's mapping and a
+//! collision-aware, box-constrained Levenberg-Marquardt solver.
+//!
+//! [`Engine`] is immutable (model, collision set, mapping, problem
+//! structure) and shared across threads; [`State`] is per-thread scratch
+//! plus the warm start; [`Retargeter`] pairs them for a stream.
+mod lm;
+pub mod mapping;
+pub mod problem;
+mod solver;
+
+use std::sync::Arc;
+
+use nalgebra::Vector3;
+use rayon::prelude::*;
+
+use crate::collision::SelfCollision;
+use crate::error::{Error, Result};
+use crate::model::HandModel;
+pub use mapping::{check_keypoints, Anchor, Weights, BIGHAND_JOINTS, BIGHAND_NAMES};
+pub use problem::{Goal, GoalKind, Problem};
+pub use solver::{Report, SolverSettings};
+use solver::{Scratch, Solver};
+
+/// How distal joints (J1) move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Distal {
+    /// Held at `distal_angle` (TeachNet's stiff BioTac fingertips), thumb too.
+    Fixed,
+    /// FF/MF/RF/LF: `J1 = coupling_ratio * J2` (one tendon, J1 <= J2 for a
+    /// ratio <= 1); the thumb's J1 is free.
+    Coupled,
+    Free,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RetargetOptions {
+    pub distal: Distal,
+    pub distal_angle: f64,
+    pub coupling_ratio: f64,
+    /// WRJ2, WRJ1 (rad), held.
+    pub wrist: [f64; 2],
+    pub weights: Weights,
+    pub anchor: Anchor,
+    pub replace_lengths: bool,
+    /// Mirror camera x first (a left hand in, a right Shadow hand out).
+    pub mirror: bool,
+    pub solver: SolverSettings,
+}
+
+impl Default for RetargetOptions {
+    fn default() -> Self {
+        RetargetOptions {
+            distal: Distal::Fixed,
+            distal_angle: 0.3491,
+            coupling_ratio: 1.0,
+            wrist: [0.0, 0.0],
+            weights: Weights {
+                tip: 1.0,
+                pip: 0.2,
+                dip: 0.0,
+                mcp: 0.2,
+                direction: 0.2,
+            },
+            anchor: Anchor::Knuckle,
+            replace_lengths: true,
+            mirror: false,
+            solver: SolverSettings {
+                max_iterations: 100,
+                restarts: 8,
+                restart_threshold: 0.002,
+                collision: true,
+                collision_margin: 0.001,
+                collision_weight: 10.0,
+                penetration_tolerance: 0.0005,
+            },
+        }
+    }
+}
+
+/// Per-frame diagnostics; the per-goal residuals are in [`State::residuals`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Diagnostics {
+    pub cost: f64,
+    pub iterations: usize,
+    pub converged: bool,
+    pub min_distance: f64,
+    pub collision_free: bool,
+}
+
+const DISTAL: [(&str, &str); 5] = [
+    ("FFJ1", "FFJ2"),
+    ("MFJ1", "MFJ2"),
+    ("RFJ1", "RFJ2"),
+    ("LFJ1", "LFJ2"),
+    ("THJ1", "THJ2"),
+];
+
+/// Everything fixed for a model and options; shareable across threads.
+pub struct Engine {
+    pub model: Arc<HandModel>,
+    pub collision: Arc<SelfCollision>,
+    pub opts: RetargetOptions,
+    pub palm: usize,
+    mapping: mapping::Mapping,
+    problem: Problem,
+    /// Every dof free, no goals: the problem `make_safe` solves.
+    safety: Problem,
+    /// Wrist and fixed distal values; variables are overwritten.
+    base: Vec<f64>,
+}
+
+fn check_options(o: &RetargetOptions) -> Result<()> {
+    let w = &o.weights;
+    let named = [
+        ("distal_angle", o.distal_angle),
+        ("coupling_ratio", o.coupling_ratio),
+        ("wrist[0]", o.wrist[0]),
+        ("wrist[1]", o.wrist[1]),
+        ("collision_margin", o.solver.collision_margin),
+        ("collision_weight", o.solver.collision_weight),
+        ("penetration_tolerance", o.solver.penetration_tolerance),
+        ("restart_threshold", o.solver.restart_threshold),
+    ];
+    for (n, v) in named {
+        if !v.is_finite() {
+            return Err(Error::Invalid(format!("option {n} must be finite, got {v}")));
+        }
+    }
+    for (n, v) in [("tip", w.tip), ("pip", w.pip), ("dip", w.dip), ("mcp", w.mcp), ("direction", w.direction)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::Invalid(format!("weight {n} must be finite and >= 0, got {v}")));
+        }
+    }
+    if !(o.coupling_ratio > 0.0 && o.coupling_ratio <= 1.0) {
+        return Err(Error::Invalid(format!(
+            "coupling_ratio must be in (0, 1] so that J1 <= J2, got {}",
+            o.coupling_ratio
+        )));
+    }
+    if o.solver.max_iterations == 0 {
+        return Err(Error::Invalid("max_iterations must be at least 1".into()));
+    }
+    Ok(())
+}
+
+impl Engine {
+    pub fn new(model: Arc<HandModel>, collision: Arc<SelfCollision>, opts: RetargetOptions) -> Result<Self> {
+        check_options(&opts)?;
+        let m = &*model;
+        let palm = m.link_index("palm")?;
+        let mut base = vec![0.0; m.dof()];
+        let mut free = vec![true; m.dof()];
+        let mut ties = Vec::new();
+        for (k, name) in ["WRJ2", "WRJ1"].iter().enumerate() {
+            let d = m.dof_index(name)?;
+            base[d] = opts.wrist[k];
+            free[d] = false;
+        }
+        for (j1, j2) in DISTAL {
+            let (d1, d2) = (m.dof_index(j1)?, m.dof_index(j2)?);
+            match opts.distal {
+                Distal::Fixed => {
+                    base[d1] = opts.distal_angle;
+                    free[d1] = false;
+                }
+                Distal::Coupled if j1 != "THJ1" => {
+                    free[d1] = false;
+                    ties.push((d1, d2, opts.coupling_ratio));
+                }
+                _ => {}
+            }
+        }
+        for d in 0..m.dof() {
+            if !free[d] && (base[d] < m.lower[d] || base[d] > m.upper[d]) {
+                return Err(Error::Invalid(format!(
+                    "{} held at {} is outside its limits [{}, {}]",
+                    m.dof_names[d], base[d], m.lower[d], m.upper[d]
+                )));
+            }
+        }
+        let mut q_ref = base.clone();
+        q_ref.iter_mut().zip(&free).for_each(|(v, f)| {
+            if *f {
+                *v = 0.0;
+            }
+        });
+        m.clamp(&mut q_ref);
+        let mopts = mapping::MappingOptions {
+            weights: opts.weights,
+            anchor: opts.anchor,
+            replace_lengths: opts.replace_lengths,
+            fixed_distal: opts.distal == Distal::Fixed,
+            mirror: opts.mirror,
+        };
+        let mapping = mapping::Mapping::new(m, palm, &q_ref, &mopts)?;
+        let problem = Problem::new(m, mapping.goals.clone(), &free, &ties);
+        let safety = Problem::new(m, Vec::new(), &vec![true; m.dof()], &[]);
+        Ok(Engine {
+            model,
+            collision,
+            opts,
+            palm,
+            mapping,
+            problem,
+            safety,
+            base,
+        })
+    }
+
+    pub fn goal_names(&self) -> &[String] {
+        &self.mapping.names
+    }
+
+    pub fn state(&self) -> State {
+        State {
+            ws: lm::Workspace::new(&self.model, &self.collision),
+            sx: Scratch::default(),
+            targets: vec![Vector3::zeros(); self.problem.goals.len()],
+            residuals: Vec::with_capacity(self.problem.goals.len()),
+            previous: None,
+        }
+    }
+
+    fn solver(&self) -> Solver<'_> {
+        Solver {
+            model: &self.model,
+            sc: &self.collision,
+            settings: &self.opts.solver,
+        }
+    }
+
+    /// One frame of BigHand keypoints (mm, camera frame) to joint angles.
+    pub fn retarget(&self, kp: &[[f64; 3]; 21], st: &mut State, q: &mut [f64]) -> Result<Diagnostics> {
+        check_keypoints(kp)?;
+        self.mapping.targets(kp, &mut st.targets);
+        let targets = std::mem::take(&mut st.targets);
+        let d = self.run(&self.problem, &targets, st, q);
+        st.targets = targets;
+        Ok(d)
+    }
+
+    /// Solves `problem` (built on this engine's fixed dofs) for `targets`.
+    fn run(&self, p: &Problem, targets: &[Vector3<f64>], st: &mut State, q: &mut [f64]) -> Diagnostics {
+        st.ws.q.copy_from_slice(&self.base);
+        let warm = st.previous.is_some();
+        if let Some(prev) = &st.previous {
+            for v in &p.vars {
+                st.ws.q[v.dof] = prev[v.dof];
+            }
+        }
+        let rep = self.solver().solve(p, targets, warm, &mut st.ws, &mut st.sx);
+        q.copy_from_slice(&st.ws.q);
+        let data = &st.ws.data;
+        st.residuals.clear();
+        st.residuals.extend(p.goals.iter().zip(targets).map(|(g, t)| {
+            let pose = data.poses[g.link];
+            match g.kind {
+                GoalKind::Position => (pose.translation.vector - t).norm(),
+                GoalKind::Direction { axis, .. } => (pose.rotation * axis).angle(t),
+            }
+        }));
+        match &mut st.previous {
+            Some(prev) => prev.copy_from_slice(q),
+            None => st.previous = Some(q.to_vec()),
+        }
+        Diagnostics {
+            cost: rep.cost,
+            iterations: rep.iterations,
+            converged: rep.converged,
+            min_distance: rep.min_distance,
+            collision_free: rep.collision_free,
+        }
+    }
+
+    /// Robot-frame goals: a problem with this engine's fixed dofs.
+    pub fn problem_for(&self, goals: Vec<Goal>) -> Problem {
+        let m = &self.model;
+        let mut free = vec![true; m.dof()];
+        let mut ties = Vec::new();
+        for name in ["WRJ2", "WRJ1"] {
+            if let Ok(d) = m.dof_index(name) {
+                free[d] = false;
+            }
+        }
+        for (j1, j2) in DISTAL {
+            if let (Ok(d1), Ok(d2)) = (m.dof_index(j1), m.dof_index(j2)) {
+                match self.opts.distal {
+                    Distal::Fixed => free[d1] = false,
+                    Distal::Coupled if j1 != "THJ1" => {
+                        free[d1] = false;
+                        ties.push((d1, d2, self.opts.coupling_ratio));
+                    }
+                    _ => {}
+                }
+            }
+        }
+        Problem::new(m, goals, &free, &ties)
+    }
+
+    /// Solves user goals (targets in the palm frame, or the root frame if
+    /// `root_frame`). Directions are unit vectors.
+    pub fn solve(&self, p: &Problem, targets: &[Vector3<f64>], root_frame: bool, st: &mut State, q: &mut [f64]) -> Diagnostics {
+        if root_frame {
+            return self.run(p, targets, st, q);
+        }
+        // The palm does not move while the wrist is held: map targets once.
+        let mut data = crate::Data::new(&self.model);
+        self.model.forward(&self.base, &mut data);
+        let palm = data.poses[self.palm];
+        let world: Vec<Vector3<f64>> = p
+            .goals
+            .iter()
+            .zip(targets)
+            .map(|(g, t)| match g.kind {
+                GoalKind::Position => palm.transform_point(&(*t).into()).coords,
+                GoalKind::Direction { .. } => palm.rotation * t,
+            })
+            .collect();
+        self.run(p, &world, st, q)
+    }
+
+    /// Nearest configuration to `q` (clamped into limits) that is free of
+    /// self-collision; `false` if none was found (the result is then the
+    /// best attempt, still within limits).
+    pub fn make_safe(&self, q: &mut [f64], st: &mut State) -> bool {
+        st.ws.q.copy_from_slice(q);
+        let ok = self.solver().make_safe(&self.safety, &mut st.ws, &mut st.sx);
+        q.copy_from_slice(&st.ws.q);
+        ok
+    }
+
+    /// A batch: fixed chunks solved in parallel, each warm-started along the
+    /// sequence (the first from `previous`, others cold), so results do not
+    /// depend on the thread count. Fills `out` (N x dof), `diags` (N) and
+    /// `residuals` (N x goals). Errors name the frame.
+    pub fn retarget_batch(
+        &self,
+        kps: &[[[f64; 3]; 21]],
+        previous: Option<&[f64]>,
+        out: &mut [f64],
+        diags: &mut [Diagnostics],
+        residuals: &mut [f64],
+    ) -> Result<()> {
+        const CHUNK: usize = 256;
+        for (i, kp) in kps.iter().enumerate() {
+            check_keypoints(kp).map_err(|e| Error::Invalid(format!("frame {i}: {e}")))?;
+        }
+        let (n, ng) = (self.model.dof(), self.problem.goals.len());
+        kps.par_chunks(CHUNK)
+            .zip(out.par_chunks_mut(CHUNK * n))
+            .zip(diags.par_chunks_mut(CHUNK))
+            .zip(residuals.par_chunks_mut(CHUNK * ng))
+            .enumerate()
+            .try_for_each(|(c, (((kp, q), dg), res))| {
+                let mut st = self.state();
+                if c == 0 {
+                    st.previous = previous.map(<[f64]>::to_vec);
+                }
+                for (k, kp) in kp.iter().enumerate() {
+                    dg[k] = self
+                        .retarget(kp, &mut st, &mut q[k * n..(k + 1) * n])
+                        .map_err(|e| Error::Invalid(format!("frame {}: {e}", c * CHUNK + k)))?;
+                    res[k * ng..(k + 1) * ng].copy_from_slice(&st.residuals);
+                }
+                Ok(())
+            })
+    }
+}
+
+/// Per-thread scratch and the warm start.
+#[derive(Debug, Clone)]
+pub struct State {
+    ws: lm::Workspace,
+    sx: Scratch,
+    targets: Vec<Vector3<f64>>,
+    residuals: Vec<f64>,
+    pub previous: Option<Vec<f64>>,
+}
+
+impl State {
+    /// Per goal of the last solve: position error (m) or direction error (rad).
+    pub fn residuals(&self) -> &[f64] {
+        &self.residuals
+    }
+}
+
+/// A stateful solver for a stream of frames.
+pub struct Retargeter {
+    pub engine: Arc<Engine>,
+    pub state: State,
+}
+
+impl Retargeter {
+    pub fn new(model: Arc<HandModel>, opts: RetargetOptions) -> Result<Self> {
+        let collision = Arc::new(SelfCollision::new(&model)?);
+        let engine = Arc::new(Engine::new(model, collision, opts)?);
+        let state = engine.state();
+        Ok(Retargeter { engine, state })
+    }
+
+    pub fn retarget(&mut self, kp: &[[f64; 3]; 21], q: &mut [f64]) -> Result<Diagnostics> {
+        self.engine.retarget(kp, &mut self.state, q)
+    }
+
+    pub fn reset(&mut self) {
+        self.state.previous = None;
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,291 @@
+//! Solves a [`Problem`]: each independent group (finger) alone, with warm
+//! start and deterministic restarts, then a coupled solve with a collision
+//! term for the groups that ended up in contact, then a final check.
+use nalgebra::Vector3;
+
+use super::lm::{self, CollisionTerm, LmResult, Sub, Workspace};
+use super::problem::Problem;
+use crate::collision::SelfCollision;
+use crate::model::HandModel;
+
+/// Solver settings (see `RetargetOptions` for their meaning).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverSettings {
+    pub max_iterations: usize,
+    pub restarts: usize,
+    /// Warm results whose RMS goal error exceeds this (m) also try restarts.
+    pub restart_threshold: f64,
+    pub collision: bool,
+    pub collision_margin: f64,
+    pub collision_weight: f64,
+    pub penetration_tolerance: f64,
+}
+
+/// What a solve did, for diagnostics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Report {
+    pub cost: f64,
+    pub iterations: usize,
+    pub converged: bool,
+    pub min_distance: f64,
+    pub collision_free: bool,
+    pub collision_solve: bool,
+}
+
+/// Extra scratch for the solver beyond the LM workspace.
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    x: Vec<f64>,
+    best: Vec<f64>,
+    vars: Vec<usize>,
+    goals: Vec<usize>,
+    joints: Vec<usize>,
+    groups: Vec<bool>,
+    mask: Vec<bool>,
+    link_vars: Vec<usize>,
+}
+
+fn halton(mut i: usize, base: usize) -> f64 {
+    let (mut f, mut r) = (1.0, 0.0);
+    while i > 0 {
+        f /= base as f64;
+        r += f * (i % base) as f64;
+        i /= base;
+    }
+    r
+}
+
+const PRIMES: [usize; 8] = [2, 3, 5, 7, 11, 13, 17, 19];
+
+/// Seed `s` for the variables `vars`: 0 is mid-range, then a Halton sequence.
+fn seed(p: &Problem, vars: &[usize], s: usize, x: &mut [f64]) {
+    for (k, &v) in vars.iter().enumerate() {
+        let (lo, hi) = (p.vars[v].lo, p.vars[v].hi);
+        let u = if s == 0 { 0.5 } else { halton(s, PRIMES[k % PRIMES.len()]) };
+        x[k] = lo + u * (hi - lo);
+    }
+}
+
+pub struct Solver<'a> {
+    pub model: &'a HandModel,
+    pub sc: &'a SelfCollision,
+    pub settings: &'a SolverSettings,
+}
+
+impl Solver<'_> {
+    /// Solves from `ws.q` (fixed dofs set; variables hold the warm start when
+    /// `warm`). The answer is left in `ws.q`, within limits.
+    pub fn solve(
+        &self,
+        p: &Problem,
+        targets: &[Vector3<f64>],
+        warm: bool,
+        ws: &mut Workspace,
+        sx: &mut Scratch,
+    ) -> Report {
+        let (model, st) = (self.model, self.settings);
+        model.clamp(&mut ws.q);
+        model.forward(&ws.q, &mut ws.data);
+        let mut rep = Report {
+            cost: 0.0,
+            iterations: 0,
+            converged: true,
+            min_distance: f64::INFINITY,
+            collision_free: true,
+            collision_solve: false,
+        };
+        for g in &p.groups {
+            let n = g.vars.len();
+            sx.x.resize(n, 0.0);
+            sx.best.resize(n, 0.0);
+            let sub = Sub {
+                vars: &g.vars,
+                goals: &g.goals,
+                joints: Some(&g.joints),
+                collision: None,
+                reg: None,
+            };
+            let weight: f64 = g.goals.iter().map(|&k| p.goals[k].weight).sum();
+            let rms = |r: &LmResult| (2.0 * r.cost / weight.max(1e-12)).sqrt();
+            let mut best: Option<LmResult> = None;
+            if warm {
+                for (k, &v) in g.vars.iter().enumerate() {
+                    sx.x[k] = ws.q[p.vars[v].dof];
+                }
+                let r = lm::solve(model, p, targets, &sub, &mut sx.x, st.max_iterations, ws);
+                rep.iterations += r.iterations;
+                sx.best.copy_from_slice(&sx.x);
+                best = Some(r);
+            }
+            let warm_cost = best.map(|r| r.cost);
+            if best.is_none_or(|r| rms(&r) > st.restart_threshold) {
+                let mut cold: Option<LmResult> = None;
+                let mut hits = 0;
+                for s in 0..=st.restarts {
+                    seed(p, &g.vars, s, &mut sx.x);
+                    let r = lm::solve(model, p, targets, &sub, &mut sx.x, st.max_iterations, ws);
+                    rep.iterations += r.iterations;
+                    let c = cold.map_or(f64::INFINITY, |b| b.cost);
+                    if r.cost < c * (1.0 - 1e-6) - 1e-18 {
+                        // Hysteresis: a warm answer is only replaced by a clearly better one.
+                        if warm_cost.is_none_or(|w| r.cost < 0.5 * w) {
+                            sx.best.copy_from_slice(&sx.x);
+                            best = Some(r);
+                        }
+                        hits = 1;
+                        cold = Some(r);
+                    } else if r.cost <= c * (1.0 + 1e-6) + 1e-18 {
+                        hits += 1;
+                    }
+                    // Stop once the minimum is exact or found from two seeds.
+                    if rms(&r) < 1e-7 || hits >= 2 {
+                        break;
+                    }
+                }
+            }
+            let b = best.unwrap_or_default();
+            rep.cost += b.cost;
+            rep.converged &= b.converged;
+            p.apply(&g.vars, &sx.best, &mut ws.q);
+            model.forward_joints(&g.joints, &ws.q, &mut ws.data);
+        }
+        if st.collision {
+            self.separate(p, targets, ws, sx, &mut rep);
+        }
+        self.verify(ws, &mut rep);
+        rep
+    }
+
+    /// Final check on a fully posed `ws.q`.
+    fn verify(&self, ws: &mut Workspace, rep: &mut Report) {
+        let d = self.sc.min_distance_at(self.model, &ws.q, &mut ws.data, &mut ws.cws);
+        rep.min_distance = d;
+        rep.collision_free = d >= -self.settings.penetration_tolerance;
+    }
+
+    /// Coupled re-solve of the groups in contact, with the collision term at
+    /// rising weights, growing the set if new contacts appear.
+    fn separate(&self, p: &Problem, targets: &[Vector3<f64>], ws: &mut Workspace, sx: &mut Scratch, rep: &mut Report) {
+        let (model, st, sc) = (self.model, self.settings, self.sc);
+        sx.groups.clear();
+        sx.groups.resize(p.groups.len(), false);
+        let mut weight = st.collision_weight;
+        for _round in 0..4 {
+            model.forward(&ws.q, &mut ws.data);
+            sc.pose(&ws.data, &mut ws.cws);
+            ws.pairs.clear();
+            sc.distances(&ws.cws, 0.0, |_| true, &mut ws.pairs);
+            let worst = ws.pairs.iter().map(|d| d.sep.distance).fold(f64::INFINITY, f64::min);
+            if ws.pairs.is_empty() || (rep.collision_solve && worst >= -st.penetration_tolerance) {
+                return;
+            }
+            let mut grew = false;
+            for k in 0..ws.pairs.len() {
+                let (la, lb) = sc.pair_links(ws.pairs[k].pair);
+                for l in [la, lb] {
+                    sx.link_vars.clear();
+                    p.link_vars(model, l, &mut sx.link_vars);
+                    for (gi, g) in p.groups.iter().enumerate() {
+                        if !sx.groups[gi] && sx.link_vars.iter().any(|v| g.vars.contains(v)) {
+                            sx.groups[gi] = true;
+                            grew = true;
+                        }
+                    }
+                }
+            }
+            if !grew && rep.collision_solve {
+                weight *= 10.0;
+            }
+            rep.collision_solve = true;
+            sx.vars.clear();
+            sx.goals.clear();
+            for (gi, g) in p.groups.iter().enumerate() {
+                if sx.groups[gi] {
+                    sx.vars.extend(&g.vars);
+                    sx.goals.extend(&g.goals);
+                }
+            }
+            if sx.vars.is_empty() {
+                return; // Contacts between links no variable moves.
+            }
+            sx.joints = p.joints_moved_by(model, &sx.vars);
+            sx.mask.clear();
+            for pair in 0..sc.pairs.len() {
+                let (la, lb) = sc.pair_links(pair);
+                let mut moved = false;
+                for l in [la, lb] {
+                    sx.link_vars.clear();
+                    p.link_vars(model, l, &mut sx.link_vars);
+                    moved |= sx.link_vars.iter().any(|v| sx.vars.contains(v));
+                }
+                sx.mask.push(moved);
+            }
+            sx.x.clear();
+            sx.x.extend(sx.vars.iter().map(|&v| ws.q[p.vars[v].dof]));
+            let sub = Sub {
+                vars: &sx.vars,
+                goals: &sx.goals,
+                joints: Some(&sx.joints),
+                collision: Some(CollisionTerm {
+                    sc,
+                    mask: &sx.mask,
+                    margin: st.collision_margin,
+                    weight,
+                }),
+                reg: None,
+            };
+            let r = lm::solve(model, p, targets, &sub, &mut sx.x, st.max_iterations, ws);
+            rep.iterations += r.iterations;
+            rep.converged &= r.converged;
+        }
+    }
+
+    /// Nearest configuration to `ws.q` (clamped) that is collision-free:
+    /// `p` must have every dof free and no goals. Returns success.
+    pub fn make_safe(&self, p: &Problem, ws: &mut Workspace, sx: &mut Scratch) -> bool {
+        let (model, st, sc) = (self.model, self.settings, self.sc);
+        model.clamp(&mut ws.q);
+        let mut rep = Report {
+            cost: 0.0,
+            iterations: 0,
+            converged: true,
+            min_distance: f64::INFINITY,
+            collision_free: true,
+            collision_solve: false,
+        };
+        self.verify(ws, &mut rep);
+        if rep.collision_free {
+            return true;
+        }
+        sx.vars.clear();
+        sx.vars.extend(0..p.vars.len());
+        let reference: Vec<f64> = sx.vars.iter().map(|&v| ws.q[p.vars[v].dof]).collect();
+        sx.mask.clear();
+        sx.mask.resize(sc.pairs.len(), true);
+        sx.x.clear();
+        sx.x.extend_from_slice(&reference);
+        let mut weight = 1.0;
+        for _ in 0..4 {
+            let sub = Sub {
+                vars: &sx.vars,
+                goals: &[],
+                joints: None,
+                collision: Some(CollisionTerm {
+                    sc,
+                    mask: &sx.mask,
+                    margin: st.collision_margin,
+                    weight,
+                }),
+                // 1 rad of joint motion weighs like 1 cm of penetration.
+                reg: Some((&reference, 1e-4)),
+            };
+            lm::solve(model, p, &[], &sub, &mut sx.x, st.max_iterations, ws);
+            self.verify(ws, &mut rep);
+            if rep.collision_free {
+                return true;
+            }
+            weight *= 100.0;
+        }
+        false
+    }
+}
