@@ -1,10 +1,10 @@
 //! shadowmap core: hand models, kinematics, collision, retargeting, rendering.
 //!
 //! Pure Rust; the Python bindings live in [`py`] behind the `python` feature.
+pub mod collision;
 pub mod error;
 pub mod joint_order;
 pub mod kinematics;
-pub mod collision;
 pub mod model;
 pub mod retarget;
 

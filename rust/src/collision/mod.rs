@@ -107,7 +107,9 @@ impl SelfCollision {
                 let near = moving_joints_between(model, la, lb) <= opts.neighbour_joints;
                 let touching = opts.allow_touching_at_zero
                     && objs_a.iter().any(|&a| {
-                        objs_b.iter().any(|&b| sc.exact(a, b, &ws).distance < opts.touching_distance)
+                        objs_b
+                            .iter()
+                            .any(|&b| sc.exact(a, b, &ws).distance < opts.touching_distance)
                     });
                 if near || touching || extra.contains(&(la, lb)) {
                     sc.allowed.push((la, lb));
@@ -159,7 +161,12 @@ impl SelfCollision {
     }
 
     fn exact(&self, a: usize, b: usize, ws: &CollisionWorkspace) -> Separation {
-        separation(&self.objects[a], &ws.posed[a], &self.objects[b], &ws.posed[b])
+        separation(
+            &self.objects[a],
+            &ws.posed[a],
+            &self.objects[b],
+            &ws.posed[b],
+        )
     }
 
     /// Exact separation of one pair (objects posed by [`Self::pose`]).

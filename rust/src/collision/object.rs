@@ -18,10 +18,15 @@ pub enum Kind {
         radius: f64,
     },
     /// Box with these half extents (centred in the shape frame).
-    Cuboid { half: Vector3<f64> },
+    Cuboid {
+        half: Vector3<f64>,
+    },
     /// Cylinder along the shape frame's y axis (parry's convention, which
     /// `LinkShape::origin` already accounts for).
-    Cylinder { radius: f64, half_length: f64 },
+    Cylinder {
+        radius: f64,
+        half_length: f64,
+    },
     General,
 }
 
@@ -42,7 +47,10 @@ impl Object {
         let bs = s.shape.compute_local_bounding_sphere();
         let c = bs.center();
         let (kind, centre, radius) = match s.primitive {
-            Primitive::Capsule { radius, half_length } => (
+            Primitive::Capsule {
+                radius,
+                half_length,
+            } => (
                 Kind::Swept {
                     a: Vector3::new(0.0, 0.0, -half_length),
                     b: Vector3::new(0.0, 0.0, half_length),
@@ -60,8 +68,14 @@ impl Object {
                 Vector3::zeros(),
                 radius,
             ),
-            Primitive::Cylinder { radius, half_length } => (
-                Kind::Cylinder { radius, half_length },
+            Primitive::Cylinder {
+                radius,
+                half_length,
+            } => (
+                Kind::Cylinder {
+                    radius,
+                    half_length,
+                },
                 Vector3::zeros(),
                 radius.hypot(half_length),
             ),
@@ -128,15 +142,27 @@ fn point_box(half: &Vector3<f64>, pose: &Isometry3<f64>, p: &Vector3<f64>) -> f6
 }
 
 fn any_perpendicular(v: &Vector3<f64>) -> Vector3<f64> {
-    let t = if v.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let t = if v.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     v.cross(&t).normalize()
 }
 
 /// Exact signed distance (negative: penetration depth).
 pub fn separation(oa: &Object, pa: &Posed, ob: &Object, pb: &Posed) -> Separation {
     if let (
-        Kind::Swept { a: a0, b: a1, radius: ra },
-        Kind::Swept { a: b0, b: b1, radius: rb },
+        Kind::Swept {
+            a: a0,
+            b: a1,
+            radius: ra,
+        },
+        Kind::Swept {
+            a: b0,
+            b: b1,
+            radius: rb,
+        },
     ) = (&oa.kind, &ob.kind)
     {
         let w = |p: &Posed, v: &Vector3<f64>| p.pose.transform_point(&Point3::from(*v)).coords;
@@ -198,7 +224,10 @@ fn sdf(kind: &Kind, p: &Vector3<f64>) -> Option<(f64, Vector3<f64>)> {
                 Some((q[k], g))
             }
         }
-        Kind::Cylinder { radius, half_length } => {
+        Kind::Cylinder {
+            radius,
+            half_length,
+        } => {
             let rho = p.x.hypot(p.z);
             let u = if rho > 1e-12 {
                 Vector3::new(p.x / rho, 0.0, p.z / rho)
@@ -233,7 +262,10 @@ fn swept_convex(
     sdf(kind, &Vector3::zeros())?;
     // Segment in the convex shape's frame.
     let rel = pc.pose.inverse() * ps.pose;
-    let (a, b) = (rel.transform_point(&Point3::from(*a)).coords, rel.transform_point(&Point3::from(*b)).coords);
+    let (a, b) = (
+        rel.transform_point(&Point3::from(*a)).coords,
+        rel.transform_point(&Point3::from(*b)).coords,
+    );
     let f = |t: f64| sdf(kind, &(a + (b - a) * t)).map_or(f64::INFINITY, |v| v.0);
     const INV_PHI: f64 = 0.618_033_988_749_895;
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
@@ -296,7 +328,11 @@ fn parry_separation(oa: &Object, pa: &Posed, ob: &Object, pb: &Posed) -> Separat
         Ok(query::ClosestPoints::WithinMargin(p1, p2)) => {
             let (a, b) = (to_na(p1), to_na(p2));
             let d = (b - a).norm();
-            let normal = if d > 1e-12 { (b - a) / d } else { (pb.centre - pa.centre).normalize() };
+            let normal = if d > 1e-12 {
+                (b - a) / d
+            } else {
+                (pb.centre - pa.centre).normalize()
+            };
             Separation {
                 distance: d,
                 point_a: a,
@@ -308,7 +344,9 @@ fn parry_separation(oa: &Object, pa: &Posed, ob: &Object, pb: &Posed) -> Separat
             distance: 0.0,
             point_a: pa.centre,
             point_b: pb.centre,
-            normal: (pb.centre - pa.centre).try_normalize(1e-12).unwrap_or(Vector3::z()),
+            normal: (pb.centre - pa.centre)
+                .try_normalize(1e-12)
+                .unwrap_or(Vector3::z()),
         },
     }
 }

@@ -28,7 +28,11 @@ fn q_with(m: &HandModel, values: &[(&str, f64)]) -> Vec<f64> {
 #[test]
 fn neighbours_are_exempt_and_crossing_pairs_are_checked() {
     let (m, sc) = setup();
-    for (a, b) in [("ffproximal", "ffmiddle"), ("palm", "ffproximal"), ("palm", "thproximal")] {
+    for (a, b) in [
+        ("ffproximal", "ffmiddle"),
+        ("palm", "ffproximal"),
+        ("palm", "thproximal"),
+    ] {
         assert!(!has_pair(&m, &sc, a, b), "{a}-{b} should be exempt");
     }
     for (a, b) in [
@@ -55,10 +59,16 @@ fn zero_pose_is_free_and_adducted_fingers_collide() {
     assert!(sc.min_distance_at(&m, &q0, &mut d, &mut ws) > 0.0);
     let q = q_with(&m, &[("FFJ4", 0.349), ("MFJ4", -0.349)]);
     let dist = sc.min_distance_at(&m, &q, &mut d, &mut ws);
-    assert!(dist < -0.002, "FF and MF crossed should penetrate, got {dist}");
+    assert!(
+        dist < -0.002,
+        "FF and MF crossed should penetrate, got {dist}"
+    );
     let (_, pair) = sc.min_distance(&ws);
     let names = sc.pair_names(pair.unwrap());
-    assert!(names.0.starts_with("ff") || names.1.starts_with("ff"), "{names:?}");
+    assert!(
+        names.0.starts_with("ff") || names.1.starts_with("ff"),
+        "{names:?}"
+    );
 }
 
 // Thumb rotated towards the palm and its tip flexed into it.
@@ -69,14 +79,26 @@ fn thumb_into_palm_collides() {
     let (m, sc) = setup();
     let mut d = Data::new(&m);
     let mut ws = sc.workspace();
-    let q = q_with(&m, &[("THJ5", THUMB_IN.0), ("THJ4", THUMB_IN.1), ("THJ2", THUMB_IN.2), ("THJ1", THUMB_IN.3)]);
+    let q = q_with(
+        &m,
+        &[
+            ("THJ5", THUMB_IN.0),
+            ("THJ4", THUMB_IN.1),
+            ("THJ2", THUMB_IN.2),
+            ("THJ1", THUMB_IN.3),
+        ],
+    );
     m.forward(&q, &mut d);
     sc.pose(&d, &mut ws);
     let mut out = Vec::new();
     sc.distances(&ws, 0.0, |_| true, &mut out);
     let hits: Vec<_> = out.iter().map(|p| sc.pair_names(p.pair)).collect();
     assert!(!hits.is_empty(), "expected the thumb to hit something");
-    assert!(hits.iter().all(|(a, b)| a.starts_with("th") || b.starts_with("th")), "{hits:?}");
+    assert!(
+        hits.iter()
+            .all(|(a, b)| a.starts_with("th") || b.starts_with("th")),
+        "{hits:?}"
+    );
     assert!(hits.contains(&("palm", "thdistal")), "{hits:?}");
 }
 
@@ -84,7 +106,9 @@ fn thumb_into_palm_collides() {
 /// exact point distance of the other shape (segment, box or cylinder).
 fn brute(oa: &Object, pa: &object::Posed, ob: &Object, pb: &object::Posed) -> Option<f64> {
     use nalgebra::Point3;
-    let Kind::Swept { a, b, radius } = &oa.kind else { return None };
+    let Kind::Swept { a, b, radius } = &oa.kind else {
+        return None;
+    };
     let w = |p: &object::Posed, v: &Vector3<f64>| p.pose.transform_point(&Point3::from(*v)).coords;
     let (a0, a1) = (w(pa, a), w(pa, b));
     let n = 1000;
@@ -93,11 +117,15 @@ fn brute(oa: &Object, pa: &object::Posed, ob: &Object, pb: &object::Posed) -> Op
         match &ob.kind {
             Kind::Swept { a, b, radius } => {
                 // Exact point-segment distance.
-                let t = ((l - a).dot(&(b - a)) / (b - a).norm_squared().max(1e-300)).clamp(0.0, 1.0);
+                let t =
+                    ((l - a).dot(&(b - a)) / (b - a).norm_squared().max(1e-300)).clamp(0.0, 1.0);
                 Some((l - (a + (b - a) * t)).norm() - radius)
             }
             Kind::Cuboid { half } => Some((l - l.sup(&-half).inf(half)).norm()),
-            Kind::Cylinder { radius, half_length } => {
+            Kind::Cylinder {
+                radius,
+                half_length,
+            } => {
                 let rho = l.x.hypot(l.z);
                 let dr = (rho - radius).max(0.0);
                 let dy = (l.y.abs() - half_length).max(0.0);
@@ -121,12 +149,16 @@ fn exact_distances_match_brute_force() {
     let mut ws = sc.workspace();
     let mut seed = 7u64;
     let mut rnd = || {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
     let (mut separated, mut boxes, mut overlaps) = (0, 0, 0);
     for _ in 0..12 {
-        let q: Vec<f64> = (0..m.dof()).map(|i| m.lower[i] + rnd() * (m.upper[i] - m.lower[i])).collect();
+        let q: Vec<f64> = (0..m.dof())
+            .map(|i| m.lower[i] + rnd() * (m.upper[i] - m.lower[i]))
+            .collect();
         m.forward(&q, &mut d);
         sc.pose(&d, &mut ws);
         for p in 0..sc.pairs.len() {
@@ -138,17 +170,27 @@ fn exact_distances_match_brute_force() {
             if let Some(r) = reference.filter(|&r| r > 0.0 && r < 0.05) {
                 assert_relative_eq!(fast.distance, r, epsilon = 2e-5);
                 separated += 1;
-                boxes += usize::from(!matches!((&oa.kind, &ob.kind), (Kind::Swept { .. }, Kind::Swept { .. })));
+                boxes += usize::from(!matches!(
+                    (&oa.kind, &ob.kind),
+                    (Kind::Swept { .. }, Kind::Swept { .. })
+                ));
             }
             // Witness points are on the shapes and `distance` apart along the normal.
-            assert_relative_eq!(fast.normal.dot(&(fast.point_b - fast.point_a)), fast.distance, epsilon = 1e-9);
+            assert_relative_eq!(
+                fast.normal.dot(&(fast.point_b - fast.point_a)),
+                fast.distance,
+                epsilon = 1e-9
+            );
             if let Some(r) = reference.filter(|_| fast.distance.abs() > 1e-4) {
                 assert_eq!(fast.distance < 0.0, r < 0.0, "{:?}", sc.pair_names(p));
                 overlaps += usize::from(fast.distance < 0.0);
             }
         }
     }
-    assert!(separated > 300 && boxes > 10 && overlaps > 10, "{separated} {boxes} {overlaps}");
+    assert!(
+        separated > 300 && boxes > 10 && overlaps > 10,
+        "{separated} {boxes} {overlaps}"
+    );
 }
 
 fn check_gradient(m: &HandModel, sc: &SelfCollision, q: &[f64], la: &str, lb: &str) {
@@ -157,7 +199,9 @@ fn check_gradient(m: &HandModel, sc: &SelfCollision, q: &[f64], la: &str, lb: &s
     m.forward(q, &mut d);
     sc.pose(&d, &mut ws);
     let (a, b) = (m.link_index(la).unwrap(), m.link_index(lb).unwrap());
-    let pair = (0..sc.pairs.len()).find(|&p| sc.pair_links(p) == (a, b)).unwrap();
+    let pair = (0..sc.pairs.len())
+        .find(|&p| sc.pair_links(p) == (a, b))
+        .unwrap();
     let s = sc.pair_separation(pair, &ws);
     let mut ja = vec![Vector3::zeros(); m.dof()];
     let mut jb = vec![Vector3::zeros(); m.dof()];
@@ -178,13 +222,25 @@ fn check_gradient(m: &HandModel, sc: &SelfCollision, q: &[f64], la: &str, lb: &s
         assert_relative_eq!(fd, analytic, epsilon = 1e-6);
         moved += usize::from(analytic.abs() > 1e-3);
     }
-    assert!(moved >= 2, "{la}-{lb}: gradient should involve several joints");
+    assert!(
+        moved >= 2,
+        "{la}-{lb}: gradient should involve several joints"
+    );
 }
 
 #[test]
 fn distance_gradients_match_finite_differences() {
     let (m, sc) = setup();
-    let q = q_with(&m, &[("FFJ4", 0.2), ("MFJ4", -0.1), ("FFJ3", 0.4), ("MFJ3", 0.7), ("MFJ2", 0.3)]);
+    let q = q_with(
+        &m,
+        &[
+            ("FFJ4", 0.2),
+            ("MFJ4", -0.1),
+            ("FFJ3", 0.4),
+            ("MFJ3", 0.7),
+            ("MFJ2", 0.3),
+        ],
+    );
     check_gradient(&m, &sc, &q, "ffmiddle", "mfmiddle");
     // Capsule against the palm box, separated and penetrating.
     for j1 in [0.9, 1.5] {

@@ -145,7 +145,10 @@ pub fn evaluate(
             model.point_jacobian(&ws.data, la, &pd.sep.point_a, &mut ws.jp);
             model.point_jacobian(&ws.data, lb, &pd.sep.point_b, &mut ws.jq);
             for &v in sub.vars {
-                let dd = pd.sep.normal.dot(&(var_col(p, v, &ws.jq) - var_col(p, v, &ws.jp)));
+                let dd = pd
+                    .sep
+                    .normal
+                    .dot(&(var_col(p, v, &ws.jq) - var_col(p, v, &ws.jp)));
                 ws.jac.push(-sw * dd);
             }
         }
@@ -228,7 +231,9 @@ pub fn solve(
         for i in 0..n {
             ws.g[i] = (0..rows).map(|r| ws.jac[r * n + i] * ws.r[r]).sum();
             for j in 0..=i {
-                let h: f64 = (0..rows).map(|r| ws.jac[r * n + i] * ws.jac[r * n + j]).sum();
+                let h: f64 = (0..rows)
+                    .map(|r| ws.jac[r * n + i] * ws.jac[r * n + j])
+                    .sum();
                 ws.h[i * n + j] = h;
                 ws.h[j * n + i] = h;
             }
@@ -265,7 +270,11 @@ pub fn solve(
                 }
             }
             let xt = std::mem::take(&mut ws.xt);
-            let trial = if ok { evaluate(model, p, targets, sub, &xt[..n], ws) } else { f64::INFINITY };
+            let trial = if ok {
+                evaluate(model, p, targets, sub, &xt[..n], ws)
+            } else {
+                f64::INFINITY
+            };
             at_x = false;
             if trial < cost {
                 let dx = (0..n).map(|k| (xt[k] - x[k]).abs()).fold(0.0, f64::max);

@@ -12,8 +12,8 @@ use crate::model::HandModel;
 pub const BIGHAND_JOINTS: usize = 21;
 /// BigHand names, in file order.
 pub const BIGHAND_NAMES: [&str; 21] = [
-    "Wrist", "TMCP", "IMCP", "MMCP", "RMCP", "PMCP", "TPIP", "TDIP", "TTIP", "IPIP", "IDIP", "ITIP",
-    "MPIP", "MDIP", "MTIP", "RPIP", "RDIP", "RTIP", "PPIP", "PDIP", "PTIP",
+    "Wrist", "TMCP", "IMCP", "MMCP", "RMCP", "PMCP", "TPIP", "TDIP", "TTIP", "IPIP", "IDIP",
+    "ITIP", "MPIP", "MDIP", "MTIP", "RPIP", "RDIP", "RTIP", "PPIP", "PDIP", "PTIP",
 ];
 /// BigHand indices (MCP, PIP, DIP, TIP) per Shadow finger, in `FINGERS` order.
 pub const BIGHAND_OF_FINGER: [[usize; 4]; 5] = [
@@ -101,11 +101,19 @@ pub struct MappingOptions {
 impl Mapping {
     /// `q_ref`: the robot's reference pose for lengths (zero pose, distal
     /// joints at their fixed angle); `palm` the frame of the targets.
-    pub fn new(model: &HandModel, palm: usize, q_ref: &[f64], opts: &MappingOptions) -> Result<Self> {
+    pub fn new(
+        model: &HandModel,
+        palm: usize,
+        q_ref: &[f64],
+        opts: &MappingOptions,
+    ) -> Result<Self> {
         let mut data = Data::new(model);
         model.forward(q_ref, &mut data);
         let inv = data.poses[palm].inverse();
-        let at = |l: usize| inv.transform_point(&Point3::from(data.poses[l].translation.vector)).coords;
+        let at = |l: usize| {
+            inv.transform_point(&Point3::from(data.poses[l].translation.vector))
+                .coords
+        };
         let mut fingers = Vec::new();
         let (mut goals, mut names, mut slots) = (Vec::new(), Vec::new(), Vec::new());
         for (fi, f) in FINGERS.iter().enumerate() {
@@ -126,13 +134,19 @@ impl Mapping {
                 (p[3] - p[1]).norm(),
             ];
             if len[1..].iter().any(|&l| l < 1e-4) {
-                return Err(Error::Invalid(format!("finger '{f}' has a zero-length segment")));
+                return Err(Error::Invalid(format!(
+                    "finger '{f}' has a zero-length segment"
+                )));
             }
             let knuckle = knuckle_of(model, palm, links[0], q_ref, &data);
             let movable = !matches!(knuckle, Knuckle::Fixed(_));
             let mut add = |slot: Slot, link: usize, kind: GoalKind, w: f64, name: String| {
                 if w > 0.0 {
-                    goals.push(Goal { link, kind, weight: w });
+                    goals.push(Goal {
+                        link,
+                        kind,
+                        weight: w,
+                    });
                     names.push(name);
                     slots.push((fi, slot));
                 }
@@ -142,14 +156,39 @@ impl Mapping {
                 axis: Vector3::z(),
                 scale,
             };
-            add(Slot::Tip, links[3], GoalKind::Position, w.tip, format!("{f}_tip"));
-            add(Slot::Pip, links[1], GoalKind::Position, w.pip, format!("{f}_pip"));
-            add(Slot::Dip, links[2], GoalKind::Position, w.dip, format!("{f}_dip"));
+            add(
+                Slot::Tip,
+                links[3],
+                GoalKind::Position,
+                w.tip,
+                format!("{f}_tip"),
+            );
+            add(
+                Slot::Pip,
+                links[1],
+                GoalKind::Position,
+                w.pip,
+                format!("{f}_pip"),
+            );
+            add(
+                Slot::Dip,
+                links[2],
+                GoalKind::Position,
+                w.dip,
+                format!("{f}_dip"),
+            );
             if movable {
-                add(Slot::Mcp, links[0], GoalKind::Position, w.mcp, format!("{f}_mcp"));
+                add(
+                    Slot::Mcp,
+                    links[0],
+                    GoalKind::Position,
+                    w.mcp,
+                    format!("{f}_mcp"),
+                );
             }
             let axis_ok = |a: usize, b: usize| {
-                let local = data.poses[a].inverse_transform_point(&Point3::from(data.poses[b].translation.vector));
+                let local = data.poses[a]
+                    .inverse_transform_point(&Point3::from(data.poses[b].translation.vector));
                 local.coords.normalize().dot(&Vector3::z()) > 1.0 - 1e-9
             };
             if !axis_ok(links[0], links[1]) || (*f == "th" && !axis_ok(links[2], links[3])) {
@@ -157,11 +196,27 @@ impl Mapping {
                     "finger '{f}': direction goals need each phalanx along its link's z axis"
                 )));
             }
-            add(Slot::ProximalDir, links[0], dir(len[1]), w.direction, format!("{f}_proximal_dir"));
+            add(
+                Slot::ProximalDir,
+                links[0],
+                dir(len[1]),
+                w.direction,
+                format!("{f}_proximal_dir"),
+            );
             if *f == "th" {
-                add(Slot::DistalDir, links[2], dir(len[3]), w.direction, format!("{f}_distal_dir"));
+                add(
+                    Slot::DistalDir,
+                    links[2],
+                    dir(len[3]),
+                    w.direction,
+                    format!("{f}_distal_dir"),
+                );
             }
-            fingers.push(Finger { links, knuckle, len });
+            fingers.push(Finger {
+                links,
+                knuckle,
+                len,
+            });
         }
         Ok(Mapping {
             fingers,
@@ -220,7 +275,10 @@ impl Mapping {
 /// circle (one revolute dof), or otherwise.
 fn knuckle_of(model: &HandModel, palm: usize, link: usize, q: &[f64], data: &Data) -> Knuckle {
     let inv = data.poses[palm].inverse();
-    let at = |d: &Data| inv.transform_point(&Point3::from(d.poses[link].translation.vector)).coords;
+    let at = |d: &Data| {
+        inv.transform_point(&Point3::from(d.poses[link].translation.vector))
+            .coords
+    };
     let p0 = at(data);
     let palm_dofs: Vec<usize> = {
         let mut v = Vec::new();
@@ -263,12 +321,23 @@ fn knuckle_of(model: &HandModel, palm: usize, link: usize, q: &[f64], data: &Dat
 /// The point of the knuckle's circle hit by the ray from the wrist through
 /// the human MCP (nearest in angle when the ray misses the plane).
 fn on_circle(c: &Knuckle, mcp: &Vector3<f64>) -> Vector3<f64> {
-    let Knuckle::Circle { centre, axis, radial, lo, hi } = *c else {
+    let Knuckle::Circle {
+        centre,
+        axis,
+        radial,
+        lo,
+        hi,
+    } = *c
+    else {
         return *mcp;
     };
     let u = mcp.normalize();
     let denom = u.dot(&axis);
-    let x = if denom.abs() > 1e-6 { u * (centre.dot(&axis) / denom) } else { *mcp };
+    let x = if denom.abs() > 1e-6 {
+        u * (centre.dot(&axis) / denom)
+    } else {
+        *mcp
+    };
     let e1 = radial.normalize();
     let e2 = axis.cross(&e1);
     let v = x - centre;
@@ -301,17 +370,24 @@ pub fn check_keypoints(kp: &[[f64; 3]; 21]) -> Result<()> {
     let (m, r) = (v(3) - v(0), v(4) - v(0));
     let size = m.norm();
     if size < 1e-9 {
-        return Err(Error::Invalid("degenerate hand: the wrist and the middle MCP coincide".into()));
+        return Err(Error::Invalid(
+            "degenerate hand: the wrist and the middle MCP coincide".into(),
+        ));
     }
     if !(30.0..=300.0).contains(&size) {
-        let hint = if size < 30.0 { " (metres given where millimetres are expected?)" } else { "" };
+        let hint = if size < 30.0 {
+            " (metres given where millimetres are expected?)"
+        } else {
+            ""
+        };
         return Err(Error::Invalid(format!(
             "implausible scale: wrist to middle MCP is {size:.4}, expected 30-300 mm{hint}"
         )));
     }
     if r.norm() < 1.0 || r.cross(&m).norm() < (1f64.to_radians()).sin() * r.norm() * size {
         return Err(Error::Invalid(
-            "degenerate hand: the wrist, middle MCP and ring MCP are collinear or coincident".into(),
+            "degenerate hand: the wrist, middle MCP and ring MCP are collinear or coincident"
+                .into(),
         ));
     }
     let mut bones: Vec<(usize, usize)> = (1..=5).map(|i| (0, i)).collect();
@@ -327,4 +403,19 @@ pub fn check_keypoints(kp: &[[f64; 3]; 21]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The robot's own keypoints in BigHand order (mm, palm frame: the wrist
+/// keypoint is the palm origin), from posed `data`. For tests and benchmarks.
+pub fn robot_keypoints(model: &HandModel, palm: usize, data: &Data) -> Result<[[f64; 3]; 21]> {
+    let inv = data.poses[palm].inverse();
+    let mut out = [[0.0; 3]; 21];
+    for (fi, f) in FINGERS.iter().enumerate() {
+        for (k, kind) in ["proximal", "middle", "distal", "tip"].iter().enumerate() {
+            let l = model.link_index(&format!("{f}{kind}"))?;
+            let p = inv.transform_point(&Point3::from(data.poses[l].translation.vector)) * 1e3;
+            out[BIGHAND_OF_FINGER[fi][k]] = [p.x, p.y, p.z];
+        }
+    }
+    Ok(out)
 }

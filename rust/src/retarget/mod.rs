@@ -88,6 +88,9 @@ pub struct Diagnostics {
     pub collision_free: bool,
 }
 
+/// Frames per warm-started run in a batch (fixed, for determinism).
+pub const BATCH_CHUNK: usize = 256;
+
 const DISTAL: [(&str, &str); 5] = [
     ("FFJ1", "FFJ2"),
     ("MFJ1", "MFJ2"),
@@ -108,6 +111,8 @@ pub struct Engine {
     safety: Problem,
     /// Wrist and fixed distal values; variables are overwritten.
     base: Vec<f64>,
+    /// The palm in the root frame: fixed while the wrist is held.
+    palm_pose: nalgebra::Isometry3<f64>,
 }
 
 fn check_options(o: &RetargetOptions) -> Result<()> {
@@ -124,12 +129,22 @@ fn check_options(o: &RetargetOptions) -> Result<()> {
     ];
     for (n, v) in named {
         if !v.is_finite() {
-            return Err(Error::Invalid(format!("option {n} must be finite, got {v}")));
+            return Err(Error::Invalid(format!(
+                "option {n} must be finite, got {v}"
+            )));
         }
     }
-    for (n, v) in [("tip", w.tip), ("pip", w.pip), ("dip", w.dip), ("mcp", w.mcp), ("direction", w.direction)] {
+    for (n, v) in [
+        ("tip", w.tip),
+        ("pip", w.pip),
+        ("dip", w.dip),
+        ("mcp", w.mcp),
+        ("direction", w.direction),
+    ] {
         if !(v.is_finite() && v >= 0.0) {
-            return Err(Error::Invalid(format!("weight {n} must be finite and >= 0, got {v}")));
+            return Err(Error::Invalid(format!(
+                "weight {n} must be finite and >= 0, got {v}"
+            )));
         }
     }
     if !(o.coupling_ratio > 0.0 && o.coupling_ratio <= 1.0) {
@@ -145,7 +160,11 @@ fn check_options(o: &RetargetOptions) -> Result<()> {
 }
 
 impl Engine {
-    pub fn new(model: Arc<HandModel>, collision: Arc<SelfCollision>, opts: RetargetOptions) -> Result<Self> {
+    pub fn new(
+        model: Arc<HandModel>,
+        collision: Arc<SelfCollision>,
+        opts: RetargetOptions,
+    ) -> Result<Self> {
         check_options(&opts)?;
         let m = &*model;
         let palm = m.link_index("palm")?;
@@ -196,7 +215,11 @@ impl Engine {
         let mapping = mapping::Mapping::new(m, palm, &q_ref, &mopts)?;
         let problem = Problem::new(m, mapping.goals.clone(), &free, &ties);
         let safety = Problem::new(m, Vec::new(), &vec![true; m.dof()], &[]);
+        let mut data = crate::Data::new(m);
+        m.forward(&q_ref, &mut data);
+        let palm_pose = data.poses[palm];
         Ok(Engine {
+            palm_pose,
             model,
             collision,
             opts,
@@ -231,9 +254,15 @@ impl Engine {
     }
 
     /// One frame of BigHand keypoints (mm, camera frame) to joint angles.
-    pub fn retarget(&self, kp: &[[f64; 3]; 21], st: &mut State, q: &mut [f64]) -> Result<Diagnostics> {
+    pub fn retarget(
+        &self,
+        kp: &[[f64; 3]; 21],
+        st: &mut State,
+        q: &mut [f64],
+    ) -> Result<Diagnostics> {
         check_keypoints(kp)?;
         self.mapping.targets(kp, &mut st.targets);
+        self.palm_to_root(&self.problem, &mut st.targets);
         let targets = std::mem::take(&mut st.targets);
         let d = self.run(&self.problem, &targets, st, q);
         st.targets = targets;
@@ -241,7 +270,13 @@ impl Engine {
     }
 
     /// Solves `problem` (built on this engine's fixed dofs) for `targets`.
-    fn run(&self, p: &Problem, targets: &[Vector3<f64>], st: &mut State, q: &mut [f64]) -> Diagnostics {
+    fn run(
+        &self,
+        p: &Problem,
+        targets: &[Vector3<f64>],
+        st: &mut State,
+        q: &mut [f64],
+    ) -> Diagnostics {
         st.ws.q.copy_from_slice(&self.base);
         let warm = st.previous.is_some();
         if let Some(prev) = &st.previous {
@@ -249,17 +284,20 @@ impl Engine {
                 st.ws.q[v.dof] = prev[v.dof];
             }
         }
-        let rep = self.solver().solve(p, targets, warm, &mut st.ws, &mut st.sx);
+        let rep = self
+            .solver()
+            .solve(p, targets, warm, &mut st.ws, &mut st.sx);
         q.copy_from_slice(&st.ws.q);
         let data = &st.ws.data;
         st.residuals.clear();
-        st.residuals.extend(p.goals.iter().zip(targets).map(|(g, t)| {
-            let pose = data.poses[g.link];
-            match g.kind {
-                GoalKind::Position => (pose.translation.vector - t).norm(),
-                GoalKind::Direction { axis, .. } => (pose.rotation * axis).angle(t),
-            }
-        }));
+        st.residuals
+            .extend(p.goals.iter().zip(targets).map(|(g, t)| {
+                let pose = data.poses[g.link];
+                match g.kind {
+                    GoalKind::Position => (pose.translation.vector - t).norm(),
+                    GoalKind::Direction { axis, .. } => (pose.rotation * axis).angle(t),
+                }
+            }));
         match &mut st.previous {
             Some(prev) => prev.copy_from_slice(q),
             None => st.previous = Some(q.to_vec()),
@@ -300,24 +338,30 @@ impl Engine {
 
     /// Solves user goals (targets in the palm frame, or the root frame if
     /// `root_frame`). Directions are unit vectors.
-    pub fn solve(&self, p: &Problem, targets: &[Vector3<f64>], root_frame: bool, st: &mut State, q: &mut [f64]) -> Diagnostics {
-        if root_frame {
-            return self.run(p, targets, st, q);
+    pub fn solve(
+        &self,
+        p: &Problem,
+        targets: &[Vector3<f64>],
+        root_frame: bool,
+        st: &mut State,
+        q: &mut [f64],
+    ) -> Diagnostics {
+        let mut world = targets.to_vec();
+        if !root_frame {
+            self.palm_to_root(p, &mut world);
         }
-        // The palm does not move while the wrist is held: map targets once.
-        let mut data = crate::Data::new(&self.model);
-        self.model.forward(&self.base, &mut data);
-        let palm = data.poses[self.palm];
-        let world: Vec<Vector3<f64>> = p
-            .goals
-            .iter()
-            .zip(targets)
-            .map(|(g, t)| match g.kind {
-                GoalKind::Position => palm.transform_point(&(*t).into()).coords,
-                GoalKind::Direction { .. } => palm.rotation * t,
-            })
-            .collect();
         self.run(p, &world, st, q)
+    }
+
+    /// Palm-frame targets to the root frame the solver works in.
+    fn palm_to_root(&self, p: &Problem, targets: &mut [Vector3<f64>]) {
+        let palm = &self.palm_pose;
+        for (g, t) in p.goals.iter().zip(targets.iter_mut()) {
+            *t = match g.kind {
+                GoalKind::Position => palm.transform_point(&(*t).into()).coords,
+                GoalKind::Direction { .. } => palm.rotation * *t,
+            };
+        }
     }
 
     /// Nearest configuration to `q` (clamped into limits) that is free of
@@ -325,7 +369,9 @@ impl Engine {
     /// best attempt, still within limits).
     pub fn make_safe(&self, q: &mut [f64], st: &mut State) -> bool {
         st.ws.q.copy_from_slice(q);
-        let ok = self.solver().make_safe(&self.safety, &mut st.ws, &mut st.sx);
+        let ok = self
+            .solver()
+            .make_safe(&self.safety, &mut st.ws, &mut st.sx);
         q.copy_from_slice(&st.ws.q);
         ok
     }
@@ -342,15 +388,26 @@ impl Engine {
         diags: &mut [Diagnostics],
         residuals: &mut [f64],
     ) -> Result<()> {
-        const CHUNK: usize = 256;
+        self.retarget_chunked(kps, previous, out, diags, residuals, BATCH_CHUNK)
+    }
+
+    fn retarget_chunked(
+        &self,
+        kps: &[[[f64; 3]; 21]],
+        previous: Option<&[f64]>,
+        out: &mut [f64],
+        diags: &mut [Diagnostics],
+        residuals: &mut [f64],
+        chunk: usize,
+    ) -> Result<()> {
         for (i, kp) in kps.iter().enumerate() {
             check_keypoints(kp).map_err(|e| Error::Invalid(format!("frame {i}: {e}")))?;
         }
         let (n, ng) = (self.model.dof(), self.problem.goals.len());
-        kps.par_chunks(CHUNK)
-            .zip(out.par_chunks_mut(CHUNK * n))
-            .zip(diags.par_chunks_mut(CHUNK))
-            .zip(residuals.par_chunks_mut(CHUNK * ng))
+        kps.par_chunks(chunk)
+            .zip(out.par_chunks_mut(chunk * n))
+            .zip(diags.par_chunks_mut(chunk))
+            .zip(residuals.par_chunks_mut(chunk * ng))
             .enumerate()
             .try_for_each(|(c, (((kp, q), dg), res))| {
                 let mut st = self.state();
@@ -360,7 +417,7 @@ impl Engine {
                 for (k, kp) in kp.iter().enumerate() {
                     dg[k] = self
                         .retarget(kp, &mut st, &mut q[k * n..(k + 1) * n])
-                        .map_err(|e| Error::Invalid(format!("frame {}: {e}", c * CHUNK + k)))?;
+                        .map_err(|e| Error::Invalid(format!("frame {}: {e}", c * chunk + k)))?;
                     res[k * ng..(k + 1) * ng].copy_from_slice(&st.residuals);
                 }
                 Ok(())

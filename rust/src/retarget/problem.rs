@@ -54,7 +54,12 @@ pub struct Problem {
 
 impl Problem {
     /// `free[d]`: dof `d` is a variable; `ties`: (dof, source dof, ratio).
-    pub fn new(model: &HandModel, goals: Vec<Goal>, free: &[bool], ties: &[(usize, usize, f64)]) -> Self {
+    pub fn new(
+        model: &HandModel,
+        goals: Vec<Goal>,
+        free: &[bool],
+        ties: &[(usize, usize, f64)],
+    ) -> Self {
         let mut vars: Vec<Var> = Vec::new();
         let mut dof_var = vec![None; model.dof()];
         for d in 0..model.dof() {

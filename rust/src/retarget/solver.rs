@@ -61,7 +61,11 @@ const PRIMES: [usize; 8] = [2, 3, 5, 7, 11, 13, 17, 19];
 fn seed(p: &Problem, vars: &[usize], s: usize, x: &mut [f64]) {
     for (k, &v) in vars.iter().enumerate() {
         let (lo, hi) = (p.vars[v].lo, p.vars[v].hi);
-        let u = if s == 0 { 0.5 } else { halton(s, PRIMES[k % PRIMES.len()]) };
+        let u = if s == 0 {
+            0.5
+        } else {
+            halton(s, PRIMES[k % PRIMES.len()])
+        };
         x[k] = lo + u * (hi - lo);
     }
 }
@@ -158,14 +162,23 @@ impl Solver<'_> {
 
     /// Final check on a fully posed `ws.q`.
     fn verify(&self, ws: &mut Workspace, rep: &mut Report) {
-        let d = self.sc.min_distance_at(self.model, &ws.q, &mut ws.data, &mut ws.cws);
+        let d = self
+            .sc
+            .min_distance_at(self.model, &ws.q, &mut ws.data, &mut ws.cws);
         rep.min_distance = d;
         rep.collision_free = d >= -self.settings.penetration_tolerance;
     }
 
     /// Coupled re-solve of the groups in contact, with the collision term at
     /// rising weights, growing the set if new contacts appear.
-    fn separate(&self, p: &Problem, targets: &[Vector3<f64>], ws: &mut Workspace, sx: &mut Scratch, rep: &mut Report) {
+    fn separate(
+        &self,
+        p: &Problem,
+        targets: &[Vector3<f64>],
+        ws: &mut Workspace,
+        sx: &mut Scratch,
+        rep: &mut Report,
+    ) {
         let (model, st, sc) = (self.model, self.settings, self.sc);
         sx.groups.clear();
         sx.groups.resize(p.groups.len(), false);
@@ -175,7 +188,11 @@ impl Solver<'_> {
             sc.pose(&ws.data, &mut ws.cws);
             ws.pairs.clear();
             sc.distances(&ws.cws, 0.0, |_| true, &mut ws.pairs);
-            let worst = ws.pairs.iter().map(|d| d.sep.distance).fold(f64::INFINITY, f64::min);
+            let worst = ws
+                .pairs
+                .iter()
+                .map(|d| d.sep.distance)
+                .fold(f64::INFINITY, f64::min);
             if ws.pairs.is_empty() || (rep.collision_solve && worst >= -st.penetration_tolerance) {
                 return;
             }
