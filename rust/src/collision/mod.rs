@@ -66,6 +66,7 @@ pub struct SelfCollision {
 #[derive(Debug, Clone)]
 pub struct CollisionWorkspace {
     posed: Vec<Posed>,
+    bounds: Vec<f64>,
 }
 
 impl SelfCollision {
@@ -138,6 +139,7 @@ impl SelfCollision {
                 };
                 self.objects.len()
             ],
+            bounds: vec![0.0; self.pairs.len()],
         }
     }
 
@@ -201,12 +203,45 @@ impl SelfCollision {
         }
     }
 
+    /// Like [`Self::distances`] over the listed pair indices only.
+    pub fn distances_of(
+        &self,
+        ws: &CollisionWorkspace,
+        cutoff: f64,
+        pairs: &[usize],
+        out: &mut Vec<PairDistance>,
+    ) {
+        for &pair in pairs {
+            if self.bound(pair, ws) >= cutoff {
+                continue;
+            }
+            let sep = self.pair_separation(pair, ws);
+            if sep.distance < cutoff {
+                out.push(PairDistance { pair, sep });
+            }
+        }
+    }
+
     /// Smallest signed distance over all checked pairs (`inf` if none) and
     /// the pair that attains it. Objects must be posed.
-    pub fn min_distance(&self, ws: &CollisionWorkspace) -> (f64, Option<usize>) {
-        let mut best = (f64::INFINITY, None);
+    pub fn min_distance(&self, ws: &mut CollisionWorkspace) -> (f64, Option<usize>) {
+        // Start from the most promising pair so the bound prunes the rest.
+        let mut first = None;
+        let mut lowest = f64::INFINITY;
         for pair in 0..self.pairs.len() {
-            if self.bound(pair, ws) >= best.0 {
+            let b = self.bound(pair, ws);
+            ws.bounds[pair] = b;
+            if b < lowest {
+                lowest = b;
+                first = Some(pair);
+            }
+        }
+        let Some(first) = first else {
+            return (f64::INFINITY, None);
+        };
+        let mut best = (self.pair_separation(first, ws).distance, Some(first));
+        for pair in 0..self.pairs.len() {
+            if ws.bounds[pair] >= best.0 || pair == first {
                 continue;
             }
             let d = self.pair_separation(pair, ws).distance;

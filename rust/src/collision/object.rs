@@ -272,8 +272,8 @@ fn swept_convex(
     let mut x1 = hi - INV_PHI * (hi - lo);
     let mut x2 = lo + INV_PHI * (hi - lo);
     let (mut f1, mut f2) = (f(x1), f(x2));
-    // 0.618^45 ~ 4e-10 of the segment: well below a micrometre.
-    for _ in 0..45 {
+    // 0.618^32 ~ 2e-7 of the segment: ~0.01 micrometre here.
+    for _ in 0..32 {
         if f1 <= f2 {
             hi = x2;
             x2 = x1;

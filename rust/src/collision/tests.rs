@@ -63,7 +63,7 @@ fn zero_pose_is_free_and_adducted_fingers_collide() {
         dist < -0.002,
         "FF and MF crossed should penetrate, got {dist}"
     );
-    let (_, pair) = sc.min_distance(&ws);
+    let (_, pair) = sc.min_distance(&mut ws);
     let names = sc.pair_names(pair.unwrap());
     assert!(
         names.0.starts_with("ff") || names.1.starts_with("ff"),

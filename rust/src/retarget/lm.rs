@@ -7,10 +7,10 @@ use crate::collision::{CollisionWorkspace, PairDistance, SelfCollision};
 use crate::kinematics::Data;
 use crate::model::HandModel;
 
-/// Collision term `sqrt(weight) * max(0, margin - d)` for the pairs in `mask`.
+/// Collision term `sqrt(weight) * max(0, margin - d)` for the listed pairs.
 pub struct CollisionTerm<'a> {
     pub sc: &'a SelfCollision,
-    pub mask: &'a [bool],
+    pub pairs: &'a [usize],
     pub margin: f64,
     pub weight: f64,
 }
@@ -24,6 +24,8 @@ pub struct Sub<'a> {
     pub collision: Option<CollisionTerm<'a>>,
     /// Pull towards `x_ref` with this weight (rad^-2), for `make_safe`.
     pub reg: Option<(&'a [f64], f64)>,
+    /// Stop once the cost is below this (goals met to well under a micrometre).
+    pub cost_floor: f64,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -42,6 +44,8 @@ pub struct Workspace {
     pub pairs: Vec<PairDistance>,
     jp: Vec<Vector3<f64>>,
     jq: Vec<Vector3<f64>>,
+    /// Per joint turned by the sub-problem: (variable slot, joint, axis * mult, origin).
+    axes: Vec<(usize, usize, Vector3<f64>, Vector3<f64>)>,
     r: Vec<f64>,
     jac: Vec<f64>,
     h: Vec<f64>,
@@ -62,6 +66,7 @@ impl Workspace {
             pairs: Vec::with_capacity(sc.pairs.len()),
             jp: vec![Vector3::zeros(); n],
             jq: vec![Vector3::zeros(); n],
+            axes: Vec::with_capacity(2 * n),
             r: Vec::with_capacity(256),
             jac: Vec::with_capacity(256 * n),
             h: vec![0.0; n * n],
@@ -85,6 +90,30 @@ fn var_col(p: &Problem, v: usize, cols: &[Vector3<f64>]) -> Vector3<f64> {
     c
 }
 
+/// Fills `ws.jp[k]` with d(point on `link`)/dx_k (or the angular rate if
+/// `angular`) for each sub-problem variable slot `k`.
+#[inline]
+fn columns(
+    model: &HandModel,
+    n: usize,
+    link: usize,
+    pt: &Vector3<f64>,
+    angular: bool,
+    ws: &mut Workspace,
+) {
+    ws.jp[..n].iter_mut().for_each(|c| *c = Vector3::zeros());
+    let chain = &model.chains[link];
+    for &(k, j, axis, origin) in &ws.axes {
+        if chain.contains(&j) {
+            ws.jp[k] += if angular {
+                axis
+            } else {
+                axis.cross(&(pt - origin))
+            };
+        }
+    }
+}
+
 /// Cost `0.5 |r|^2` at `x`; fills residuals and the Jacobian (rows x n).
 pub fn evaluate(
     model: &HandModel,
@@ -102,6 +131,13 @@ pub fn evaluate(
     }
     ws.r.clear();
     ws.jac.clear();
+    ws.axes.clear();
+    for (k, &v) in sub.vars.iter().enumerate() {
+        for &(j, m) in &p.var_joints[v] {
+            let (axis, origin) = model.joint_axis_world(j, &ws.data);
+            ws.axes.push((k, j, axis * m, origin));
+        }
+    }
     for &gi in sub.goals {
         let goal = &p.goals[gi];
         let pose = ws.data.poses[goal.link];
@@ -110,11 +146,11 @@ pub fn evaluate(
             GoalKind::Position => {
                 let pt = pose.translation.vector;
                 let e = (pt - targets[gi]) * sw;
-                model.point_jacobian(&ws.data, goal.link, &pt, &mut ws.jp);
+                columns(model, n, goal.link, &pt, false, ws);
                 for row in 0..3 {
                     ws.r.push(e[row]);
-                    for &v in sub.vars {
-                        ws.jac.push(sw * var_col(p, v, &ws.jp)[row]);
+                    for k in 0..n {
+                        ws.jac.push(sw * ws.jp[k][row]);
                     }
                 }
             }
@@ -122,11 +158,14 @@ pub fn evaluate(
                 let dir = pose.rotation * axis;
                 let s = sw * scale;
                 let e = (dir - targets[gi]) * s;
-                model.angular_jacobian(&ws.data, goal.link, &mut ws.jp);
+                columns(model, n, goal.link, &dir, true, ws);
+                for k in 0..n {
+                    ws.jp[k] = ws.jp[k].cross(&dir);
+                }
                 for row in 0..3 {
                     ws.r.push(e[row]);
-                    for &v in sub.vars {
-                        ws.jac.push(s * var_col(p, v, &ws.jp).cross(&dir)[row]);
+                    for k in 0..n {
+                        ws.jac.push(s * ws.jp[k][row]);
                     }
                 }
             }
@@ -135,8 +174,7 @@ pub fn evaluate(
     if let Some(c) = &sub.collision {
         c.sc.pose(&ws.data, &mut ws.cws);
         ws.pairs.clear();
-        let mask = c.mask;
-        c.sc.distances(&ws.cws, c.margin, |k| mask[k], &mut ws.pairs);
+        c.sc.distances_of(&ws.cws, c.margin, c.pairs, &mut ws.pairs);
         let sw = c.weight.sqrt();
         for k in 0..ws.pairs.len() {
             let pd = ws.pairs[k];
@@ -248,7 +286,7 @@ pub fn solve(
             }
         }
         let gmax = ws.free.iter().map(|&k| ws.g[k].abs()).fold(0.0, f64::max);
-        if cost < 1e-20 || gmax < 1e-15 {
+        if cost < sub.cost_floor || gmax < 1e-15 {
             res.converged = true;
             break;
         }
@@ -284,7 +322,7 @@ pub fn solve(
                 at_x = true;
                 cost = trial;
                 lambda = (lambda * 0.3).max(1e-12);
-                res.converged = dx < 1e-11 || gain <= 1e-12 * cost;
+                res.converged = dx < 1e-9 || gain <= 1e-8 * cost;
                 break;
             }
             ws.xt = xt;

@@ -70,7 +70,7 @@ impl Default for RetargetOptions {
                 restarts: 8,
                 restart_threshold: 0.002,
                 collision: true,
-                collision_margin: 0.001,
+                collision_margin: 0.0005,
                 collision_weight: 10.0,
                 penetration_tolerance: 0.0005,
             },
@@ -229,6 +229,16 @@ impl Engine {
             safety,
             base,
         })
+    }
+
+    /// The goal structure solved for BigHand keypoints.
+    pub fn problem(&self) -> &Problem {
+        &self.problem
+    }
+
+    /// The held values (wrist, fixed distal joints) of every dof.
+    pub fn base(&self) -> &[f64] {
+        &self.base
     }
 
     pub fn goal_names(&self) -> &[String] {

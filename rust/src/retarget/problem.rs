@@ -50,6 +50,8 @@ pub struct Problem {
     /// `dof_var[d] = Some((v, m))`: dof `d` moves by `m` per unit of variable `v`.
     pub dof_var: Vec<Option<(usize, f64)>>,
     pub groups: Vec<Group>,
+    /// Per variable: the joints it turns and by how much per unit.
+    pub var_joints: Vec<Vec<(usize, f64)>>,
 }
 
 impl Problem {
@@ -84,11 +86,35 @@ impl Problem {
                 vars[v].hi = vars[v].hi.min(hi);
             }
         }
+        let var_joints = vars
+            .iter()
+            .map(|v| {
+                let mut js = Vec::new();
+                for (j, joint) in model.joints.iter().enumerate() {
+                    if let crate::model::Drive::Dof(d) | crate::model::Drive::Mimic { dof: d, .. } =
+                        joint.drive
+                    {
+                        let m = match joint.drive {
+                            crate::model::Drive::Mimic { multiplier, .. } => multiplier,
+                            _ => 1.0,
+                        };
+                        if d == v.dof {
+                            js.push((j, m));
+                        }
+                        if let Some(&(_, r)) = v.tied.iter().find(|(t, _)| *t == d) {
+                            js.push((j, m * r));
+                        }
+                    }
+                }
+                js
+            })
+            .collect();
         let mut p = Problem {
             goals,
             vars,
             dof_var,
             groups: Vec::new(),
+            var_joints,
         };
         p.groups = p.split(model);
         p

@@ -41,7 +41,8 @@ pub struct Scratch {
     goals: Vec<usize>,
     joints: Vec<usize>,
     groups: Vec<bool>,
-    mask: Vec<bool>,
+    /// Pairs the coupled solve watches.
+    mask: Vec<usize>,
     link_vars: Vec<usize>,
 }
 
@@ -68,6 +69,11 @@ fn seed(p: &Problem, vars: &[usize], s: usize, x: &mut [f64]) {
         };
         x[k] = lo + u * (hi - lo);
     }
+}
+
+/// Cost at which goals are met to 0.01 micrometre RMS: LM stops there.
+fn cost_floor(p: &Problem, goals: &[usize]) -> f64 {
+    0.5 * goals.iter().map(|&g| p.goals[g].weight).sum::<f64>() * 1e-16
 }
 
 pub struct Solver<'a> {
@@ -98,7 +104,24 @@ impl Solver<'_> {
             collision_free: true,
             collision_solve: false,
         };
-        for g in &p.groups {
+        // Groups still in contact last frame start coupled, from the warm start.
+        sx.groups.resize(p.groups.len(), false);
+        if !(warm && st.collision) {
+            sx.groups.iter_mut().for_each(|g| *g = false);
+        }
+        let sticky = sx.groups.iter().any(|&g| g);
+        if sticky {
+            rep.collision_solve = true;
+            if let Some(r) = self.coupled(p, targets, st.collision_weight, ws, sx) {
+                rep.iterations += r.iterations;
+                rep.converged &= r.converged;
+                rep.cost += r.cost;
+            }
+        }
+        for (gi, g) in p.groups.iter().enumerate() {
+            if sx.groups[gi] {
+                continue;
+            }
             let n = g.vars.len();
             sx.x.resize(n, 0.0);
             sx.best.resize(n, 0.0);
@@ -108,6 +131,7 @@ impl Solver<'_> {
                 joints: Some(&g.joints),
                 collision: None,
                 reg: None,
+                cost_floor: cost_floor(p, &g.goals),
             };
             let weight: f64 = g.goals.iter().map(|&k| p.goals[k].weight).sum();
             let rms = |r: &LmResult| (2.0 * r.cost / weight.max(1e-12)).sqrt();
@@ -153,10 +177,14 @@ impl Solver<'_> {
             p.apply(&g.vars, &sx.best, &mut ws.q);
             model.forward_joints(&g.joints, &ws.q, &mut ws.data);
         }
-        if st.collision {
-            self.separate(p, targets, ws, sx, &mut rep);
-        }
         self.verify(ws, &mut rep);
+        if st.collision && rep.min_distance < 0.0 {
+            self.separate(p, targets, ws, sx, &mut rep);
+            self.verify(ws, &mut rep);
+        }
+        if rep.collision_solve && !self.in_contact(ws, sx) {
+            sx.groups.iter_mut().for_each(|g| *g = false);
+        }
         rep
     }
 
@@ -170,7 +198,7 @@ impl Solver<'_> {
     }
 
     /// Coupled re-solve of the groups in contact, with the collision term at
-    /// rising weights, growing the set if new contacts appear.
+    /// rising weights, growing the set (`sx.groups`) if new contacts appear.
     fn separate(
         &self,
         p: &Problem,
@@ -180,10 +208,8 @@ impl Solver<'_> {
         rep: &mut Report,
     ) {
         let (model, st, sc) = (self.model, self.settings, self.sc);
-        sx.groups.clear();
-        sx.groups.resize(p.groups.len(), false);
         let mut weight = st.collision_weight;
-        for _round in 0..4 {
+        for round in 0..4 {
             model.forward(&ws.q, &mut ws.data);
             sc.pose(&ws.data, &mut ws.cws);
             ws.pairs.clear();
@@ -193,7 +219,7 @@ impl Solver<'_> {
                 .iter()
                 .map(|d| d.sep.distance)
                 .fold(f64::INFINITY, f64::min);
-            if ws.pairs.is_empty() || (rep.collision_solve && worst >= -st.penetration_tolerance) {
+            if ws.pairs.is_empty() || (round > 0 && worst >= -st.penetration_tolerance) {
                 return;
             }
             let mut grew = false;
@@ -210,51 +236,94 @@ impl Solver<'_> {
                     }
                 }
             }
-            if !grew && rep.collision_solve {
+            if !grew && round > 0 {
                 weight *= 10.0;
             }
             rep.collision_solve = true;
-            sx.vars.clear();
-            sx.goals.clear();
-            for (gi, g) in p.groups.iter().enumerate() {
-                if sx.groups[gi] {
-                    sx.vars.extend(&g.vars);
-                    sx.goals.extend(&g.goals);
+            match self.coupled(p, targets, weight, ws, sx) {
+                Some(r) => {
+                    rep.iterations += r.iterations;
+                    rep.converged &= r.converged;
                 }
+                None => return, // Contacts between links no variable moves.
             }
-            if sx.vars.is_empty() {
-                return; // Contacts between links no variable moves.
-            }
-            sx.joints = p.joints_moved_by(model, &sx.vars);
-            sx.mask.clear();
-            for pair in 0..sc.pairs.len() {
-                let (la, lb) = sc.pair_links(pair);
-                let mut moved = false;
-                for l in [la, lb] {
-                    sx.link_vars.clear();
-                    p.link_vars(model, l, &mut sx.link_vars);
-                    moved |= sx.link_vars.iter().any(|v| sx.vars.contains(v));
-                }
-                sx.mask.push(moved);
-            }
-            sx.x.clear();
-            sx.x.extend(sx.vars.iter().map(|&v| ws.q[p.vars[v].dof]));
-            let sub = Sub {
-                vars: &sx.vars,
-                goals: &sx.goals,
-                joints: Some(&sx.joints),
-                collision: Some(CollisionTerm {
-                    sc,
-                    mask: &sx.mask,
-                    margin: st.collision_margin,
-                    weight,
-                }),
-                reg: None,
-            };
-            let r = lm::solve(model, p, targets, &sub, &mut sx.x, st.max_iterations, ws);
-            rep.iterations += r.iterations;
-            rep.converged &= r.converged;
         }
+    }
+
+    /// One LM solve of the groups flagged in `sx.groups` together, with the
+    /// collision term; `None` if no group is flagged.
+    fn coupled(
+        &self,
+        p: &Problem,
+        targets: &[Vector3<f64>],
+        weight: f64,
+        ws: &mut Workspace,
+        sx: &mut Scratch,
+    ) -> Option<LmResult> {
+        let (model, st, sc) = (self.model, self.settings, self.sc);
+        sx.vars.clear();
+        sx.goals.clear();
+        for (gi, g) in p.groups.iter().enumerate() {
+            if sx.groups[gi] {
+                sx.vars.extend(&g.vars);
+                sx.goals.extend(&g.goals);
+            }
+        }
+        if sx.vars.is_empty() {
+            return None;
+        }
+        sx.joints = p.joints_moved_by(model, &sx.vars);
+        sx.mask.clear();
+        for pair in 0..sc.pairs.len() {
+            let (la, lb) = sc.pair_links(pair);
+            let mut moved = false;
+            for l in [la, lb] {
+                sx.link_vars.clear();
+                p.link_vars(model, l, &mut sx.link_vars);
+                moved |= sx.link_vars.iter().any(|v| sx.vars.contains(v));
+            }
+            if moved {
+                sx.mask.push(pair);
+            }
+        }
+        sx.x.clear();
+        sx.x.extend(sx.vars.iter().map(|&v| ws.q[p.vars[v].dof]));
+        let sub = Sub {
+            vars: &sx.vars,
+            goals: &sx.goals,
+            joints: Some(&sx.joints),
+            collision: Some(CollisionTerm {
+                sc,
+                pairs: &sx.mask,
+                margin: st.collision_margin,
+                weight,
+            }),
+            reg: None,
+            cost_floor: cost_floor(p, &sx.goals),
+        };
+        Some(lm::solve(
+            model,
+            p,
+            targets,
+            &sub,
+            &mut sx.x,
+            st.max_iterations,
+            ws,
+        ))
+    }
+
+    /// Whether any pair the last coupled solve watched is within the margin.
+    fn in_contact(&self, ws: &mut Workspace, sx: &Scratch) -> bool {
+        let sc = self.sc;
+        sc.pose(&ws.data, &mut ws.cws);
+        ws.pairs.clear();
+        sc.distances_of(
+            &ws.cws,
+            self.settings.collision_margin,
+            &sx.mask,
+            &mut ws.pairs,
+        );
+        !ws.pairs.is_empty()
     }
 
     /// Nearest configuration to `ws.q` (clamped) that is collision-free:
@@ -278,7 +347,7 @@ impl Solver<'_> {
         sx.vars.extend(0..p.vars.len());
         let reference: Vec<f64> = sx.vars.iter().map(|&v| ws.q[p.vars[v].dof]).collect();
         sx.mask.clear();
-        sx.mask.resize(sc.pairs.len(), true);
+        sx.mask.extend(0..sc.pairs.len());
         sx.x.clear();
         sx.x.extend_from_slice(&reference);
         let mut weight = 1.0;
@@ -289,12 +358,13 @@ impl Solver<'_> {
                 joints: None,
                 collision: Some(CollisionTerm {
                     sc,
-                    mask: &sx.mask,
+                    pairs: &sx.mask,
                     margin: st.collision_margin,
                     weight,
                 }),
                 // 1 rad of joint motion weighs like 1 cm of penetration.
                 reg: Some((&reference, 1e-4)),
+                cost_floor: 0.0,
             };
             lm::solve(model, p, &[], &sub, &mut sx.x, st.max_iterations, ws);
             self.verify(ws, &mut rep);
