@@ -15,17 +15,29 @@ from .hand import (
     from_teachnet,
     to_teachnet,
 )
+from .retarget import (
+    BIGHAND_NAMES,
+    RetargetDiagnostics,
+    Retargeter,
+    RetargetOptions,
+    retarget,
+)
 
 __all__ = [
+    "BIGHAND_NAMES",
     "FINGERS",
     "JOINT_NAMES",
     "KEYPOINT_LINKS",
     "KEYPOINT_NAMES",
     "TEACHNET_JOINT_NAMES",
     "HandModel",
+    "RetargetDiagnostics",
+    "RetargetOptions",
+    "Retargeter",
     "ShadowHand",
     "ShadowmapError",
     "__version__",
     "from_teachnet",
+    "retarget",
     "to_teachnet",
 ]

@@ -7,6 +7,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._core import HandModel
+from .collision import CollisionMixin
 
 #: Canonical joint order of the whole project (24 joints).
 JOINT_NAMES: tuple[str, ...] = tuple(_core.SHADOW_JOINTS)
@@ -23,7 +24,7 @@ KEYPOINT_LINKS: tuple[str, ...] = tuple(f"{f}{link}" for f in FINGERS for _, lin
 _TEACHNET_INDEX = np.array([JOINT_NAMES.index(n) for n in TEACHNET_JOINT_NAMES])
 
 
-class ShadowHand(HandModel):
+class ShadowHand(CollisionMixin, HandModel):
     """The right Shadow Dexterous Hand.
 
     ``ShadowHand()`` loads the bundled URDF (primitive geometry);

@@ -1,7 +1,9 @@
 //! Thin pyo3 layer over the core: validation, NumPy conversion, GIL release.
 //! Each concept has its own file; this one registers them as `shadowmap._core`.
+mod collision;
 pub mod convert;
 mod hand;
+mod retarget;
 
 use pyo3::prelude::*;
 
@@ -24,5 +26,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FINGERS", crate::joint_order::FINGERS.to_vec())?;
     m.add("SHADOW_HAND_URDF", crate::model::SHADOW_HAND_URDF)?;
     m.add_class::<hand::HandModel>()?;
+    m.add_class::<collision::SelfCollision>()?;
+    m.add_class::<retarget::Retargeter>()?;
+    m.add_function(wrap_pyfunction!(retarget::retarget_defaults, m)?)?;
+    m.add("BIGHAND_NAMES", crate::retarget::BIGHAND_NAMES.to_vec())?;
     Ok(())
 }

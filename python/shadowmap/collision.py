@@ -1,0 +1,40 @@
+"""Self-collision queries, mixed into :class:`shadowmap.ShadowHand`."""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+
+
+class CollisionMixin:
+    """Self-collision of a hand model: true signed distances between link
+    shapes (negative = penetration depth, metres), over every link pair that
+    is not exempt (neighbours within two moving joints, and pairs already
+    touching at the zero pose)."""
+
+    @cached_property
+    def collision_model(self) -> _core.SelfCollision:
+        """The checked pairs and distance queries, built once per hand."""
+        return _core.SelfCollision(self)  # type: ignore[arg-type]
+
+    @property
+    def collision_pairs(self) -> list[tuple[str, str]]:
+        """The link pairs that are checked."""
+        return self.collision_model.pairs
+
+    @property
+    def allowed_collisions(self) -> list[tuple[str, str]]:
+        """The exempt link pairs."""
+        return self.collision_model.allowed
+
+    def min_distance(self, q: ArrayLike) -> float | NDArray[np.float64]:
+        """Smallest signed distance (m) over checked pairs: float for (24,), (N,) for (N, 24)."""
+        return self.collision_model.min_distance(q)
+
+    def self_collision(self, q: ArrayLike, margin: float = 0.0) -> list[tuple[str, str, float]]:
+        """Checked pairs closer than ``margin`` (m) at ``q``: (link, link, distance), closest first."""
+        return self.collision_model.contacts(q, margin)

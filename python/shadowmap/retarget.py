@@ -1,0 +1,278 @@
+"""Retargeting human hand keypoints to Shadow joint angles (TeachNet's
+optimized mapping), with typed options and diagnostics.
+
+Conventions: BigHand keypoints are (21, 3) in BigHand order, millimetres,
+depth-camera frame (``BIGHAND_NAMES``); joint vectors are in ``JOINT_NAMES``
+order; robot-frame goals for :meth:`Retargeter.solve` are metres.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any, Literal, overload
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from .hand import ShadowHand
+
+#: BigHand2.2M joint names, in file order.
+BIGHAND_NAMES: tuple[str, ...] = tuple(_core.BIGHAND_NAMES)
+_D: dict[str, Any] = _core.retarget_defaults()
+
+
+@dataclass(frozen=True)
+class RetargetOptions:
+    """Options of the mapping and the solver (defaults come from the Rust core).
+
+    Mapping:
+        distal: ``"fixed"`` holds every J1 (thumb too) at ``distal_angle``
+            (TeachNet's stiff fingertips); ``"coupled"`` ties FF/MF/RF/LF
+            ``J1 = coupling_ratio * J2`` (one tendon; J1 <= J2 as ratio <= 1),
+            thumb J1 free; ``"free"`` solves every J1.
+        wrist: (WRJ2, WRJ1) held, rad.
+        tip_weight, pip_weight, dip_weight, mcp_weight, direction_weight:
+            weights multiplying squared goal errors: fingertip and PIP/DIP
+            positions, the MCP position (only where it can move: the little
+            finger's LFJ5), and the directions of the five proximal phalanges
+            and the thumb distal phalanx. A direction error counts as a
+            position error at the far end of its phalanx. 0 drops a goal.
+        replace_lengths: keep human segment directions with robot lengths
+            (measured on the model at the zero pose); False uses the human
+            keypoints (m, wrist frame) as targets unchanged.
+        anchor: ``"knuckle"`` starts each finger's target chain at the
+            robot's knuckle (LF: the point of its LFJ5 circle the human
+            wrist->MCP ray hits); ``"wrist"`` is the paper's
+            wrist->MCP direction at the robot's length.
+        mirror: mirror camera x first (left hand in, right Shadow hand out).
+    Solver:
+        collision: separate self-colliding results (coupled re-solve with
+            ``collision_weight * max(0, collision_margin - d)^2`` per pair).
+        penetration_tolerance: a result counts as collision-free when no
+            pair penetrates deeper than this (m).
+        restarts: deterministic restarts per finger on cold starts (and when
+            a warm result's RMS goal error exceeds ``restart_threshold`` m).
+        max_iterations: Levenberg-Marquardt iterations per solve.
+    """
+
+    distal: Literal["fixed", "coupled", "free"] = _D["distal"]
+    distal_angle: float = _D["distal_angle"]
+    coupling_ratio: float = _D["coupling_ratio"]
+    wrist: tuple[float, float] = _D["wrist"]
+    tip_weight: float = _D["tip_weight"]
+    pip_weight: float = _D["pip_weight"]
+    dip_weight: float = _D["dip_weight"]
+    mcp_weight: float = _D["mcp_weight"]
+    direction_weight: float = _D["direction_weight"]
+    anchor: Literal["knuckle", "wrist"] = _D["anchor"]
+    replace_lengths: bool = _D["replace_lengths"]
+    mirror: bool = _D["mirror"]
+    collision: bool = _D["collision"]
+    collision_margin: float = _D["collision_margin"]
+    collision_weight: float = _D["collision_weight"]
+    penetration_tolerance: float = _D["penetration_tolerance"]
+    restarts: int = _D["restarts"]
+    max_iterations: int = _D["max_iterations"]
+    restart_threshold: float = _D["restart_threshold"]
+
+    @classmethod
+    def of(cls, options: RetargetOptions | None = None, **overrides: Any) -> RetargetOptions:
+        """``options`` (or the defaults) with ``overrides``; unknown names raise."""
+        unknown = set(overrides) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise TypeError(f"unknown retargeting option(s): {', '.join(sorted(unknown))}")
+        return dataclasses.replace(options or cls(), **overrides)
+
+
+@dataclass(frozen=True)
+class RetargetDiagnostics:
+    """Per-frame diagnostics (arrays have the batch's leading shape).
+
+    residuals: (..., goals) position error (m) or direction error (rad) per
+    goal, named by ``goal_names``; cost: the weighted objective; iterations:
+    LM iterations; converged: every solve reached a stationary point;
+    min_distance: smallest signed link distance (m); collision_free: no
+    penetration deeper than ``penetration_tolerance``.
+    """
+
+    goal_names: tuple[str, ...]
+    residuals: NDArray[np.float64]
+    cost: NDArray[np.float64]
+    iterations: NDArray[np.int64]
+    converged: NDArray[np.bool_]
+    min_distance: NDArray[np.float64]
+    collision_free: NDArray[np.bool_]
+
+    @classmethod
+    def _of(cls, d: dict[str, Any]) -> RetargetDiagnostics:
+        return cls(
+            goal_names=tuple(d["goal_names"]),
+            residuals=d["residuals"],
+            cost=d["cost"],
+            iterations=d["iterations"],
+            converged=d["converged"],
+            min_distance=d["min_distance"],
+            collision_free=d["collision_free"],
+        )
+
+
+Target = ArrayLike | Mapping[str, Any]
+
+
+class Retargeter:
+    """A stateful solver for a stream: each call warm-starts from the last.
+
+    ``Retargeter(hand=None, options=None, **overrides)``: ``hand`` defaults to
+    the bundled Shadow hand; ``overrides`` are :class:`RetargetOptions` fields.
+    """
+
+    def __init__(
+        self,
+        hand: ShadowHand | None = None,
+        options: RetargetOptions | None = None,
+        **overrides: Any,
+    ) -> None:
+        self.hand = hand if hand is not None else ShadowHand()
+        self.options = RetargetOptions.of(options, **overrides)
+        self._core = _core.Retargeter(
+            self.hand, self.hand.collision_model, dataclasses.asdict(self.options)
+        )
+
+    @classmethod
+    def _wrap(cls, hand: ShadowHand, options: RetargetOptions, core: _core.Retargeter) -> Retargeter:
+        r = cls.__new__(cls)
+        r.hand, r.options, r._core = hand, options, core
+        return r
+
+    @property
+    def goal_names(self) -> tuple[str, ...]:
+        """Names of the goals of :meth:`retarget`, in residual order."""
+        return tuple(self._core.goal_names)
+
+    @property
+    def previous(self) -> NDArray[np.float64] | None:
+        """The warm start: the last solution, or None."""
+        return self._core.previous
+
+    @previous.setter
+    def previous(self, q: ArrayLike | None) -> None:
+        self._core.previous = q
+
+    def reset(self) -> None:
+        """Forget the warm start: the next call is a cold start with restarts."""
+        self._core.reset()
+
+    @overload
+    def retarget(self, bighand_joints: ArrayLike) -> NDArray[np.float64]: ...
+    @overload
+    def retarget(
+        self, bighand_joints: ArrayLike, return_diagnostics: Literal[True]
+    ) -> tuple[NDArray[np.float64], RetargetDiagnostics]: ...
+    def retarget(self, bighand_joints: ArrayLike, return_diagnostics: bool = False) -> Any:
+        """BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame -> (24,) or (N, 24).
+
+        A batch runs in parallel in fixed chunks of 256 frames, each
+        warm-started along the sequence (the first from the stream's warm
+        start), so results do not depend on the number of threads.
+        """
+        out = self._core.retarget(bighand_joints, return_diagnostics)
+        if return_diagnostics:
+            q, d = out
+            return q, RetargetDiagnostics._of(d)
+        return out
+
+    def solve(
+        self,
+        targets: Mapping[str, Target],
+        frame: Literal["palm", "root"] = "palm",
+        return_diagnostics: bool = False,
+    ) -> Any:
+        """Robot-frame goals -> (24,) joint angles.
+
+        ``targets`` maps link names to a position (3,) (weight 1), or to a
+        dict with any of ``position`` (3,), ``weight`` (of the position,
+        default 1), ``direction`` (3,) for the link's z axis and
+        ``direction_weight`` (default ``options.direction_weight``). Positions
+        in metres in ``frame`` (the palm, or the model root).
+        """
+        links: list[str] = []
+        kinds: list[int] = []
+        points: list[NDArray[np.float64]] = []
+        weights: list[float] = []
+
+        def add(link: str, kind: int, value: Any, weight: Any) -> None:
+            v = np.asarray(value, dtype=np.float64)
+            if v.shape != (3,):
+                what = "direction" if kind else "position"
+                raise ValueError(f"targets[{link!r}]: {what} must have shape (3,), got {v.shape}")
+            links.append(link)
+            kinds.append(kind)
+            points.append(v)
+            weights.append(float(weight))
+
+        for link, t in targets.items():
+            if isinstance(t, Mapping):
+                extra = set(t) - {"position", "direction", "weight", "direction_weight"}
+                if extra or not ({"position", "direction"} & set(t)):
+                    raise ValueError(
+                        f"targets[{link!r}]: expected keys position/direction/weight/"
+                        f"direction_weight, got {sorted(t)}"
+                    )
+                if "position" in t:
+                    add(link, 0, t["position"], t.get("weight", 1.0))
+                if "direction" in t:
+                    add(link, 1, t["direction"], t.get("direction_weight", self.options.direction_weight))
+            else:
+                add(link, 0, t, 1.0)
+        if not links:
+            raise ValueError("targets: expected at least one goal")
+        out = self._core.solve(
+            links, kinds, np.array(points), weights, frame, return_diagnostics
+        )
+        if return_diagnostics:
+            q, d = out
+            return q, RetargetDiagnostics._of(d)
+        return out
+
+    def make_safe(self, q: ArrayLike) -> tuple[NDArray[np.float64], Any]:
+        """The nearest pose within limits that is free of self-collision.
+
+        Returns (q_safe, ok) for (24,), or ((N, 24), (N,) bools); when ok is
+        False no safe pose was found and q_safe is the best attempt (within
+        limits, possibly colliding): do not send it.
+        """
+        return self._core.make_safe(q)
+
+    def robot_keypoints(self, q: ArrayLike) -> NDArray[np.float64]:
+        """The robot's own keypoints in BigHand order, mm, palm frame: (..., 21, 3)."""
+        return self._core.robot_keypoints(q)
+
+
+@lru_cache(maxsize=8)
+def _shared(options: RetargetOptions) -> Retargeter:
+    return Retargeter(options=options)
+
+
+def retarget(
+    bighand_joints: ArrayLike,
+    *,
+    previous: ArrayLike | None = None,
+    return_diagnostics: bool = False,
+    **options: Any,
+) -> Any:
+    """BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame -> joint
+    angles (24,) or (N, 24) on the bundled Shadow hand.
+
+    ``previous`` (24,) warm-starts the solve (else a cold start with
+    restarts); ``options`` are :class:`RetargetOptions` fields. Stateless:
+    use :class:`Retargeter` for a stream.
+    """
+    shared = _shared(RetargetOptions.of(None, **options))
+    r = Retargeter._wrap(shared.hand, shared.options, shared._core.fresh())
+    if previous is not None:
+        r.previous = previous
+    return r.retarget(bighand_joints, return_diagnostics)  # type: ignore[call-overload]

@@ -1,0 +1,131 @@
+//! `SelfCollision`: checked link pairs and signed distances of a hand model.
+use std::sync::Arc;
+
+use pyo3::prelude::*;
+use rayon::prelude::*;
+
+use super::convert::{detached, err, f64_array, rows_of, to_numpy, value_err, F64Array};
+use super::hand::HandModel;
+use crate::collision::SelfCollision as Core;
+use crate::kinematics::Data;
+use crate::model::HandModel as Model;
+
+/// Self-collision of a hand: built once, immutable.
+#[pyclass(module = "shadowmap._core", frozen)]
+pub struct SelfCollision {
+    pub model: Arc<Model>,
+    pub sc: Arc<Core>,
+}
+
+fn link_pair_names(
+    model: &Model,
+    pairs: impl Iterator<Item = (usize, usize)>,
+) -> Vec<(String, String)> {
+    let mut out: Vec<(String, String)> = Vec::new();
+    for (a, b) in pairs {
+        let p = (model.links[a].name.clone(), model.links[b].name.clone());
+        if !out.contains(&p) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Validated joint rows of `q`: (batch dims, array).
+pub fn configs<'py>(model: &Model, q: &Bound<'py, PyAny>) -> PyResult<(Vec<usize>, F64Array<'py>)> {
+    let arr = f64_array(q, "q")?;
+    let (lead, _) = rows_of(
+        &arr.shape,
+        model.dof(),
+        "q",
+        "joint values in joint_names order",
+    )?;
+    Ok((lead, arr))
+}
+
+#[pymethods]
+impl SelfCollision {
+    #[new]
+    fn new(py: Python<'_>, hand: &HandModel) -> PyResult<Self> {
+        let model = hand.model.clone();
+        let sc = detached(py, || Core::new(&model))?.map_err(err)?;
+        Ok(SelfCollision {
+            model,
+            sc: Arc::new(sc),
+        })
+    }
+
+    /// The checked link pairs (one entry per link pair).
+    #[getter]
+    fn pairs(&self) -> Vec<(String, String)> {
+        link_pair_names(
+            &self.model,
+            (0..self.sc.pairs.len()).map(|p| self.sc.pair_links(p)),
+        )
+    }
+
+    /// The exempt link pairs (neighbours, and pairs touching at the zero pose).
+    #[getter]
+    fn allowed(&self) -> Vec<(String, String)> {
+        link_pair_names(&self.model, self.sc.allowed.iter().copied())
+    }
+
+    /// Smallest signed distance (m, negative = penetration depth) over the
+    /// checked pairs: a float for q (dof,), an array for (N, dof).
+    fn min_distance<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
+        let (lead, arr) = configs(&self.model, q)?;
+        let qs = arr.slice()?;
+        let (model, sc) = (&self.model, &self.sc);
+        let dof = model.dof();
+        let out = detached(py, || {
+            qs.par_chunks(dof)
+                .map_init(
+                    || (Data::new(model), sc.workspace()),
+                    |(data, ws), q| sc.min_distance_at(model, q, data, ws),
+                )
+                .collect::<Vec<f64>>()
+        })?;
+        if lead.is_empty() {
+            return Ok(out[0].into_pyobject(py)?.into_any().unbind());
+        }
+        Ok(to_numpy(py, out, &lead)?.into_any().unbind())
+    }
+
+    /// Pairs closer than `margin` at q (dof,): (link, link, distance), closest first.
+    #[pyo3(signature = (q, margin=0.0))]
+    fn contacts(&self, q: &Bound<'_, PyAny>, margin: f64) -> PyResult<Vec<(String, String, f64)>> {
+        if !margin.is_finite() {
+            return Err(value_err(format!("margin must be finite, got {margin}")));
+        }
+        let (lead, arr) = configs(&self.model, q)?;
+        if !lead.is_empty() {
+            return Err(value_err(format!(
+                "q: self_collision takes one configuration of shape ({},), got a batch",
+                self.model.dof()
+            )));
+        }
+        let q = arr.slice()?;
+        let mut data = Data::new(&self.model);
+        let mut ws = self.sc.workspace();
+        self.model.forward(q, &mut data);
+        self.sc.pose(&data, &mut ws);
+        let mut found = Vec::new();
+        self.sc.distances(&ws, margin, |_| true, &mut found);
+        found.sort_by(|a, b| a.sep.distance.total_cmp(&b.sep.distance));
+        Ok(found
+            .iter()
+            .map(|d| {
+                let (a, b) = self.sc.pair_names(d.pair);
+                (a.to_string(), b.to_string(), d.sep.distance)
+            })
+            .collect())
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "SelfCollision(pairs={}, allowed={})",
+            self.sc.pairs.len(),
+            self.sc.allowed.len()
+        )
+    }
+}

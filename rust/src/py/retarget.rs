@@ -1,0 +1,481 @@
+//! `Retargeter`: BigHand keypoints or robot-frame goals to joint angles.
+use std::sync::Arc;
+
+use nalgebra::Vector3;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use super::collision::{configs, SelfCollision};
+use super::convert::{detached, err, f64_array, to_numpy, value_err};
+use super::hand::HandModel;
+use crate::model::HandModel as Model;
+use crate::retarget::{
+    mapping, Anchor, Diagnostics, Distal, Engine, Goal, GoalKind, Problem, RetargetOptions, State,
+};
+
+fn parse_options(opts: Option<&Bound<'_, PyDict>>) -> PyResult<RetargetOptions> {
+    let mut o = RetargetOptions::default();
+    let Some(opts) = opts else { return Ok(o) };
+    for (k, v) in opts.iter() {
+        let key: String = k.extract()?;
+        let f = |v: &Bound<'_, PyAny>| -> PyResult<f64> {
+            v.extract::<f64>()
+                .map_err(|_| value_err(format!("option {key}: expected a number")))
+        };
+        let u = |v: &Bound<'_, PyAny>| -> PyResult<usize> {
+            v.extract::<usize>()
+                .map_err(|_| value_err(format!("option {key}: expected a non-negative integer")))
+        };
+        let b = |v: &Bound<'_, PyAny>| -> PyResult<bool> {
+            v.extract::<bool>()
+                .map_err(|_| value_err(format!("option {key}: expected a bool")))
+        };
+        let s = &mut o.solver;
+        match key.as_str() {
+            "distal" => {
+                let m: String = v.extract()?;
+                o.distal = match m.as_str() {
+                    "fixed" => Distal::Fixed,
+                    "coupled" => Distal::Coupled,
+                    "free" => Distal::Free,
+                    _ => {
+                        return Err(value_err(format!(
+                            "option distal: expected 'fixed', 'coupled' or 'free', got {m:?}"
+                        )))
+                    }
+                }
+            }
+            "anchor" => {
+                let m: String = v.extract()?;
+                o.anchor = match m.as_str() {
+                    "knuckle" => Anchor::Knuckle,
+                    "wrist" => Anchor::Wrist,
+                    _ => {
+                        return Err(value_err(format!(
+                            "option anchor: expected 'knuckle' or 'wrist', got {m:?}"
+                        )))
+                    }
+                }
+            }
+            "distal_angle" => o.distal_angle = f(&v)?,
+            "coupling_ratio" => o.coupling_ratio = f(&v)?,
+            "wrist" => {
+                let w: (f64, f64) = v
+                    .extract()
+                    .map_err(|_| value_err("option wrist: expected two numbers (WRJ2, WRJ1)"))?;
+                o.wrist = [w.0, w.1];
+            }
+            "tip_weight" => o.weights.tip = f(&v)?,
+            "pip_weight" => o.weights.pip = f(&v)?,
+            "dip_weight" => o.weights.dip = f(&v)?,
+            "mcp_weight" => o.weights.mcp = f(&v)?,
+            "direction_weight" => o.weights.direction = f(&v)?,
+            "replace_lengths" => o.replace_lengths = b(&v)?,
+            "mirror" => o.mirror = b(&v)?,
+            "collision" => s.collision = b(&v)?,
+            "collision_margin" => s.collision_margin = f(&v)?,
+            "collision_weight" => s.collision_weight = f(&v)?,
+            "penetration_tolerance" => s.penetration_tolerance = f(&v)?,
+            "restarts" => s.restarts = u(&v)?,
+            "max_iterations" => s.max_iterations = u(&v)?,
+            "restart_threshold" => s.restart_threshold = f(&v)?,
+            _ => return Err(value_err(format!("unknown retargeting option {key:?}"))),
+        }
+    }
+    Ok(o)
+}
+
+/// The default options as a dict (the one source of the Python defaults).
+#[pyfunction]
+pub fn retarget_defaults<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+    let o = RetargetOptions::default();
+    let d = PyDict::new(py);
+    let distal = match o.distal {
+        Distal::Fixed => "fixed",
+        Distal::Coupled => "coupled",
+        Distal::Free => "free",
+    };
+    let anchor = match o.anchor {
+        Anchor::Knuckle => "knuckle",
+        Anchor::Wrist => "wrist",
+    };
+    d.set_item("distal", distal)?;
+    d.set_item("distal_angle", o.distal_angle)?;
+    d.set_item("coupling_ratio", o.coupling_ratio)?;
+    d.set_item("wrist", (o.wrist[0], o.wrist[1]))?;
+    d.set_item("tip_weight", o.weights.tip)?;
+    d.set_item("pip_weight", o.weights.pip)?;
+    d.set_item("dip_weight", o.weights.dip)?;
+    d.set_item("mcp_weight", o.weights.mcp)?;
+    d.set_item("direction_weight", o.weights.direction)?;
+    d.set_item("anchor", anchor)?;
+    d.set_item("replace_lengths", o.replace_lengths)?;
+    d.set_item("mirror", o.mirror)?;
+    let s = &o.solver;
+    d.set_item("collision", s.collision)?;
+    d.set_item("collision_margin", s.collision_margin)?;
+    d.set_item("collision_weight", s.collision_weight)?;
+    d.set_item("penetration_tolerance", s.penetration_tolerance)?;
+    d.set_item("restarts", s.restarts)?;
+    d.set_item("max_iterations", s.max_iterations)?;
+    d.set_item("restart_threshold", s.restart_threshold)?;
+    Ok(d)
+}
+
+/// A stateful retargeting solver (warm start across calls).
+#[pyclass(module = "shadowmap._core")]
+pub struct Retargeter {
+    engine: Arc<Engine>,
+    state: State,
+    /// The last `solve` goal structure and its problem, reused when unchanged.
+    custom: Option<(Vec<Goal>, Problem)>,
+}
+
+/// Diagnostics as a dict of arrays with the batch's leading shape.
+fn diag_dict<'py>(
+    py: Python<'py>,
+    names: &[String],
+    lead: &[usize],
+    d: &[Diagnostics],
+    res: Vec<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    let mut rshape = lead.to_vec();
+    rshape.push(names.len());
+    out.set_item("goal_names", PyList::new(py, names)?)?;
+    out.set_item("residuals", to_numpy(py, res, &rshape)?)?;
+    out.set_item(
+        "cost",
+        to_numpy(py, d.iter().map(|x| x.cost).collect(), lead)?,
+    )?;
+    out.set_item(
+        "iterations",
+        to_numpy(py, d.iter().map(|x| x.iterations as i64).collect(), lead)?,
+    )?;
+    out.set_item(
+        "converged",
+        to_numpy(py, d.iter().map(|x| x.converged).collect(), lead)?,
+    )?;
+    out.set_item(
+        "min_distance",
+        to_numpy(py, d.iter().map(|x| x.min_distance).collect(), lead)?,
+    )?;
+    out.set_item(
+        "collision_free",
+        to_numpy(py, d.iter().map(|x| x.collision_free).collect(), lead)?,
+    )?;
+    Ok(out)
+}
+
+/// Link "length" for direction goals: the farthest child joint origin.
+fn link_length(model: &Model, link: usize) -> f64 {
+    let l = model
+        .joints
+        .iter()
+        .filter(|j| j.parent == link)
+        .map(|j| j.origin.translation.vector.norm())
+        .fold(0.0, f64::max);
+    if l > 1e-3 {
+        l
+    } else {
+        0.05
+    }
+}
+
+#[pymethods]
+impl Retargeter {
+    /// `collision`: a `SelfCollision` of the same hand; `options`: see
+    /// `shadowmap.RetargetOptions`.
+    #[new]
+    #[pyo3(signature = (hand, collision, options=None))]
+    fn new(
+        py: Python<'_>,
+        hand: &HandModel,
+        collision: &SelfCollision,
+        options: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        if !Arc::ptr_eq(&hand.model, &collision.model) {
+            return Err(value_err("collision: built from a different hand model"));
+        }
+        let opts = parse_options(options)?;
+        let (model, sc) = (hand.model.clone(), collision.sc.clone());
+        let engine = detached(py, || Engine::new(model, sc, opts))?.map_err(err)?;
+        let state = engine.state();
+        Ok(Retargeter {
+            engine: Arc::new(engine),
+            state,
+            custom: None,
+        })
+    }
+
+    /// A new solver sharing this one's model and options, with no warm start.
+    fn fresh(&self) -> Self {
+        Retargeter {
+            engine: self.engine.clone(),
+            state: self.engine.state(),
+            custom: None,
+        }
+    }
+
+    #[getter]
+    fn goal_names(&self) -> Vec<String> {
+        self.engine.goal_names().to_vec()
+    }
+
+    /// The warm start (dof,) or None.
+    #[getter]
+    fn previous<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<Option<Bound<'py, numpy::PyArrayDyn<f64>>>> {
+        let n = self.engine.model.dof();
+        self.state
+            .previous
+            .clone()
+            .map(|p| to_numpy(py, p, &[n]))
+            .transpose()
+    }
+
+    #[setter]
+    fn set_previous(&mut self, q: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        self.state.previous = match q {
+            None => None,
+            Some(q) => {
+                let (lead, arr) = configs(&self.engine.model, q)?;
+                if !lead.is_empty() {
+                    return Err(value_err(
+                        "previous: expected one configuration, got a batch",
+                    ));
+                }
+                let mut v = arr.slice()?.to_vec();
+                self.engine.model.clamp(&mut v);
+                Some(v)
+            }
+        };
+        Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.state.previous = None;
+    }
+
+    /// BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame -> joint
+    /// angles (24,) or (N, 24), plus a diagnostics dict if asked.
+    #[pyo3(signature = (bighand_joints, return_diagnostics=false))]
+    fn retarget<'py>(
+        &mut self,
+        py: Python<'py>,
+        bighand_joints: &Bound<'py, PyAny>,
+        return_diagnostics: bool,
+    ) -> PyResult<Py<PyAny>> {
+        let arr = f64_array(bighand_joints, "bighand_joints")?;
+        let lead: Vec<usize> = match arr.shape.as_slice() {
+            [21, 3] => vec![],
+            [n, 21, 3] => vec![*n],
+            [.., p, 3] if *p != 21 => {
+                return Err(value_err(format!(
+                    "bighand_joints: expected 21 keypoints (BigHand order), got {p} (shape {:?})",
+                    arr.shape
+                )))
+            }
+            s => {
+                return Err(value_err(format!(
+                    "bighand_joints: expected shape (21, 3) or (N, 21, 3), got {s:?}"
+                )))
+            }
+        };
+        let flat = arr.slice()?;
+        let frames: Vec<[[f64; 3]; 21]> = flat
+            .chunks(63)
+            .map(|c| std::array::from_fn(|i| [c[3 * i], c[3 * i + 1], c[3 * i + 2]]))
+            .collect();
+        let n = frames.len();
+        let (dof, ng) = (self.engine.model.dof(), self.engine.goal_names().len());
+        let engine = self.engine.clone();
+        let state = &mut self.state;
+        let (q, diags, res) = detached(py, move || -> crate::Result<_> {
+            let mut q = vec![0.0; n * dof];
+            let mut diags = vec![Diagnostics::default(); n];
+            let mut res = vec![0.0; n * ng];
+            if n == 1 {
+                diags[0] = engine.retarget(&frames[0], state, &mut q)?;
+                res.copy_from_slice(state.residuals());
+            } else if n > 1 {
+                engine.retarget_batch(
+                    &frames,
+                    state.previous.as_deref(),
+                    &mut q,
+                    &mut diags,
+                    &mut res,
+                )?;
+                state.previous = Some(q[(n - 1) * dof..].to_vec());
+            }
+            Ok((q, diags, res))
+        })?
+        .map_err(err)?;
+        let mut shape = lead.clone();
+        shape.push(dof);
+        let q = to_numpy(py, q, &shape)?.into_any();
+        if !return_diagnostics {
+            return Ok(q.unbind());
+        }
+        let d = diag_dict(py, self.engine.goal_names(), &lead, &diags, res)?;
+        Ok((q, d).into_pyobject(py)?.into_any().unbind())
+    }
+
+    /// Robot-frame goals. `links[i]` gets a position goal (kind 0, target a
+    /// point) or a direction goal on its z axis (kind 1, target a direction),
+    /// with `weights[i]`; `frame` is "palm" or "root".
+    #[pyo3(signature = (links, kinds, targets, weights, frame="palm", return_diagnostics=false))]
+    #[allow(clippy::too_many_arguments)]
+    fn solve<'py>(
+        &mut self,
+        py: Python<'py>,
+        links: Vec<String>,
+        kinds: Vec<u8>,
+        targets: &Bound<'py, PyAny>,
+        weights: Vec<f64>,
+        frame: &str,
+        return_diagnostics: bool,
+    ) -> PyResult<Py<PyAny>> {
+        let model = &self.engine.model;
+        let g = links.len();
+        let t = f64_array(targets, "targets")?;
+        if t.shape != [g, 3] || kinds.len() != g || weights.len() != g {
+            return Err(value_err(format!(
+                "solve: {g} links need targets of shape ({g}, 3) and {g} kinds and weights, got {:?}, {}, {}",
+                t.shape,
+                kinds.len(),
+                weights.len()
+            )));
+        }
+        let root = match frame {
+            "palm" => false,
+            "root" => true,
+            _ => {
+                return Err(value_err(format!(
+                    "frame: expected 'palm' or 'root', got {frame:?}"
+                )))
+            }
+        };
+        let flat = t.slice()?;
+        let mut goals = Vec::with_capacity(g);
+        let mut tv = Vec::with_capacity(g);
+        for i in 0..g {
+            let link = model.link_index(&links[i]).map_err(err)?;
+            if !(weights[i].is_finite() && weights[i] > 0.0) {
+                return Err(value_err(format!(
+                    "weight of goal {i} ({}) must be positive, got {}",
+                    links[i], weights[i]
+                )));
+            }
+            let v = Vector3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]);
+            let kind = match kinds[i] {
+                0 => GoalKind::Position,
+                1 => {
+                    if v.norm() < 1e-9 {
+                        return Err(value_err(format!(
+                            "direction of goal {i} ({}) is zero",
+                            links[i]
+                        )));
+                    }
+                    GoalKind::Direction {
+                        axis: Vector3::z(),
+                        scale: link_length(model, link),
+                    }
+                }
+                k => {
+                    return Err(value_err(format!(
+                        "kind of goal {i}: expected 0 or 1, got {k}"
+                    )))
+                }
+            };
+            tv.push(if kinds[i] == 1 { v.normalize() } else { v });
+            goals.push(Goal {
+                link,
+                kind,
+                weight: weights[i],
+            });
+        }
+        if self.custom.as_ref().is_none_or(|(gs, _)| *gs != goals) {
+            let p = self.engine.problem_for(goals.clone());
+            self.custom = Some((goals, p));
+        }
+        let engine = self.engine.clone();
+        let (state, custom) = (&mut self.state, &self.custom);
+        let dof = model.dof();
+        let (q, d, res) = detached(py, move || {
+            let p = &custom.as_ref().expect("set above").1;
+            let mut q = vec![0.0; dof];
+            let d = engine.solve(p, &tv, root, state, &mut q);
+            (q, d, state.residuals().to_vec())
+        })?;
+        let q = to_numpy(py, q, &[dof])?.into_any();
+        if !return_diagnostics {
+            return Ok(q.unbind());
+        }
+        let names: Vec<String> = links
+            .iter()
+            .zip(&kinds)
+            .map(|(l, k)| {
+                if *k == 1 {
+                    format!("{l}_dir")
+                } else {
+                    l.clone()
+                }
+            })
+            .collect();
+        let d = diag_dict(py, &names, &[], &[d], res)?;
+        Ok((q, d).into_pyobject(py)?.into_any().unbind())
+    }
+
+    /// Nearest pose within limits free of self-collision: (q_safe, ok) for
+    /// q (dof,), or arrays for (N, dof).
+    fn make_safe<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
+        let (lead, arr) = configs(&self.engine.model, q)?;
+        let mut qs = arr.slice()?.to_vec();
+        let engine = self.engine.clone();
+        let dof = engine.model.dof();
+        let ok = detached(py, || {
+            use rayon::prelude::*;
+            qs.par_chunks_mut(dof)
+                .map_init(|| engine.state(), |st, q| engine.make_safe(q, st))
+                .collect::<Vec<bool>>()
+        })?;
+        let mut shape = lead.clone();
+        shape.push(dof);
+        let q = to_numpy(py, qs, &shape)?.into_any();
+        if lead.is_empty() {
+            return Ok((q, ok[0]).into_pyobject(py)?.into_any().unbind());
+        }
+        Ok((q, to_numpy(py, ok, &lead)?)
+            .into_pyobject(py)?
+            .into_any()
+            .unbind())
+    }
+
+    /// The robot's own keypoints in BigHand order, mm, palm frame: (21, 3) or (N, 21, 3).
+    fn robot_keypoints<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
+        let model = &self.engine.model;
+        let (lead, arr) = configs(model, q)?;
+        let qs = arr.slice()?;
+        let palm = self.engine.palm;
+        let out = detached(py, || -> crate::Result<Vec<f64>> {
+            let mut data = crate::Data::new(model);
+            let mut out = Vec::with_capacity(qs.len() / model.dof() * 63);
+            for q in qs.chunks(model.dof()) {
+                model.forward(q, &mut data);
+                out.extend(
+                    mapping::robot_keypoints(model, palm, &data)?
+                        .iter()
+                        .flatten(),
+                );
+            }
+            Ok(out)
+        })?
+        .map_err(err)?;
+        let mut shape = lead;
+        shape.extend([21, 3]);
+        Ok(to_numpy(py, out, &shape)?.into_any().unbind())
+    }
+}
