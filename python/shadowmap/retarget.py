@@ -57,6 +57,9 @@ class RetargetOptions:
         restarts: deterministic restarts per finger on cold starts (and when
             a warm result's RMS goal error exceeds ``restart_threshold`` m).
         max_iterations: Levenberg-Marquardt iterations per solve.
+        smoothness: warm solves also cost ``smoothness * |q - q_previous|^2``
+            (rad): of two nearly equal minima the old one is kept, so a
+            stream does not flip between them. 0 turns it off.
     """
 
     distal: Literal["fixed", "coupled", "free"] = _D["distal"]
@@ -78,6 +81,7 @@ class RetargetOptions:
     restarts: int = _D["restarts"]
     max_iterations: int = _D["max_iterations"]
     restart_threshold: float = _D["restart_threshold"]
+    smoothness: float = _D["smoothness"]
 
     @classmethod
     def of(cls, options: RetargetOptions | None = None, **overrides: Any) -> RetargetOptions:

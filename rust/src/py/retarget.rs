@@ -79,6 +79,7 @@ fn parse_options(opts: Option<&Bound<'_, PyDict>>) -> PyResult<RetargetOptions> 
             "restarts" => s.restarts = u(&v)?,
             "max_iterations" => s.max_iterations = u(&v)?,
             "restart_threshold" => s.restart_threshold = f(&v)?,
+            "smoothness" => s.smoothness = f(&v)?,
             _ => return Err(value_err(format!("unknown retargeting option {key:?}"))),
         }
     }
@@ -119,6 +120,7 @@ pub fn retarget_defaults<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("restarts", s.restarts)?;
     d.set_item("max_iterations", s.max_iterations)?;
     d.set_item("restart_threshold", s.restart_threshold)?;
+    d.set_item("smoothness", s.smoothness)?;
     Ok(d)
 }
 

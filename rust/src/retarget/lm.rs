@@ -240,6 +240,9 @@ fn cholesky_solve(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     true
 }
 
+/// Largest change of any variable in one iteration (rad).
+const MAX_STEP: f64 = 0.25;
+
 /// Minimises from `x` (in/out, clamped into bounds). On return the
 /// workspace's `q`/`data` hold the returned `x`.
 pub fn solve(
@@ -300,6 +303,11 @@ pub fn solve(
                 ws.step[i] = -ws.g[fi];
             }
             let ok = cholesky_solve(&mut ws.a[..m * m], m, &mut ws.step[..m]);
+            // A capped step cannot leap over a ridge into another basin.
+            let big = ws.step[..m].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if big > MAX_STEP {
+                ws.step[..m].iter_mut().for_each(|v| *v *= MAX_STEP / big);
+            }
             ws.xt[..n].copy_from_slice(&x[..n]);
             if ok {
                 for (i, &fi) in ws.free.iter().enumerate() {

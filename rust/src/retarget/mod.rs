@@ -73,6 +73,7 @@ impl Default for RetargetOptions {
                 collision_margin: 0.0005,
                 collision_weight: 10.0,
                 penetration_tolerance: 0.0005,
+                smoothness: 1e-5,
             },
         }
     }
@@ -126,6 +127,7 @@ fn check_options(o: &RetargetOptions) -> Result<()> {
         ("collision_weight", o.solver.collision_weight),
         ("penetration_tolerance", o.solver.penetration_tolerance),
         ("restart_threshold", o.solver.restart_threshold),
+        ("smoothness", o.solver.smoothness),
     ];
     for (n, v) in named {
         if !v.is_finite() {
@@ -411,7 +413,7 @@ impl Engine {
         chunk: usize,
     ) -> Result<()> {
         for (i, kp) in kps.iter().enumerate() {
-            check_keypoints(kp).map_err(|e| Error::Invalid(format!("frame {i}: {e}")))?;
+            check_keypoints(kp).map_err(|e| in_frame(i, e))?;
         }
         let (n, ng) = (self.model.dof(), self.problem.goals.len());
         kps.par_chunks(chunk)
@@ -427,11 +429,19 @@ impl Engine {
                 for (k, kp) in kp.iter().enumerate() {
                     dg[k] = self
                         .retarget(kp, &mut st, &mut q[k * n..(k + 1) * n])
-                        .map_err(|e| Error::Invalid(format!("frame {}: {e}", c * chunk + k)))?;
+                        .map_err(|e| in_frame(c * chunk + k, e))?;
                     res[k * ng..(k + 1) * ng].copy_from_slice(&st.residuals);
                 }
                 Ok(())
             })
+    }
+}
+
+/// The error of frame `i` of a batch, saying so.
+fn in_frame(i: usize, e: Error) -> Error {
+    match e {
+        Error::Invalid(m) => Error::Invalid(format!("frame {i}: {m}")),
+        other => Error::Invalid(format!("frame {i}: {other}")),
     }
 }
 

@@ -19,6 +19,9 @@ pub struct SolverSettings {
     pub collision_margin: f64,
     pub collision_weight: f64,
     pub penetration_tolerance: f64,
+    /// Warm solves also pull towards the previous answer with this weight
+    /// (per rad^2): near-ties between two minima then keep the old one.
+    pub smoothness: f64,
 }
 
 /// What a solve did, for diagnostics.
@@ -37,6 +40,7 @@ pub struct Report {
 pub struct Scratch {
     x: Vec<f64>,
     best: Vec<f64>,
+    prev: Vec<f64>,
     vars: Vec<usize>,
     goals: Vec<usize>,
     joints: Vec<usize>,
@@ -140,7 +144,25 @@ impl Solver<'_> {
                 for (k, &v) in g.vars.iter().enumerate() {
                     sx.x[k] = ws.q[p.vars[v].dof];
                 }
-                let r = lm::solve(model, p, targets, &sub, &mut sx.x, st.max_iterations, ws);
+                sx.prev.clear();
+                sx.prev.extend_from_slice(&sx.x);
+                let warm_sub = Sub {
+                    vars: &g.vars,
+                    goals: &g.goals,
+                    joints: Some(&g.joints),
+                    collision: None,
+                    reg: (st.smoothness > 0.0).then_some((&sx.prev[..], st.smoothness)),
+                    cost_floor: sub.cost_floor,
+                };
+                let r = lm::solve(
+                    model,
+                    p,
+                    targets,
+                    &warm_sub,
+                    &mut sx.x,
+                    st.max_iterations,
+                    ws,
+                );
                 rep.iterations += r.iterations;
                 sx.best.copy_from_slice(&sx.x);
                 best = Some(r);
