@@ -1,0 +1,84 @@
+"""`shadowmap export`: a trained branch as ONNX and TorchScript, checked against PyTorch.
+
+The exported graph is the deployable `JointPolicy`: (N, 1, 100, 100) crop in,
+(N, 24) joints out, canonical order, inside the limits (bounded in the graph).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .models import CROP
+from .runs import Run
+from .variants import HANDIK
+
+
+def policy_of(run: Run, side: str = "human") -> torch.nn.Module:
+    if run.variant == HANDIK:
+        raise ValueError("HandIK's network predicts keypoints, not joints: export a TeachNet variant")
+    return run.model.policy(side).eval()
+
+
+def _example(batch: int = 2) -> torch.Tensor:
+    g = torch.Generator().manual_seed(0)
+    return torch.rand(batch, 1, CROP, CROP, generator=g) * 2 - 1
+
+
+def export_onnx(policy: torch.nn.Module, path: str | Path, opset: int = 17) -> Path:
+    path = Path(path)
+    torch.onnx.export(
+        policy,
+        (_example(),),
+        str(path),
+        input_names=["crop"],
+        output_names=["joints"],
+        dynamic_axes={"crop": {0: "batch"}, "joints": {0: "batch"}},
+        opset_version=opset,
+        dynamo=False,  # the TorchScript-based exporter: no onnxscript dependency
+    )
+    return path
+
+
+def export_torchscript(policy: torch.nn.Module, path: str | Path) -> Path:
+    path = Path(path)
+    with torch.no_grad():
+        torch.jit.trace(policy, (_example(),)).save(str(path))
+    return path
+
+
+def check_outputs(policy: torch.nn.Module, onnx_path: Path | None, ts_path: Path | None, batch: int = 8) -> dict[str, float]:
+    """Largest absolute difference (rad) of each export from PyTorch on random crops."""
+    x = _example(batch)
+    with torch.no_grad():
+        ref = policy(x).numpy()
+    diffs: dict[str, float] = {}
+    if onnx_path is not None:
+        import onnxruntime as ort
+
+        sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+        diffs["onnx"] = float(np.abs(sess.run(None, {"crop": x.numpy()})[0] - ref).max())
+    if ts_path is not None:
+        ts = torch.jit.load(str(ts_path))
+        with torch.no_grad():
+            diffs["torchscript"] = float(np.abs(ts(x).numpy() - ref).max())
+    return diffs
+
+
+def export_run(run: Run, out: str | Path, side: str = "human", onnx: bool = True, torchscript: bool = True, tol: float = 1e-4) -> dict[str, object]:
+    """Write `policy.onnx` / `policy.pt` and `policy.json` (joint space, checks) into `out`."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    policy = policy_of(run, side)
+    onnx_path = export_onnx(policy, out / "policy.onnx") if onnx else None
+    ts_path = export_torchscript(policy, out / "policy.pt") if torchscript else None
+    diffs = check_outputs(policy, onnx_path, ts_path)
+    bad = {k: v for k, v in diffs.items() if not v <= tol}
+    if bad:
+        raise RuntimeError(f"exported model differs from PyTorch by {bad} rad (tolerance {tol})")
+    meta = {"run": str(run.path), "variant": run.variant, "side": side, "joint_space": run.space.to_dict(), "max_abs_diff": diffs}
+    (out / "policy.json").write_text(json.dumps(meta, indent=1))
+    return meta

@@ -1,0 +1,130 @@
+"""The joint space a network predicts: which joints are active, their limits, the fixed rest.
+
+Names and limits come from shadowmap's hand model (`shadowmap.JOINT_NAMES`,
+`shadowmap.ShadowHand().lower/.upper`); the active set and the fixed values
+come from the dataset's mapping options. A `JointSpace` is recorded in every
+checkpoint so evaluation and export need neither the dataset nor a guess.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+
+@dataclass(frozen=True)
+class JointSpace:
+    names: tuple[str, ...]  # all joints, canonical order
+    lower: tuple[float, ...]  # limits of every joint, same order
+    upper: tuple[float, ...]
+    active: tuple[int, ...]  # indices of the predicted joints, ascending
+    fixed: tuple[float, ...]  # value of every joint when not predicted
+
+    def __post_init__(self) -> None:
+        n = len(self.names)
+        for field in ("lower", "upper", "fixed"):
+            if len(getattr(self, field)) != n:
+                raise ValueError(f"JointSpace.{field} has {len(getattr(self, field))} values, expected {n}")
+        if not self.active:
+            raise ValueError("JointSpace.active is empty: at least one joint must be predicted")
+        if list(self.active) != sorted(set(self.active)) or not 0 <= self.active[0] <= self.active[-1] < n:
+            raise ValueError(f"JointSpace.active must be distinct ascending indices < {n}, got {self.active}")
+        lo, hi = np.asarray(self.lower), np.asarray(self.upper)
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
+            raise ValueError("JointSpace limits must be finite with lower <= upper")
+        fx = np.asarray(self.fixed)
+        inactive = np.setdiff1d(np.arange(n), self.active)
+        bad = inactive[(fx[inactive] < lo[inactive]) | (fx[inactive] > hi[inactive]) | ~np.isfinite(fx[inactive])]
+        if bad.size:
+            raise ValueError(f"fixed values outside the limits for {[self.names[i] for i in bad]}")
+
+    @classmethod
+    def build(
+        cls,
+        names: Sequence[str],
+        lower: Sequence[float],
+        upper: Sequence[float],
+        active_names: Sequence[str],
+        fixed: Mapping[str, float] | Sequence[float],
+    ) -> JointSpace:
+        names = tuple(names)
+        unknown = [a for a in active_names if a not in names]
+        if unknown:
+            raise ValueError(f"active joints {unknown} are not among the hand's joints {list(names)}")
+        active = tuple(sorted(names.index(a) for a in set(active_names)))
+        if isinstance(fixed, Mapping):
+            missing = [n for i, n in enumerate(names) if i not in active and n not in fixed]
+            if missing:
+                raise ValueError(f"no fixed value given for the inactive joints {missing}")
+            vals = [float(fixed.get(n, 0.5 * (lo + hi))) for n, lo, hi in zip(names, lower, upper)]
+        else:
+            vals = [float(v) for v in fixed]
+        return cls(names, tuple(map(float, lower)), tuple(map(float, upper)), active, tuple(vals))
+
+    @classmethod
+    def from_hand(
+        cls, active_names: Sequence[str], fixed: Mapping[str, float] | Sequence[float], hand: Any = None
+    ) -> JointSpace:
+        """Limits from shadowmap's hand model (ShadowHand() unless one is given)."""
+        import shadowmap
+
+        hand = shadowmap.ShadowHand() if hand is None else hand
+        names = list(getattr(hand, "joint_names", shadowmap.JOINT_NAMES))
+        lower, upper = np.asarray(hand.lower, float), np.asarray(hand.upper, float)
+        order = [names.index(n) for n in shadowmap.JOINT_NAMES]
+        return cls.build(shadowmap.JOINT_NAMES, lower[order], upper[order], active_names, fixed)
+
+    @property
+    def active_names(self) -> list[str]:
+        return [self.names[i] for i in self.active]
+
+    @property
+    def n_active(self) -> int:
+        return len(self.active)
+
+    def active_limits(self) -> tuple[torch.Tensor, torch.Tensor]:
+        idx = list(self.active)
+        lo = torch.tensor([self.lower[i] for i in idx], dtype=torch.float32)
+        hi = torch.tensor([self.upper[i] for i in idx], dtype=torch.float32)
+        return lo, hi
+
+    def expand(self, q_active: torch.Tensor) -> torch.Tensor:
+        """(N, A) active joints -> (N, 24) full vector with the fixed values elsewhere."""
+        if q_active.shape[-1] != self.n_active:
+            raise ValueError(f"expected {self.n_active} active joint values, got shape {tuple(q_active.shape)}")
+        full = torch.tensor(self.fixed, dtype=q_active.dtype, device=q_active.device)
+        full = full.expand(*q_active.shape[:-1], len(self.names)).clone()
+        full[..., list(self.active)] = q_active
+        return full
+
+    def select(self, q_full: torch.Tensor) -> torch.Tensor:
+        """(N, 24) -> (N, A)."""
+        if q_full.shape[-1] != len(self.names):
+            raise ValueError(f"expected {len(self.names)} joint values, got shape {tuple(q_full.shape)}")
+        return q_full[..., list(self.active)]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "names": list(self.names),
+            "lower": list(self.lower),
+            "upper": list(self.upper),
+            "active": list(self.active),
+            "fixed": list(self.fixed),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> JointSpace:
+        try:
+            return cls(
+                tuple(d["names"]),
+                tuple(map(float, d["lower"])),
+                tuple(map(float, d["upper"])),
+                tuple(map(int, d["active"])),
+                tuple(map(float, d["fixed"])),
+            )
+        except KeyError as e:
+            raise ValueError(f"joint space record lacks the field {e}") from None

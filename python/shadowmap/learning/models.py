@@ -1,0 +1,151 @@
+"""One TeachNet branch: residual CNN encoder -> embedding -> regressor, in two sizes.
+
+`faithful` follows the released network (REFERENCE section 8): 7x7/2 conv 64,
+3x3/2 max-pool, residual stages of 128/256/512 channels each ending in a
+stride-2 1x1 conv (512x4x4 out), FC 8192->512->256->128 and a last layer.
+`light` keeps the layout at a fraction of the width for real-time CPU use.
+
+The regressor is split at the two alignment points the variants use:
+`early` is the embedding output, `late` is the input of the last layer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+CROP = 100  # network input size in pixels (the dataset's crop size)
+
+
+@dataclass(frozen=True)
+class BranchConfig:
+    stem_channels: int
+    stem_kernel: int
+    stages: tuple[int, ...]  # channels of each residual stage
+    blocks: tuple[int, ...]  # residual blocks per stage
+    embedding: int  # width at the early alignment point
+    hidden: tuple[int, ...]  # regressor widths; the last is the late alignment point
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+CONFIGS: dict[str, BranchConfig] = {
+    "faithful": BranchConfig(64, 7, (128, 256, 512), (1, 2, 1), 512, (256, 128)),
+    "light": BranchConfig(16, 5, (32, 64, 96), (1, 1, 1), 128, (128, 64)),
+}
+
+
+def branch_config(name: str) -> BranchConfig:
+    try:
+        return CONFIGS[name]
+    except KeyError:
+        raise ValueError(f"unknown model config {name!r}; choose one of {sorted(CONFIGS)}") from None
+
+
+class ResidualBlock(nn.Module):
+    """Two 3x3 convs with BN and an identity (or 1x1 projection) shortcut."""
+
+    def __init__(self, cin: int, cout: int) -> None:
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(cin, cout, 3, padding=1, bias=False),
+            nn.BatchNorm2d(cout),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(cout, cout, 3, padding=1, bias=False),
+            nn.BatchNorm2d(cout),
+        )
+        self.short = nn.Identity() if cin == cout else nn.Sequential(nn.Conv2d(cin, cout, 1, bias=False), nn.BatchNorm2d(cout))
+        self.act = nn.ReLU(inplace=True)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.act(self.body(x) + self.short(x))
+
+
+def _down(c: int) -> nn.Sequential:
+    # the released network halves resolution with a 1x1 stride-2 conv at each stage end
+    return nn.Sequential(nn.Conv2d(c, c, 1, stride=2, bias=False), nn.BatchNorm2d(c), nn.ReLU(inplace=True))
+
+
+class Encoder(nn.Module):
+    """(N, 1, 100, 100) depth crop -> (N, C*H*W) flat features."""
+
+    def __init__(self, cfg: BranchConfig) -> None:
+        super().__init__()
+        k = cfg.stem_kernel
+        layers: list[nn.Module] = [
+            nn.Conv2d(1, cfg.stem_channels, k, stride=2, padding=k // 2, bias=False),
+            nn.BatchNorm2d(cfg.stem_channels),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(3, stride=2, padding=1),
+        ]
+        c = cfg.stem_channels
+        for width, n in zip(cfg.stages, cfg.blocks, strict=True):
+            for _ in range(n):
+                layers.append(ResidualBlock(c, width))
+                c = width
+            layers.append(_down(c))
+        self.net = nn.Sequential(*layers)
+        with torch.no_grad():
+            self.out_shape = tuple(self.net(torch.zeros(1, 1, CROP, CROP)).shape[1:])
+        self.out_features = int(torch.tensor(self.out_shape).prod())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x).flatten(1)
+
+
+def _fc(cin: int, cout: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(cin, cout), nn.BatchNorm1d(cout), nn.ReLU(inplace=True))
+
+
+class Branch(nn.Module):
+    """Encoder + embedding + regressor; `forward` returns every alignment point."""
+
+    def __init__(self, cfg: BranchConfig, n_out: int) -> None:
+        super().__init__()
+        self.encoder = Encoder(cfg)
+        self.embed = _fc(self.encoder.out_features, cfg.embedding)
+        widths = (cfg.embedding, *cfg.hidden)
+        self.hidden = nn.Sequential(*[_fc(a, b) for a, b in zip(widths[:-1], widths[1:])])
+        self.last = nn.Linear(widths[-1], n_out)
+        self.early_dim, self.late_dim = cfg.embedding, widths[-1]
+
+    def features(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        early = self.embed(self.encoder(x))
+        late = self.hidden(early)
+        return {"early": early, "late": late}
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.last(self.hidden(self.embed(self.encoder(x))))
+
+
+class Bounded(nn.Module):
+    """Keeps outputs in [lower, upper].
+
+    `sigmoid`: bounded by construction. `clamp`: raw offsets from the range
+    centre while training (the limit loss keeps them inside), clamped in eval
+    mode so nothing out of range ever leaves a deployed model.
+    """
+
+    MODES = ("sigmoid", "clamp")
+
+    def __init__(self, lower: torch.Tensor, upper: torch.Tensor, mode: str = "sigmoid") -> None:
+        super().__init__()
+        if mode not in self.MODES:
+            raise ValueError(f"unknown bound mode {mode!r}; choose one of {self.MODES}")
+        self.mode = mode
+        self.register_buffer("lower", lower.clone().float())
+        self.register_buffer("upper", upper.clone().float())
+
+    def forward(self, raw: torch.Tensor) -> torch.Tensor:
+        raw = raw.float()
+        if self.mode == "sigmoid":
+            return torch.sigmoid(raw) * (self.upper - self.lower) + self.lower
+        q = raw + 0.5 * (self.lower + self.upper)
+        return q if self.training else torch.maximum(torch.minimum(q, self.upper), self.lower)
+
+
+def count_params(m: nn.Module) -> int:
+    return sum(p.numel() for p in m.parameters())

@@ -1,0 +1,92 @@
+"""Run directories: building a variant's model, saving and safely loading checkpoints.
+
+A checkpoint holds only state dicts, numbers, strings and lists, so it loads
+with `torch.load(weights_only=True)` (no unpickling of arbitrary objects). It
+records what is needed to rebuild the model without the dataset: the config,
+the joint space and the branch architecture.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from .joints import JointSpace
+from .models import BranchConfig, branch_config
+from .variants import HANDIK, KeypointNet, TeachNet, get_variant
+
+CONFIG_FILE, LOG_FILE, LAST, BEST = "config.json", "log.csv", "last.pt", "best.pt"
+
+
+def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw: Any) -> nn.Module:
+    cfg = branch_config(model) if isinstance(model, str) else model
+    if variant == HANDIK:
+        return KeypointNet(cfg, scale_mm=kw.get("keypoint_scale_mm", 125.0))
+    return TeachNet(get_variant(variant), cfg, space, share_head=kw.get("share_head", True), bound=kw.get("bound", "sigmoid"))
+
+
+def model_kwargs(config: dict[str, Any]) -> dict[str, Any]:
+    return {k: config[k] for k in ("share_head", "bound", "keypoint_scale_mm") if k in config}
+
+
+def save_atomic(obj: dict[str, Any], path: Path) -> None:
+    """Write then rename, so a kill never leaves a half-written checkpoint."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # a foreign or corrupted file: say which
+        raise ValueError(f"{path} is not a loadable shadowmap checkpoint: {e}") from e
+
+
+@dataclass
+class Run:
+    path: Path
+    config: dict[str, Any]
+    space: JointSpace
+    model: nn.Module
+    epoch: int
+    metrics: dict[str, float]
+
+    @property
+    def variant(self) -> str:
+        return self.config["variant"]
+
+    @property
+    def name(self) -> str:
+        return self.config.get("name") or self.path.name
+
+
+def load_run(path: str | Path, which: str = BEST) -> Run:
+    """A trained run (its best checkpoint, else its last) as an eval-mode model on the CPU."""
+    path = Path(path)
+    ckpt_path = path / which if (path / which).is_file() else path / LAST
+    if path.is_file():
+        path, ckpt_path = path.parent, path
+    ck = load_checkpoint(ckpt_path)
+    for key in ("config", "joint_space", "branch", "model"):
+        if key not in ck:
+            raise ValueError(f"{ckpt_path} lacks {key!r}: not a shadowmap training checkpoint")
+    space = JointSpace.from_dict(ck["joint_space"])
+    cfg = BranchConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["branch"].items()})
+    model = build_model(ck["config"]["variant"], cfg, space, **model_kwargs(ck["config"]))
+    model.load_state_dict(ck["model"])
+    model.eval()
+    return Run(path, ck["config"], space, model, int(ck.get("epoch", -1)), dict(ck.get("metrics", {})))
+
+
+def write_config(out: Path, config: dict[str, Any]) -> None:
+    (out / CONFIG_FILE).write_text(json.dumps(config, indent=2, sort_keys=True) + "\n")

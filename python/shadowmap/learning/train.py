@@ -1,0 +1,394 @@
+"""The training loop behind `shadowmap train`.
+
+CPU or GPU (mixed precision on GPU), DDP when launched by `torchrun`, state-dict
+checkpoints written atomically every epoch, resume, the config recorded with
+the run, per-epoch seeds (so a resumed run repeats an uninterrupted one), a
+CSV log of every loss and metric, early stopping on the validation metric.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler
+from tqdm import tqdm
+
+from . import losses
+from .data import batch_to, joint_space_of, open_split
+from .joints import JointSpace
+from .metrics import joint_errors, summary
+from .models import branch_config
+from .runs import BEST, CONFIG_FILE, LAST, LOG_FILE, build_model, load_checkpoint, save_atomic, write_config
+from .variants import ALL_VARIANTS, HANDIK, TeachNet, discriminator_for
+
+
+@dataclass
+class TrainConfig:
+    data: str
+    out: str
+    variant: str = "hard-late"
+    model: str = "light"
+    epochs: int = 20
+    batch_size: int = 64
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    lr_step: int = 8  # StepLR period in epochs (the paper: 80 of 200)
+    lr_gamma: float = 0.5
+    consistency_weight: float = 1.0  # hard variants
+    soft_alpha: float = 0.1  # soft variants (the paper's alpha)
+    bound: str = "sigmoid"  # or "clamp" + the joint-limit loss
+    limit_weight: float = 1.0  # used with bound="clamp"
+    share_head: bool = True
+    keypoint_scale_mm: float = 125.0  # HandIK target scale (half the crop cube)
+    patience: int = 5  # epochs without validation improvement before stopping; 0 = never
+    max_minutes: float = 0.0  # wall-clock budget, checked per epoch; 0 = none
+    seed: int = 0
+    workers: int = 0
+    device: str = "auto"
+    amp: str = "auto"  # auto (bf16/fp16 on GPU, off on CPU), off, bf16, fp16
+    threads: int = 0  # torch intra-op threads; 0 = torch's default
+    channels_last: bool = True
+    max_train_batches: int = 0  # per epoch, 0 = all (smoke tests, budgets)
+    name: str = ""
+
+    # fields that may differ when resuming (they do not change what is learnt)
+    RESUMABLE = ("epochs", "patience", "max_minutes", "workers", "device", "threads", "out", "data")
+
+    def validate(self) -> None:
+        if self.variant not in ALL_VARIANTS:
+            raise ValueError(f"unknown variant {self.variant!r}; choose one of {list(ALL_VARIANTS)}")
+        branch_config(self.model)
+        for f in ("epochs", "batch_size"):
+            if getattr(self, f) < 1:
+                raise ValueError(f"{f} must be >= 1, got {getattr(self, f)}")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ValueError(f"lr must be positive, got {self.lr}")
+        if self.amp not in ("auto", "off", "bf16", "fp16"):
+            raise ValueError(f"amp must be auto, off, bf16 or fp16, got {self.amp!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown training config keys {sorted(unknown)}")
+        return cls(**d)
+
+
+def _setup_distributed(cfg: TrainConfig) -> tuple[torch.device, int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if cfg.device == "auto":
+        kind = "cuda" if torch.cuda.is_available() else "cpu"
+    else:
+        kind = torch.device(cfg.device).type
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if kind == "cuda" else "gloo")
+    rank = dist.get_rank() if dist.is_initialized() else 0
+    if kind == "cuda":
+        local = int(os.environ.get("LOCAL_RANK", "0"))
+        device = torch.device("cuda", local) if cfg.device in ("auto", "cuda") else torch.device(cfg.device)
+        torch.cuda.set_device(device)
+    else:
+        device = torch.device(cfg.device if cfg.device != "auto" else "cpu")
+    return device, rank, world
+
+
+def _amp_dtype(cfg: TrainConfig, device: torch.device) -> torch.dtype | None:
+    if cfg.amp == "off" or (cfg.amp == "auto" and device.type != "cuda"):
+        return None
+    if cfg.amp == "fp16" or (cfg.amp == "auto" and not torch.cuda.is_bf16_supported()):
+        return torch.float16
+    return torch.bfloat16
+
+
+class Trainer:
+    def __init__(self, cfg: TrainConfig, train_set: Dataset, val_set: Dataset, space: JointSpace) -> None:
+        cfg.validate()
+        self.cfg, self.space = cfg, space
+        self.device, self.rank, self.world = _setup_distributed(cfg)
+        if cfg.threads:
+            torch.set_num_threads(cfg.threads)
+        torch.manual_seed(cfg.seed)  # identical initial weights on every rank
+        self.model = build_model(cfg.variant, cfg.model, space, **{k: getattr(cfg, k) for k in ("share_head", "bound", "keypoint_scale_mm")})
+        self.model.to(self.device)
+        if cfg.channels_last:
+            self.model.to(memory_format=torch.channels_last)
+        self.disc = discriminator_for(self.model.variant, branch_config(cfg.model)) if isinstance(self.model, TeachNet) else None
+        if self.disc is not None:
+            self.disc.to(self.device)
+        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=cfg.lr) if self.disc is not None else None
+        self.sched = torch.optim.lr_scheduler.StepLR(self.opt, step_size=max(cfg.lr_step, 1), gamma=cfg.lr_gamma if cfg.lr_step else 1.0)
+        self.amp = _amp_dtype(cfg, self.device)
+        self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp == torch.float16)
+        self.net: nn.Module = self.model
+        self.disc_net = self.disc
+        if self.world > 1:
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            self.net = nn.parallel.DistributedDataParallel(self.model, device_ids=ids)
+            if self.disc is not None:
+                self.disc_net = nn.parallel.DistributedDataParallel(self.disc, device_ids=ids)
+        self.train_set, self.val_set = train_set, val_set
+        self.out = Path(cfg.out)
+        self.start_epoch, self.best, self.bad_epochs = 0, math.inf, 0
+        self.keys = self._input_keys()
+
+    def _input_keys(self) -> list[str]:
+        if self.cfg.variant == HANDIK:
+            return ["human", "human_keypoints"]
+        v = self.model.variant
+        return [k for k, on in (("human", v.human), ("robot", v.robot)) if on] + ["joints"]
+
+    # -- one optimisation step ---------------------------------------------------------
+    def _losses(self, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        cfg = self.cfg
+        if cfg.variant == HANDIK:
+            m = self.model
+            pred = self.net(b["human"]) / m.scale_mm
+            return {"keypoints": losses.joint_mse(pred, m.target(b["human_keypoints"]) / m.scale_mm)}
+        target = self.space.select(b["joints"])
+        out = self.net(b.get("human"), b.get("robot"))
+        terms: dict[str, torch.Tensor] = {}
+        for side in ("human", "robot"):
+            if f"q_{side}" in out:
+                terms[side] = losses.joint_mse(out[f"q_{side}"], target)
+        v = self.model.variant
+        if v.consistency == "hard":
+            terms["consistency"] = cfg.consistency_weight * losses.hard_consistency(out["z_human"], out["z_robot"])
+        elif v.consistency == "soft":
+            # the critic's own module (not its DDP wrapper): these critic grads are discarded
+            terms["adversarial"] = cfg.soft_alpha * losses.soft_generator_loss(self.disc, out["z_human"])
+            self._z = (out["z_human"].detach(), out["z_robot"].detach())
+        if cfg.bound == "clamp":
+            lo, hi = self.model.bound.lower, self.model.bound.upper
+            terms["limits"] = cfg.limit_weight * sum(losses.limit_loss(out[k], lo, hi) for k in ("q_human", "q_robot") if k in out)
+        return terms
+
+    def _step(self, b: dict[str, torch.Tensor]) -> dict[str, float]:
+        with torch.autocast(self.device.type, dtype=self.amp or torch.float32, enabled=self.amp is not None):
+            terms = self._losses(b)
+            total = sum(terms.values())
+        self.opt.zero_grad(set_to_none=True)
+        self.scaler.scale(total).backward()
+        self.scaler.step(self.opt)
+        logs = {k: float(v.detach()) for k, v in terms.items()}
+        if self.disc is not None:
+            self.disc_opt.zero_grad(set_to_none=True)
+            with torch.autocast(self.device.type, dtype=self.amp or torch.float32, enabled=self.amp is not None):
+                critic = losses.soft_critic_loss(self.disc_net, *self._z)
+            self.scaler.scale(critic).backward()
+            self.scaler.step(self.disc_opt)
+            logs["critic"] = float(critic.detach())
+        self.scaler.update()
+        logs["total"] = float(total.detach())
+        if not math.isfinite(logs["total"]):
+            raise FloatingPointError(f"training loss became {logs['total']} (terms {logs}); lower the learning rate")
+        return logs
+
+    # -- validation ---------------------------------------------------------------------
+    @torch.no_grad()
+    def validate(self) -> dict[str, float]:
+        self.model.eval()
+        loader = DataLoader(self.val_set, batch_size=256, num_workers=self.cfg.workers)
+        preds, trues = [], []
+        for raw in loader:
+            b = batch_to(raw, self.device, self.keys, self.cfg.channels_last)
+            if self.cfg.variant == HANDIK:
+                preds.append(self.model(b["human"]).float().cpu())
+                trues.append(self.model.target(b["human_keypoints"]).cpu())
+                continue
+            side = "robot" if self.model.human is None else "human"
+            out = self.model(b.get("human"), b.get("robot"))
+            preds.append(out[f"q_{side}"].float().cpu())
+            trues.append(self.space.select(b["joints"]).cpu())
+        self.model.train()
+        p, t = torch.cat(preds).numpy(), torch.cat(trues).numpy()
+        if self.cfg.variant == HANDIK:
+            err = np.linalg.norm(p - t, axis=-1)
+            return {"val_kp_err_mm": float(err.mean()), "score": float(err.mean())}
+        m = {f"val_{k}": v for k, v in summary(joint_errors(p, t, range(p.shape[1]))).items()}
+        m["score"] = m["val_mean_abs_err"]
+        return m
+
+    # -- checkpoints --------------------------------------------------------------------
+    def _state(self, epoch: int, metrics: dict[str, float]) -> dict[str, Any]:
+        return {
+            "epoch": epoch,
+            "config": self.cfg.to_dict(),
+            "joint_space": self.space.to_dict(),
+            "branch": branch_config(self.cfg.model).to_dict(),
+            "model": self.model.state_dict(),
+            "metrics": metrics,
+        }
+
+    def save(self, epoch: int, metrics: dict[str, float], improved: bool) -> None:
+        state = self._state(epoch, metrics)
+        if improved:
+            save_atomic(state, self.out / BEST)
+        state.update(
+            opt=self.opt.state_dict(),
+            sched=self.sched.state_dict(),
+            scaler=self.scaler.state_dict(),
+            best=self.best,
+            bad_epochs=self.bad_epochs,
+        )
+        if self.disc is not None:
+            state.update(disc=self.disc.state_dict(), disc_opt=self.disc_opt.state_dict())
+        save_atomic(state, self.out / LAST)
+
+    def resume(self) -> None:
+        ck = load_checkpoint(self.out / LAST)
+        self.model.load_state_dict(ck["model"])
+        self.opt.load_state_dict(ck["opt"])
+        self.sched.load_state_dict(ck["sched"])
+        self.scaler.load_state_dict(ck["scaler"])
+        if self.disc is not None:
+            self.disc.load_state_dict(ck["disc"])
+            self.disc_opt.load_state_dict(ck["disc_opt"])
+        self.start_epoch, self.best, self.bad_epochs = ck["epoch"] + 1, ck["best"], ck["bad_epochs"]
+        _truncate_log(self.out / LOG_FILE, ck["epoch"])
+
+    # -- the loop -----------------------------------------------------------------------
+    def fit(self) -> dict[str, float]:
+        cfg, main = self.cfg, self.rank == 0
+        t0, last = time.monotonic(), {}
+        self.model.train()
+        for epoch in range(self.start_epoch, cfg.epochs):
+            g = torch.Generator().manual_seed(cfg.seed * 100003 + epoch)
+            torch.manual_seed(cfg.seed * 100003 + epoch)
+            if self.world > 1:
+                sampler = DistributedSampler(self.train_set, seed=cfg.seed + epoch)
+            else:
+                sampler = RandomSampler(self.train_set, generator=g)
+            loader = DataLoader(
+                self.train_set,
+                batch_size=cfg.batch_size,
+                sampler=sampler,
+                num_workers=cfg.workers,
+                drop_last=len(self.train_set) >= 2 * cfg.batch_size * self.world,  # BN needs > 1 sample
+                pin_memory=self.device.type == "cuda",
+                generator=g,
+            )
+            n_batches = min(len(loader), cfg.max_train_batches or len(loader))
+            sums: dict[str, float] = {}
+            te, seen = time.monotonic(), 0
+            bar = tqdm(total=n_batches, desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not main, leave=False)
+            for i, raw in enumerate(loader):
+                if i >= n_batches:
+                    break
+                logs = self._step(batch_to(raw, self.device, self.keys, cfg.channels_last))
+                seen += len(raw[self.keys[0]]) * self.world
+                for k, v in logs.items():
+                    sums[k] = sums.get(k, 0.0) + v
+                bar.update(1)
+                bar.set_postfix(loss=f"{logs['total']:.4f}")
+            bar.close()
+            self.sched.step()
+            row: dict[str, Any] = {"epoch": epoch, "lr": self.opt.param_groups[0]["lr"]}
+            row.update({f"train_{k}": v / max(n_batches, 1) for k, v in sums.items()})
+            row["samples_per_s"] = seen / max(time.monotonic() - te, 1e-9)
+            stop = torch.zeros(1)
+            if main:
+                metrics = self.validate()
+                score = metrics.pop("score")
+                improved = score < self.best
+                self.best, self.bad_epochs = (score, 0) if improved else (self.best, self.bad_epochs + 1)
+                row.update(metrics)
+                row["elapsed_s"] = time.monotonic() - t0
+                _append_log(self.out / LOG_FILE, row)
+                self.save(epoch, {k: float(v) for k, v in row.items()}, improved)
+                tqdm.write(_format_row(row))
+                out_of_time = cfg.max_minutes > 0 and row["elapsed_s"] > 60 * cfg.max_minutes
+                if (cfg.patience and self.bad_epochs >= cfg.patience) or out_of_time:
+                    stop[0] = 1
+                    why = "time budget spent" if out_of_time else f"no improvement for {self.bad_epochs} epochs"
+                    tqdm.write(f"stopping after epoch {epoch + 1}: {why}")
+                last = row
+            if self.world > 1:
+                dist.broadcast(stop, 0)
+            if stop.item():
+                break
+        return last
+
+
+def _append_log(path: Path, row: dict[str, Any]) -> None:
+    rows = _read_log(path)
+    rows.append({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in row.items()})
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def _read_log(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _truncate_log(path: Path, last_epoch: int) -> None:
+    """Drop rows a killed run logged after its last checkpoint."""
+    rows = [r for r in _read_log(path) if int(r["epoch"]) <= last_epoch]
+    path.unlink(missing_ok=True)
+    for r in rows:
+        _append_log(path, r)
+
+
+def _format_row(row: dict[str, Any]) -> str:
+    return "  ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items())
+
+
+def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str, float]:
+    """Train one run into `cfg.out`; returns the last epoch's log row."""
+    cfg.validate()
+    out = Path(cfg.out)
+    if resume:
+        stored = _stored_config(out)
+        changed = {k for k, v in cfg.to_dict().items() if stored.get(k) != v and k not in TrainConfig.RESUMABLE}
+        if changed:
+            raise ValueError(f"--resume with settings that differ from {out / CONFIG_FILE}: {sorted(changed)}")
+        if not (out / LAST).is_file():
+            raise FileNotFoundError(f"--resume: no {LAST} in {out}")
+    elif (out / LAST).exists() or (out / CONFIG_FILE).exists():
+        raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+    train_set = open_split(cfg.data, "train", train=True, hand=hand)
+    val_set = open_split(cfg.data, "val", train=False, hand=hand)
+    space = joint_space_of(train_set, hand)
+    trainer = Trainer(cfg, train_set, val_set, space)
+    if trainer.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        write_config(out, cfg.to_dict())
+    if resume:
+        trainer.resume()
+    try:
+        return trainer.fit()
+    finally:
+        if dist.is_initialized():
+            dist.destroy_process_group()
+
+
+def _stored_config(out: Path) -> dict[str, Any]:
+    try:
+        return json.loads((out / CONFIG_FILE).read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"--resume: {out / CONFIG_FILE} does not exist") from None
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{out / CONFIG_FILE} is not valid JSON: {e}") from None

@@ -1,0 +1,130 @@
+"""The paper's variants (Single Human/Robot, Teach Hard/Soft x Early/Late) and HandIK's net.
+
+Teach variants train both branches at once: each regresses the joints, and a
+consistency term pulls the student's (human) features at the alignment point
+towards the teacher's (robot). With `share_head` (default) the layers after
+the alignment point are one module used by both branches, so an aligned
+student embedding is read by the teacher's regressor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from .joints import JointSpace
+from .losses import Discriminator
+from .models import Bounded, Branch, BranchConfig
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    human: bool  # trains a human (student) branch
+    robot: bool  # trains a robot (teacher) branch
+    consistency: str | None  # "hard", "soft" or None
+    point: str | None  # "early", "late" or None
+
+
+VARIANTS: dict[str, Variant] = {
+    v.name: v
+    for v in (
+        Variant("single-human", True, False, None, None),
+        Variant("single-robot", False, True, None, None),
+        Variant("hard-early", True, True, "hard", "early"),
+        Variant("hard-late", True, True, "hard", "late"),
+        Variant("soft-early", True, True, "soft", "early"),
+        Variant("soft-late", True, True, "soft", "late"),
+    )
+}
+HANDIK = "handik"
+ALL_VARIANTS = (*VARIANTS, HANDIK)
+
+
+def get_variant(name: str) -> Variant:
+    try:
+        return VARIANTS[name]
+    except KeyError:
+        raise ValueError(f"unknown variant {name!r}; choose one of {list(ALL_VARIANTS)}") from None
+
+
+class TeachNet(nn.Module):
+    """Both branches (as the variant needs), bounded outputs over the active joints."""
+
+    def __init__(
+        self, variant: Variant, cfg: BranchConfig, space: JointSpace, share_head: bool = True, bound: str = "sigmoid"
+    ) -> None:
+        super().__init__()
+        self.variant, self.space = variant, space
+        lo, hi = space.active_limits()
+        self.bound = Bounded(lo, hi, bound)
+        n = space.n_active
+        self.human = Branch(cfg, n) if variant.human else None
+        self.robot = Branch(cfg, n) if variant.robot else None
+        if self.human is not None and self.robot is not None and share_head:
+            self.robot.last = self.human.last
+            if variant.point == "early":
+                self.robot.hidden = self.human.hidden
+
+    def _run(self, branch: Branch, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        f = branch.features(x)
+        z = f[self.variant.point or "late"]
+        return self.bound(branch.last(f["late"])), z
+
+    def forward(self, human: torch.Tensor | None, robot: torch.Tensor | None) -> dict[str, torch.Tensor]:
+        """Active-joint predictions `q_human`/`q_robot` and features `z_human`/`z_robot`."""
+        out: dict[str, torch.Tensor] = {}
+        if self.human is not None and human is not None:
+            out["q_human"], out["z_human"] = self._run(self.human, human)
+        if self.robot is not None and robot is not None:
+            out["q_robot"], out["z_robot"] = self._run(self.robot, robot)
+        return out
+
+    def policy(self, side: str = "human") -> JointPolicy:
+        branch = self.human if side == "human" else self.robot
+        if branch is None:
+            raise ValueError(f"variant {self.variant.name} has no {side} branch")
+        return JointPolicy(branch, self.bound, self.space)
+
+
+def discriminator_for(variant: Variant, cfg: BranchConfig) -> Discriminator | None:
+    """The soft variants' critic over the alignment features (own optimiser, not in TeachNet)."""
+    if variant.consistency != "soft":
+        return None
+    return Discriminator(cfg.embedding if variant.point == "early" else (cfg.hidden or (cfg.embedding,))[-1])
+
+
+class JointPolicy(nn.Module):
+    """Deployable branch: (N, 1, 100, 100) crop -> (N, 24) joints, canonical order, within limits."""
+
+    def __init__(self, branch: Branch, bound: Bounded, space: JointSpace) -> None:
+        super().__init__()
+        self.branch, self.bound = branch, bound
+        self.register_buffer("fixed", torch.tensor(space.fixed, dtype=torch.float32))
+        self.register_buffer("active", torch.tensor(space.active, dtype=torch.long))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        q = self.bound(self.branch(x))
+        full = self.fixed.unsqueeze(0).repeat(x.shape[0], 1)
+        return full.index_copy(1, self.active, q)
+
+
+class KeypointNet(nn.Module):
+    """HandIK's first half: 21 human keypoints from the crop, in mm relative to the wrist.
+
+    Targets are scaled by `scale_mm` (half the crop cube) so they are O(1).
+    Retargeting only uses relative vectors, so the wrist offset is not needed.
+    """
+
+    def __init__(self, cfg: BranchConfig, n_keypoints: int = 21, scale_mm: float = 125.0) -> None:
+        super().__init__()
+        self.branch = Branch(cfg, 3 * n_keypoints)
+        self.n_keypoints, self.scale_mm = n_keypoints, float(scale_mm)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.branch(x).view(-1, self.n_keypoints, 3) * self.scale_mm
+
+    def target(self, keypoints_mm: torch.Tensor) -> torch.Tensor:
+        return keypoints_mm - keypoints_mm[:, :1]
