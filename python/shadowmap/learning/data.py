@@ -22,7 +22,7 @@ FAKE_PREFIX = "fake:"
 
 
 def open_split(data: str, split: str, train: bool, hand: Any = None) -> Dataset:
-    """`data` is a dataset directory built by `shadowmap build-dataset`, or `fake:N` for the fake set.
+    """A split of `data`: a `shadowmap build-dataset` folder, or `fake:N` for the fake set.
 
     `train` turns on augmentation and random robot views; evaluation gets the
     dataset's fixed, documented view so metrics are deterministic.
@@ -35,8 +35,12 @@ def open_split(data: str, split: str, train: bool, hand: Any = None) -> Dataset:
         sizes = {"train": n, "val": max(n // 10, 8), "test": max(n // 10, 8)}
         if split not in sizes:
             raise ValueError(f"unknown split {split!r}; choose train, val or test")
-        return FakePairs(sizes[split], seed={"train": 0, "val": 1, "test": 2}[split], space=_fake_space(hand))
-    from shadowmap.dataset import PairDataset  # the dataset package's torch Dataset over the zarr store
+        return FakePairs(
+            sizes[split], seed={"train": 0, "val": 1, "test": 2}[split], space=_fake_space(hand)
+        )
+    from shadowmap.dataset import (
+        PairDataset,
+    )  # the dataset package's torch Dataset over the zarr store
 
     return PairDataset(data, split=split, augment=train, random_view=train)
 
@@ -48,20 +52,24 @@ def joint_space_of(ds: Dataset, hand: Any = None) -> JointSpace:
         return space
     active, fixed = getattr(ds, "active_joints", None), getattr(ds, "fixed_joints", None)
     if active is None or fixed is None:
-        raise ValueError(f"{type(ds).__name__} does not expose active_joints and fixed_joints (the mapping options)")
+        raise ValueError(
+            f"{type(ds).__name__} lacks active_joints / fixed_joints (the mapping options)"
+        )
     return JointSpace.from_hand(list(active), fixed, hand)
 
 
 def _fake_space(hand: Any) -> JointSpace:
-    """The shadowmap hand's space with the paper's default mapping when available, else a toy one."""
+    """The Shadow hand with the paper's 17 active joints when available, else a toy space."""
     try:
         import shadowmap
 
         names = list(shadowmap.JOINT_NAMES)
         active = [n for n in names if n[:2] != "WR" and not n.endswith("J1")]
         h = shadowmap.ShadowHand() if hand is None else hand
-        mid = 0.5 * (np.asarray(h.lower, float) + np.asarray(h.upper, float))  # fake data: any in-range value
-        return JointSpace.from_hand(active, dict(zip(names, mid.tolist())), h)
+        mid = 0.5 * (
+            np.asarray(h.lower, float) + np.asarray(h.upper, float)
+        )  # fake data: any in-range value
+        return JointSpace.from_hand(active, dict(zip(names, mid.tolist(), strict=True)), h)
     except (ImportError, AttributeError):
         return toy_space()
 
@@ -84,11 +92,13 @@ class FakePairs(Dataset):
     the seed, so it is deterministic and costs no memory.
     """
 
-    def __init__(self, n: int, seed: int = 0, space: JointSpace | None = None, size: int = 100) -> None:
+    def __init__(
+        self, n: int, seed: int = 0, space: JointSpace | None = None, size: int = 100
+    ) -> None:
         self.n, self.seed, self.size = n, seed, size
         self.joint_space = space if space is not None else toy_space()
         self.active_joints = self.joint_space.active_names
-        self.fixed_joints = dict(zip(self.joint_space.names, self.joint_space.fixed))
+        self.fixed_joints = dict(zip(self.joint_space.names, self.joint_space.fixed, strict=True))
         a = self.joint_space.n_active
         g = np.random.default_rng(1234)  # the "world" is shared by all splits
         self._anchor = {d: g.uniform(25, 75, (a, 2)) for d in ("human", "robot")}
@@ -125,7 +135,9 @@ class FakePairs(Dataset):
             "human": torch.from_numpy(self._render(u, "human", rng)),
             "robot": torch.from_numpy(self._render(u, "robot", rng)),
             "joints": torch.from_numpy(q.astype(np.float32)),
-            "human_keypoints": torch.from_numpy((u @ self._kp_h).reshape(21, 3).astype(np.float32) + 500),
+            "human_keypoints": torch.from_numpy(
+                (u @ self._kp_h).reshape(21, 3).astype(np.float32) + 500
+            ),
             "robot_keypoints": torch.from_numpy((u @ self._kp_r).reshape(20, 3).astype(np.float32)),
         }
 
@@ -141,7 +153,12 @@ def fake_keypoint_fn(space: JointSpace) -> Any:
     return lambda q: fk(q).reshape(len(q), 15, 3)
 
 
-def batch_to(batch: Mapping[str, torch.Tensor], device: torch.device, keys: Sequence[str], channels_last: bool) -> dict[str, torch.Tensor]:
+def batch_to(
+    batch: Mapping[str, torch.Tensor],
+    device: torch.device,
+    keys: Sequence[str],
+    channels_last: bool,
+) -> dict[str, torch.Tensor]:
     out = {}
     for k in keys:
         t = batch[k].to(device, non_blocking=True)

@@ -60,12 +60,18 @@ def shadow_retarget(keypoints_mm: np.ndarray) -> np.ndarray:
     """HandIK's second half: shadowmap's own retargeting of human keypoints."""
     import shadowmap
 
+    if not hasattr(shadowmap, "retarget"):
+        raise ImportError(
+            "HandIK needs shadowmap.retarget (the retargeting package), which this build lacks"
+        )
     result = shadowmap.retarget(keypoints_mm)
     return np.asarray(getattr(result, "q", result), np.float64)
 
 
 @torch.no_grad()
-def predict(run: Run, data: Dataset, batch_size: int = 256, retarget: RetargetFn | None = None) -> Predictions:
+def predict(
+    run: Run, data: Dataset, batch_size: int = 256, retarget: RetargetFn | None = None
+) -> Predictions:
     """A run's joint predictions over a dataset (human branch; robot for Single Robot)."""
     model = run.model.eval()
     preds, trues = [], []
@@ -77,7 +83,10 @@ def predict(run: Run, data: Dataset, batch_size: int = 256, retarget: RetargetFn
             continue
         side = "robot" if model.human is None else "human"
         preds.append(model.policy(side)(b[side]).numpy())
-    q_pred, q_true = np.concatenate(preds).astype(np.float64), np.concatenate(trues).astype(np.float64)
+    q_pred, q_true = (
+        np.concatenate(preds).astype(np.float64),
+        np.concatenate(trues).astype(np.float64),
+    )
     if q_pred.shape != q_true.shape:
         raise ValueError(f"run {run.name}: predictions {q_pred.shape} vs truth {q_true.shape}")
     if not np.all(np.isfinite(q_pred)):
@@ -89,7 +98,9 @@ def predict(run: Run, data: Dataset, batch_size: int = 256, retarget: RetargetFn
 def score(p: Predictions, keypoint_fn: KeypointFn | None) -> dict[str, Any]:
     err = joint_errors(p.q_pred, p.q_true, p.active)
     res: dict[str, Any] = {"name": p.name, "variant": p.variant, "frames": len(err), **summary(err)}
-    res["per_joint_mae"] = dict(zip([p.joint_names[i] for i in p.active], err.mean(0).tolist(), strict=True))
+    res["per_joint_mae"] = dict(
+        zip([p.joint_names[i] for i in p.active], err.mean(0).tolist(), strict=True)
+    )
     res["curves"] = {
         "joint_max": fraction_below(err.max(1), SWEEPS["joint_max"]).tolist(),
         "joint_mean": fraction_below(err.mean(1), SWEEPS["joint_mean"]).tolist(),
@@ -98,12 +109,17 @@ def score(p: Predictions, keypoint_fn: KeypointFn | None) -> dict[str, Any]:
         kerr = keypoint_errors(keypoint_fn(p.q_pred), keypoint_fn(p.q_true))
         res["mean_keypoint_err_mm"] = float(kerr.mean() * 1e3)
         res["curves"]["keypoint_max"] = fraction_below(kerr.max(1), SWEEPS["keypoint_max"]).tolist()
-        res["curves"]["keypoint_mean"] = fraction_below(kerr.mean(1), SWEEPS["keypoint_mean"]).tolist()
+        res["curves"]["keypoint_mean"] = fraction_below(
+            kerr.mean(1), SWEEPS["keypoint_mean"]
+        ).tolist()
     return res
 
 
 def markdown_table(results: Sequence[dict[str, Any]]) -> str:
-    head = [f"max err < {t:g} rad" for t in HIGH_PRECISION] + ["mean abs err (rad)", "mean keypoint err (mm)"]
+    head = [f"max err < {t:g} rad" for t in HIGH_PRECISION] + [
+        "mean abs err (rad)",
+        "mean keypoint err (mm)",
+    ]
     lines = ["| run | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
     for r in results:
         cells = [f"{100 * r[f'max_err_below_{t:g}']:.2f} %" for t in HIGH_PRECISION]
@@ -144,7 +160,12 @@ def plot(results: Sequence[dict[str, Any]], out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(max(6, 0.5 * len(joints)), 4), dpi=120)
     w = 0.8 / len(results)
     for k, r in enumerate(results):
-        ax.bar(np.arange(len(joints)) + (k - (len(results) - 1) / 2) * w, list(r["per_joint_mae"].values()), w, label=r["name"])
+        ax.bar(
+            np.arange(len(joints)) + (k - (len(results) - 1) / 2) * w,
+            list(r["per_joint_mae"].values()),
+            w,
+            label=r["name"],
+        )
     ax.set_xticks(np.arange(len(joints)), joints, rotation=60, fontsize=7)
     ax.set(ylabel="mean absolute error (rad)")
     ax.legend(fontsize=7)
@@ -155,18 +176,26 @@ def plot(results: Sequence[dict[str, Any]], out: Path) -> list[Path]:
     return written
 
 
-def compare(preds: Sequence[Predictions], out: str | Path, keypoint_fn: KeypointFn | None) -> list[dict[str, Any]]:
+def compare(
+    preds: Sequence[Predictions], out: str | Path, keypoint_fn: KeypointFn | None
+) -> list[dict[str, Any]]:
     """Score several runs on the same frames and write figures, table and JSON into `out`."""
     if not preds:
         raise ValueError("compare: no runs given")
     first = preds[0]
     for p in preds[1:]:
         if p.active != first.active or not np.array_equal(p.q_true, first.q_true):
-            raise ValueError(f"runs {first.name} and {p.name} were not evaluated on the same frames and joints")
+            raise ValueError(
+                f"runs {first.name} and {p.name} were not evaluated on the same frames and joints"
+            )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = [score(p, keypoint_fn) for p in preds]
     (out / "table.md").write_text(markdown_table(results))
-    (out / "metrics.json").write_text(json.dumps({"sweeps": {k: v.tolist() for k, v in SWEEPS.items()}, "runs": results}, indent=1))
+    (out / "metrics.json").write_text(
+        json.dumps(
+            {"sweeps": {k: v.tolist() for k, v in SWEEPS.items()}, "runs": results}, indent=1
+        )
+    )
     plot(results, out)
     return results

@@ -19,7 +19,9 @@ from .variants import HANDIK
 
 def policy_of(run: Run, side: str = "human") -> torch.nn.Module:
     if run.variant == HANDIK:
-        raise ValueError("HandIK's network predicts keypoints, not joints: export a TeachNet variant")
+        raise ValueError(
+            "HandIK's network predicts keypoints, not joints: export a TeachNet variant"
+        )
     return run.model.policy(side).eval()
 
 
@@ -50,7 +52,9 @@ def export_torchscript(policy: torch.nn.Module, path: str | Path) -> Path:
     return path
 
 
-def check_outputs(policy: torch.nn.Module, onnx_path: Path | None, ts_path: Path | None, batch: int = 8) -> dict[str, float]:
+def check_outputs(
+    policy: torch.nn.Module, onnx_path: Path | None, ts_path: Path | None, batch: int = 8
+) -> dict[str, float]:
     """Largest absolute difference (rad) of each export from PyTorch on random crops."""
     x = _example(batch)
     with torch.no_grad():
@@ -68,7 +72,14 @@ def check_outputs(policy: torch.nn.Module, onnx_path: Path | None, ts_path: Path
     return diffs
 
 
-def export_run(run: Run, out: str | Path, side: str = "human", onnx: bool = True, torchscript: bool = True, tol: float = 1e-4) -> dict[str, object]:
+def export_run(
+    run: Run,
+    out: str | Path,
+    side: str = "human",
+    onnx: bool = True,
+    torchscript: bool = True,
+    tol: float = 1e-4,
+) -> dict[str, object]:
     """Write `policy.onnx` / `policy.pt` and `policy.json` (joint space, checks) into `out`."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -79,6 +90,12 @@ def export_run(run: Run, out: str | Path, side: str = "human", onnx: bool = True
     bad = {k: v for k, v in diffs.items() if not v <= tol}
     if bad:
         raise RuntimeError(f"exported model differs from PyTorch by {bad} rad (tolerance {tol})")
-    meta = {"run": str(run.path), "variant": run.variant, "side": side, "joint_space": run.space.to_dict(), "max_abs_diff": diffs}
+    meta = {
+        "run": str(run.path),
+        "variant": run.variant,
+        "side": side,
+        "joint_space": run.space.to_dict(),
+        "max_abs_diff": diffs,
+    }
     (out / "policy.json").write_text(json.dumps(meta, indent=1))
     return meta

@@ -28,17 +28,28 @@ class JointSpace:
         n = len(self.names)
         for field in ("lower", "upper", "fixed"):
             if len(getattr(self, field)) != n:
-                raise ValueError(f"JointSpace.{field} has {len(getattr(self, field))} values, expected {n}")
+                raise ValueError(
+                    f"JointSpace.{field} has {len(getattr(self, field))} values, expected {n}"
+                )
         if not self.active:
             raise ValueError("JointSpace.active is empty: at least one joint must be predicted")
-        if list(self.active) != sorted(set(self.active)) or not 0 <= self.active[0] <= self.active[-1] < n:
-            raise ValueError(f"JointSpace.active must be distinct ascending indices < {n}, got {self.active}")
+        if (
+            list(self.active) != sorted(set(self.active))
+            or not 0 <= self.active[0] <= self.active[-1] < n
+        ):
+            raise ValueError(
+                f"JointSpace.active must be distinct ascending indices < {n}, got {self.active}"
+            )
         lo, hi = np.asarray(self.lower), np.asarray(self.upper)
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
             raise ValueError("JointSpace limits must be finite with lower <= upper")
         fx = np.asarray(self.fixed)
         inactive = np.setdiff1d(np.arange(n), self.active)
-        bad = inactive[(fx[inactive] < lo[inactive]) | (fx[inactive] > hi[inactive]) | ~np.isfinite(fx[inactive])]
+        bad = inactive[
+            (fx[inactive] < lo[inactive])
+            | (fx[inactive] > hi[inactive])
+            | ~np.isfinite(fx[inactive])
+        ]
         if bad.size:
             raise ValueError(f"fixed values outside the limits for {[self.names[i] for i in bad]}")
 
@@ -54,20 +65,28 @@ class JointSpace:
         names = tuple(names)
         unknown = [a for a in active_names if a not in names]
         if unknown:
-            raise ValueError(f"active joints {unknown} are not among the hand's joints {list(names)}")
+            raise ValueError(
+                f"active joints {unknown} are not among the hand's joints {list(names)}"
+            )
         active = tuple(sorted(names.index(a) for a in set(active_names)))
         if isinstance(fixed, Mapping):
             missing = [n for i, n in enumerate(names) if i not in active and n not in fixed]
             if missing:
                 raise ValueError(f"no fixed value given for the inactive joints {missing}")
-            vals = [float(fixed.get(n, 0.5 * (lo + hi))) for n, lo, hi in zip(names, lower, upper)]
+            vals = [
+                float(fixed.get(n, 0.5 * (lo + hi)))
+                for n, lo, hi in zip(names, lower, upper, strict=True)
+            ]
         else:
             vals = [float(v) for v in fixed]
         return cls(names, tuple(map(float, lower)), tuple(map(float, upper)), active, tuple(vals))
 
     @classmethod
     def from_hand(
-        cls, active_names: Sequence[str], fixed: Mapping[str, float] | Sequence[float], hand: Any = None
+        cls,
+        active_names: Sequence[str],
+        fixed: Mapping[str, float] | Sequence[float],
+        hand: Any = None,
     ) -> JointSpace:
         """Limits from shadowmap's hand model (ShadowHand() unless one is given)."""
         import shadowmap
@@ -95,7 +114,9 @@ class JointSpace:
     def expand(self, q_active: torch.Tensor) -> torch.Tensor:
         """(N, A) active joints -> (N, 24) full vector with the fixed values elsewhere."""
         if q_active.shape[-1] != self.n_active:
-            raise ValueError(f"expected {self.n_active} active joint values, got shape {tuple(q_active.shape)}")
+            raise ValueError(
+                f"expected {self.n_active} active joint values, got shape {tuple(q_active.shape)}"
+            )
         full = torch.tensor(self.fixed, dtype=q_active.dtype, device=q_active.device)
         full = full.expand(*q_active.shape[:-1], len(self.names)).clone()
         full[..., list(self.active)] = q_active
@@ -104,7 +125,9 @@ class JointSpace:
     def select(self, q_full: torch.Tensor) -> torch.Tensor:
         """(N, 24) -> (N, A)."""
         if q_full.shape[-1] != len(self.names):
-            raise ValueError(f"expected {len(self.names)} joint values, got shape {tuple(q_full.shape)}")
+            raise ValueError(
+                f"expected {len(self.names)} joint values, got shape {tuple(q_full.shape)}"
+            )
         return q_full[..., list(self.active)]
 
     def to_dict(self) -> dict[str, Any]:

@@ -10,7 +10,9 @@ from torch import nn
 def joint_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Mean squared joint-angle error over batch and joints (rad^2)."""
     if pred.shape != target.shape:
-        raise ValueError(f"joint_mse: prediction {tuple(pred.shape)} vs target {tuple(target.shape)}")
+        raise ValueError(
+            f"joint_mse: prediction {tuple(pred.shape)} vs target {tuple(target.shape)}"
+        )
     return F.mse_loss(pred.float(), target.float())
 
 
@@ -32,7 +34,7 @@ class Discriminator(nn.Module):
     def __init__(self, dim: int, hidden: tuple[int, ...] = (64, 64)) -> None:
         super().__init__()
         layers: list[nn.Module] = []
-        for a, b in zip((dim, *hidden[:-1]), hidden):
+        for a, b in zip((dim, *hidden[:-1]), hidden, strict=True):
             layers += [nn.Linear(a, b), nn.LeakyReLU(0.2, inplace=True)]
         layers.append(nn.Linear(hidden[-1], 1))
         self.net = nn.Sequential(*layers)
@@ -47,7 +49,9 @@ def soft_generator_loss(disc: nn.Module, z_student: torch.Tensor) -> torch.Tenso
     return F.binary_cross_entropy_with_logits(logits, torch.ones_like(logits))
 
 
-def soft_critic_loss(disc: nn.Module, z_student: torch.Tensor, z_teacher: torch.Tensor) -> torch.Tensor:
+def soft_critic_loss(
+    disc: nn.Module, z_student: torch.Tensor, z_teacher: torch.Tensor
+) -> torch.Tensor:
     """The critic's loss on detached embeddings (one forward over both halves)."""
     z = torch.cat([z_teacher.detach(), z_student.detach()])
     labels = torch.cat([torch.ones(len(z_teacher)), torch.zeros(len(z_student))]).to(z.device)

@@ -20,14 +20,18 @@ def joint_errors(pred: np.ndarray, true: np.ndarray, active: list[int] | np.ndar
     """(N, A) absolute joint-angle errors over the active joints."""
     pred, true = np.asarray(pred, float), np.asarray(true, float)
     if pred.shape != true.shape or pred.ndim != 2:
-        raise ValueError(f"joint_errors: prediction {pred.shape} vs truth {true.shape}, expected equal (N, J)")
+        raise ValueError(
+            f"joint_errors: prediction {pred.shape} vs truth {true.shape}, expected equal (N, J)"
+        )
     return np.abs(pred - true)[:, np.asarray(active)]
 
 
 def keypoint_errors(kp_pred: np.ndarray, kp_true: np.ndarray) -> np.ndarray:
     """(N, K) Euclidean keypoint distances."""
     if kp_pred.shape != kp_true.shape or kp_pred.ndim != 3:
-        raise ValueError(f"keypoint_errors: {kp_pred.shape} vs {kp_true.shape}, expected equal (N, K, 3)")
+        raise ValueError(
+            f"keypoint_errors: {kp_pred.shape} vs {kp_true.shape}, expected equal (N, K, 3)"
+        )
     return np.linalg.norm(np.asarray(kp_pred, float) - np.asarray(kp_true, float), axis=-1)
 
 
@@ -35,6 +39,6 @@ def summary(err: np.ndarray) -> dict[str, float]:
     """Scalar metrics of (N, A) joint errors: means and the high-precision fractions."""
     worst = err.max(1)
     out = {"mean_abs_err": float(err.mean()), "mean_max_err": float(worst.mean())}
-    for t, f in zip(HIGH_PRECISION, fraction_below(worst, np.array(HIGH_PRECISION))):
+    for t, f in zip(HIGH_PRECISION, fraction_below(worst, np.array(HIGH_PRECISION)), strict=True):
         out[f"max_err_below_{t:g}"] = float(f)
     return out

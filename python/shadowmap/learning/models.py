@@ -42,7 +42,9 @@ def branch_config(name: str) -> BranchConfig:
     try:
         return CONFIGS[name]
     except KeyError:
-        raise ValueError(f"unknown model config {name!r}; choose one of {sorted(CONFIGS)}") from None
+        raise ValueError(
+            f"unknown model config {name!r}; choose one of {sorted(CONFIGS)}"
+        ) from None
 
 
 class ResidualBlock(nn.Module):
@@ -57,7 +59,11 @@ class ResidualBlock(nn.Module):
             nn.Conv2d(cout, cout, 3, padding=1, bias=False),
             nn.BatchNorm2d(cout),
         )
-        self.short = nn.Identity() if cin == cout else nn.Sequential(nn.Conv2d(cin, cout, 1, bias=False), nn.BatchNorm2d(cout))
+        self.short = (
+            nn.Identity()
+            if cin == cout
+            else nn.Sequential(nn.Conv2d(cin, cout, 1, bias=False), nn.BatchNorm2d(cout))
+        )
         self.act = nn.ReLU(inplace=True)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -66,7 +72,9 @@ class ResidualBlock(nn.Module):
 
 def _down(c: int) -> nn.Sequential:
     # the released network halves resolution with a 1x1 stride-2 conv at each stage end
-    return nn.Sequential(nn.Conv2d(c, c, 1, stride=2, bias=False), nn.BatchNorm2d(c), nn.ReLU(inplace=True))
+    return nn.Sequential(
+        nn.Conv2d(c, c, 1, stride=2, bias=False), nn.BatchNorm2d(c), nn.ReLU(inplace=True)
+    )
 
 
 class Encoder(nn.Module):
@@ -108,7 +116,9 @@ class Branch(nn.Module):
         self.encoder = Encoder(cfg)
         self.embed = _fc(self.encoder.out_features, cfg.embedding)
         widths = (cfg.embedding, *cfg.hidden)
-        self.hidden = nn.Sequential(*[_fc(a, b) for a, b in zip(widths[:-1], widths[1:])])
+        self.hidden = nn.Sequential(
+            *[_fc(a, b) for a, b in zip(widths[:-1], widths[1:], strict=True)]
+        )
         self.last = nn.Linear(widths[-1], n_out)
         self.early_dim, self.late_dim = cfg.embedding, widths[-1]
 

@@ -22,13 +22,20 @@ from .models import BranchConfig, branch_config
 from .variants import HANDIK, KeypointNet, TeachNet, get_variant
 
 CONFIG_FILE, LOG_FILE, LAST, BEST = "config.json", "log.csv", "last.pt", "best.pt"
+DONE_FILE = "done.json"  # written when training ended normally (epochs, patience or budget)
 
 
 def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw: Any) -> nn.Module:
     cfg = branch_config(model) if isinstance(model, str) else model
     if variant == HANDIK:
         return KeypointNet(cfg, scale_mm=kw.get("keypoint_scale_mm", 125.0))
-    return TeachNet(get_variant(variant), cfg, space, share_head=kw.get("share_head", True), bound=kw.get("bound", "sigmoid"))
+    return TeachNet(
+        get_variant(variant),
+        cfg,
+        space,
+        share_head=kw.get("share_head", True),
+        bound=kw.get("bound", "sigmoid"),
+    )
 
 
 def model_kwargs(config: dict[str, Any]) -> dict[str, Any]:
@@ -81,11 +88,15 @@ def load_run(path: str | Path, which: str = BEST) -> Run:
         if key not in ck:
             raise ValueError(f"{ckpt_path} lacks {key!r}: not a shadowmap training checkpoint")
     space = JointSpace.from_dict(ck["joint_space"])
-    cfg = BranchConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["branch"].items()})
+    cfg = BranchConfig(
+        **{k: tuple(v) if isinstance(v, list) else v for k, v in ck["branch"].items()}
+    )
     model = build_model(ck["config"]["variant"], cfg, space, **model_kwargs(ck["config"]))
     model.load_state_dict(ck["model"])
     model.eval()
-    return Run(path, ck["config"], space, model, int(ck.get("epoch", -1)), dict(ck.get("metrics", {})))
+    return Run(
+        path, ck["config"], space, model, int(ck.get("epoch", -1)), dict(ck.get("metrics", {}))
+    )
 
 
 def write_config(out: Path, config: dict[str, Any]) -> None:

@@ -29,7 +29,17 @@ from .data import batch_to, joint_space_of, open_split
 from .joints import JointSpace
 from .metrics import joint_errors, summary
 from .models import branch_config
-from .runs import BEST, CONFIG_FILE, LAST, LOG_FILE, build_model, load_checkpoint, save_atomic, write_config
+from .runs import (
+    BEST,
+    CONFIG_FILE,
+    DONE_FILE,
+    LAST,
+    LOG_FILE,
+    build_model,
+    load_checkpoint,
+    save_atomic,
+    write_config,
+)
 from .variants import ALL_VARIANTS, HANDIK, TeachNet, discriminator_for
 
 
@@ -67,7 +77,9 @@ class TrainConfig:
 
     def validate(self) -> None:
         if self.variant not in ALL_VARIANTS:
-            raise ValueError(f"unknown variant {self.variant!r}; choose one of {list(ALL_VARIANTS)}")
+            raise ValueError(
+                f"unknown variant {self.variant!r}; choose one of {list(ALL_VARIANTS)}"
+            )
         branch_config(self.model)
         for f in ("epochs", "batch_size"):
             if getattr(self, f) < 1:
@@ -100,7 +112,11 @@ def _setup_distributed(cfg: TrainConfig) -> tuple[torch.device, int, int]:
     rank = dist.get_rank() if dist.is_initialized() else 0
     if kind == "cuda":
         local = int(os.environ.get("LOCAL_RANK", "0"))
-        device = torch.device("cuda", local) if cfg.device in ("auto", "cuda") else torch.device(cfg.device)
+        device = (
+            torch.device("cuda", local)
+            if cfg.device in ("auto", "cuda")
+            else torch.device(cfg.device)
+        )
         torch.cuda.set_device(device)
     else:
         device = torch.device(cfg.device if cfg.device != "auto" else "cpu")
@@ -116,23 +132,40 @@ def _amp_dtype(cfg: TrainConfig, device: torch.device) -> torch.dtype | None:
 
 
 class Trainer:
-    def __init__(self, cfg: TrainConfig, train_set: Dataset, val_set: Dataset, space: JointSpace) -> None:
+    def __init__(
+        self, cfg: TrainConfig, train_set: Dataset, val_set: Dataset, space: JointSpace
+    ) -> None:
         cfg.validate()
         self.cfg, self.space = cfg, space
         self.device, self.rank, self.world = _setup_distributed(cfg)
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         torch.manual_seed(cfg.seed)  # identical initial weights on every rank
-        self.model = build_model(cfg.variant, cfg.model, space, **{k: getattr(cfg, k) for k in ("share_head", "bound", "keypoint_scale_mm")})
+        self.model = build_model(
+            cfg.variant,
+            cfg.model,
+            space,
+            **{k: getattr(cfg, k) for k in ("share_head", "bound", "keypoint_scale_mm")},
+        )
         self.model.to(self.device)
         if cfg.channels_last:
             self.model.to(memory_format=torch.channels_last)
-        self.disc = discriminator_for(self.model.variant, branch_config(cfg.model)) if isinstance(self.model, TeachNet) else None
+        self.disc = (
+            discriminator_for(self.model.variant, branch_config(cfg.model))
+            if isinstance(self.model, TeachNet)
+            else None
+        )
         if self.disc is not None:
             self.disc.to(self.device)
-        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-        self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=cfg.lr) if self.disc is not None else None
-        self.sched = torch.optim.lr_scheduler.StepLR(self.opt, step_size=max(cfg.lr_step, 1), gamma=cfg.lr_gamma if cfg.lr_step else 1.0)
+        self.opt = torch.optim.Adam(
+            self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay
+        )
+        self.disc_opt = (
+            torch.optim.Adam(self.disc.parameters(), lr=cfg.lr) if self.disc is not None else None
+        )
+        self.sched = torch.optim.lr_scheduler.StepLR(
+            self.opt, step_size=max(cfg.lr_step, 1), gamma=cfg.lr_gamma if cfg.lr_step else 1.0
+        )
         self.amp = _amp_dtype(cfg, self.device)
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp == torch.float16)
         self.net: nn.Module = self.model
@@ -146,6 +179,7 @@ class Trainer:
         self.out = Path(cfg.out)
         self.start_epoch, self.best, self.bad_epochs = 0, math.inf, 0
         self.keys = self._input_keys()
+        self.stop_reason = "all epochs done"
 
     def _input_keys(self) -> list[str]:
         if self.cfg.variant == HANDIK:
@@ -159,7 +193,9 @@ class Trainer:
         if cfg.variant == HANDIK:
             m = self.model
             pred = self.net(b["human"]) / m.scale_mm
-            return {"keypoints": losses.joint_mse(pred, m.target(b["human_keypoints"]) / m.scale_mm)}
+            return {
+                "keypoints": losses.joint_mse(pred, m.target(b["human_keypoints"]) / m.scale_mm)
+            }
         target = self.space.select(b["joints"])
         out = self.net(b.get("human"), b.get("robot"))
         terms: dict[str, torch.Tensor] = {}
@@ -168,18 +204,26 @@ class Trainer:
                 terms[side] = losses.joint_mse(out[f"q_{side}"], target)
         v = self.model.variant
         if v.consistency == "hard":
-            terms["consistency"] = cfg.consistency_weight * losses.hard_consistency(out["z_human"], out["z_robot"])
+            terms["consistency"] = cfg.consistency_weight * losses.hard_consistency(
+                out["z_human"], out["z_robot"]
+            )
         elif v.consistency == "soft":
             # the critic's own module (not its DDP wrapper): these critic grads are discarded
-            terms["adversarial"] = cfg.soft_alpha * losses.soft_generator_loss(self.disc, out["z_human"])
+            terms["adversarial"] = cfg.soft_alpha * losses.soft_generator_loss(
+                self.disc, out["z_human"]
+            )
             self._z = (out["z_human"].detach(), out["z_robot"].detach())
         if cfg.bound == "clamp":
             lo, hi = self.model.bound.lower, self.model.bound.upper
-            terms["limits"] = cfg.limit_weight * sum(losses.limit_loss(out[k], lo, hi) for k in ("q_human", "q_robot") if k in out)
+            terms["limits"] = cfg.limit_weight * sum(
+                losses.limit_loss(out[k], lo, hi) for k in ("q_human", "q_robot") if k in out
+            )
         return terms
 
     def _step(self, b: dict[str, torch.Tensor]) -> dict[str, float]:
-        with torch.autocast(self.device.type, dtype=self.amp or torch.float32, enabled=self.amp is not None):
+        with torch.autocast(
+            self.device.type, dtype=self.amp or torch.float32, enabled=self.amp is not None
+        ):
             terms = self._losses(b)
             total = sum(terms.values())
         self.opt.zero_grad(set_to_none=True)
@@ -188,7 +232,9 @@ class Trainer:
         logs = {k: float(v.detach()) for k, v in terms.items()}
         if self.disc is not None:
             self.disc_opt.zero_grad(set_to_none=True)
-            with torch.autocast(self.device.type, dtype=self.amp or torch.float32, enabled=self.amp is not None):
+            with torch.autocast(
+                self.device.type, dtype=self.amp or torch.float32, enabled=self.amp is not None
+            ):
                 critic = losses.soft_critic_loss(self.disc_net, *self._z)
             self.scaler.scale(critic).backward()
             self.scaler.step(self.disc_opt)
@@ -196,7 +242,9 @@ class Trainer:
         self.scaler.update()
         logs["total"] = float(total.detach())
         if not math.isfinite(logs["total"]):
-            raise FloatingPointError(f"training loss became {logs['total']} (terms {logs}); lower the learning rate")
+            raise FloatingPointError(
+                f"training loss became {logs['total']} (terms {logs}); lower the learning rate"
+            )
         return logs
 
     # -- validation ---------------------------------------------------------------------
@@ -279,14 +327,20 @@ class Trainer:
                 batch_size=cfg.batch_size,
                 sampler=sampler,
                 num_workers=cfg.workers,
-                drop_last=len(self.train_set) >= 2 * cfg.batch_size * self.world,  # BN needs > 1 sample
+                drop_last=len(self.train_set)
+                >= 2 * cfg.batch_size * self.world,  # BN needs > 1 sample
                 pin_memory=self.device.type == "cuda",
                 generator=g,
             )
             n_batches = min(len(loader), cfg.max_train_batches or len(loader))
             sums: dict[str, float] = {}
             te, seen = time.monotonic(), 0
-            bar = tqdm(total=n_batches, desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not main, leave=False)
+            bar = tqdm(
+                total=n_batches,
+                desc=f"epoch {epoch + 1}/{cfg.epochs}",
+                disable=not main,
+                leave=False,
+            )
             for i, raw in enumerate(loader):
                 if i >= n_batches:
                     break
@@ -306,7 +360,9 @@ class Trainer:
                 metrics = self.validate()
                 score = metrics.pop("score")
                 improved = score < self.best
-                self.best, self.bad_epochs = (score, 0) if improved else (self.best, self.bad_epochs + 1)
+                self.best, self.bad_epochs = (
+                    (score, 0) if improved else (self.best, self.bad_epochs + 1)
+                )
                 row.update(metrics)
                 row["elapsed_s"] = time.monotonic() - t0
                 _append_log(self.out / LOG_FILE, row)
@@ -315,8 +371,12 @@ class Trainer:
                 out_of_time = cfg.max_minutes > 0 and row["elapsed_s"] > 60 * cfg.max_minutes
                 if (cfg.patience and self.bad_epochs >= cfg.patience) or out_of_time:
                     stop[0] = 1
-                    why = "time budget spent" if out_of_time else f"no improvement for {self.bad_epochs} epochs"
-                    tqdm.write(f"stopping after epoch {epoch + 1}: {why}")
+                    self.stop_reason = (
+                        "time budget spent"
+                        if out_of_time
+                        else f"no improvement for {self.bad_epochs} epochs"
+                    )
+                    tqdm.write(f"stopping after epoch {epoch + 1}: {self.stop_reason}")
                 last = row
             if self.world > 1:
                 dist.broadcast(stop, 0)
@@ -362,13 +422,22 @@ def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str,
     out = Path(cfg.out)
     if resume:
         stored = _stored_config(out)
-        changed = {k for k, v in cfg.to_dict().items() if stored.get(k) != v and k not in TrainConfig.RESUMABLE}
+        changed = {
+            k
+            for k, v in cfg.to_dict().items()
+            if stored.get(k) != v and k not in TrainConfig.RESUMABLE
+        }
         if changed:
-            raise ValueError(f"--resume with settings that differ from {out / CONFIG_FILE}: {sorted(changed)}")
+            raise ValueError(
+                f"--resume with settings that differ from {out / CONFIG_FILE}: {sorted(changed)}"
+            )
         if not (out / LAST).is_file():
             raise FileNotFoundError(f"--resume: no {LAST} in {out}")
+        (out / DONE_FILE).unlink(missing_ok=True)
     elif (out / LAST).exists() or (out / CONFIG_FILE).exists():
-        raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+        raise FileExistsError(
+            f"{out} already holds a run; pass --resume to continue it or choose another --out"
+        )
     train_set = open_split(cfg.data, "train", train=True, hand=hand)
     val_set = open_split(cfg.data, "val", train=False, hand=hand)
     space = joint_space_of(train_set, hand)
@@ -379,7 +448,12 @@ def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str,
     if resume:
         trainer.resume()
     try:
-        return trainer.fit()
+        last = trainer.fit()
+        if trainer.rank == 0:
+            (out / DONE_FILE).write_text(
+                json.dumps({"reason": trainer.stop_reason, "last": last}, indent=1) + "\n"
+            )
+        return last
     finally:
         if dist.is_initialized():
             dist.destroy_process_group()

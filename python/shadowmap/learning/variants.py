@@ -54,7 +54,12 @@ class TeachNet(nn.Module):
     """Both branches (as the variant needs), bounded outputs over the active joints."""
 
     def __init__(
-        self, variant: Variant, cfg: BranchConfig, space: JointSpace, share_head: bool = True, bound: str = "sigmoid"
+        self,
+        variant: Variant,
+        cfg: BranchConfig,
+        space: JointSpace,
+        share_head: bool = True,
+        bound: str = "sigmoid",
     ) -> None:
         super().__init__()
         self.variant, self.space = variant, space
@@ -73,7 +78,9 @@ class TeachNet(nn.Module):
         z = f[self.variant.point or "late"]
         return self.bound(branch.last(f["late"])), z
 
-    def forward(self, human: torch.Tensor | None, robot: torch.Tensor | None) -> dict[str, torch.Tensor]:
+    def forward(
+        self, human: torch.Tensor | None, robot: torch.Tensor | None
+    ) -> dict[str, torch.Tensor]:
         """Active-joint predictions `q_human`/`q_robot` and features `z_human`/`z_robot`."""
         out: dict[str, torch.Tensor] = {}
         if self.human is not None and human is not None:
@@ -93,11 +100,13 @@ def discriminator_for(variant: Variant, cfg: BranchConfig) -> Discriminator | No
     """The soft variants' critic over the alignment features (own optimiser, not in TeachNet)."""
     if variant.consistency != "soft":
         return None
-    return Discriminator(cfg.embedding if variant.point == "early" else (cfg.hidden or (cfg.embedding,))[-1])
+    return Discriminator(
+        cfg.embedding if variant.point == "early" else (cfg.hidden or (cfg.embedding,))[-1]
+    )
 
 
 class JointPolicy(nn.Module):
-    """Deployable branch: (N, 1, 100, 100) crop -> (N, 24) joints, canonical order, within limits."""
+    """Deployable branch: (N, 1, 100, 100) crop -> (N, 24) joints, canonical order, in limits."""
 
     def __init__(self, branch: Branch, bound: Bounded, space: JointSpace) -> None:
         super().__init__()

@@ -1,0 +1,36 @@
+"""``shadowmap evaluate``: the paper's metrics for one or more runs on the same test split."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="compare trained runs: curves, per-joint errors, table",
+        description=__doc__,
+    )
+    p.add_argument("runs", nargs="+", type=Path, help="run folders")
+    p.add_argument("--data", required=True, help="dataset folder (or fake:N)")
+    p.add_argument("--split", default="test", help="split to evaluate (default test)")
+    p.add_argument(
+        "--out", type=Path, required=True, help="folder for PNG figures, table.md, metrics.json"
+    )
+    p.add_argument("--batch-size", type=int, default=256)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from shadowmap.learning.study import evaluate_runs
+
+    try:
+        results = evaluate_runs(
+            args.runs, args.data, args.out, split=args.split, batch_size=args.batch_size
+        )
+    except (FileNotFoundError, ValueError, ImportError) as e:
+        raise SystemExit(f"shadowmap evaluate: {e}") from None
+    print((args.out / "table.md").read_text(), end="")
+    print(f"{len(results)} runs evaluated; figures in {args.out}")
+    return 0

@@ -1,0 +1,38 @@
+"""``shadowmap export``: a trained run's human branch as ONNX and TorchScript, output-checked."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export", help="export a trained branch to ONNX and TorchScript", description=__doc__
+    )
+    p.add_argument("run", type=Path, help="run folder (or a .pt checkpoint in one)")
+    p.add_argument(
+        "--out", type=Path, required=True, help="folder for policy.onnx, policy.pt, policy.json"
+    )
+    p.add_argument(
+        "--side", choices=("human", "robot"), default="human", help="which branch (default human)"
+    )
+    p.add_argument("--no-onnx", action="store_true")
+    p.add_argument("--no-torchscript", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from shadowmap.learning.export import export_run
+    from shadowmap.learning.runs import load_run
+
+    try:
+        meta = export_run(
+            load_run(args.run), args.out, args.side, not args.no_onnx, not args.no_torchscript
+        )
+    except (FileNotFoundError, ValueError, RuntimeError) as e:
+        raise SystemExit(f"shadowmap export: {e}") from None
+    for kind, diff in meta["max_abs_diff"].items():
+        print(f"{kind}: matches PyTorch within {diff:.2e} rad")
+    print(f"wrote {args.out}")
+    return 0

@@ -1,0 +1,73 @@
+"""``shadowmap train``: train one TeachNet variant (or HandIK's keypoint net) into a run folder.
+
+Every `TrainConfig` field is an option (``--batch-size``, ``--lr``, ...); a JSON
+``--config`` file gives defaults that explicit options override. Multi-GPU or
+multi-node: launch the same command through ``torchrun``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+HELP = {
+    "data": "dataset folder from `shadowmap build-dataset`, or fake:N for a synthetic smoke set",
+    "out": "run folder (config.json, log.csv, last.pt, best.pt)",
+    "variant": "single-human, single-robot, hard-early, hard-late, soft-early, soft-late, handik",
+    "model": "branch size: light (real-time CPU) or faithful (the released network)",
+}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    from shadowmap.learning.train import TrainConfig
+
+    p = sub.add_parser("train", help="train a TeachNet variant", description=__doc__)
+    p.add_argument("--config", type=Path, help="JSON file of TrainConfig fields")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
+    for f in dataclasses.fields(TrainConfig):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=None)
+        else:
+            conv = {"int": int, "float": float, "str": str}[str(f.type)]
+            p.add_argument(
+                flag, type=conv, default=None, help=HELP.get(f.name, f"default {f.default}")
+            )
+    p.set_defaults(func=run)
+
+
+def config_from_args(args: argparse.Namespace):
+    from shadowmap.learning.train import TrainConfig
+
+    values = {}
+    if args.config is not None:
+        try:
+            values = json.loads(args.config.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise SystemExit(f"--config {args.config}: {e}") from None
+    for f in dataclasses.fields(TrainConfig):
+        v = getattr(args, f.name, None)
+        if v is not None:
+            values[f.name] = v
+    missing = [k for k in ("data", "out") if k not in values]
+    if missing:
+        raise SystemExit(f"shadowmap train: missing {', '.join('--' + m for m in missing)}")
+    try:
+        cfg = TrainConfig.from_dict(values)
+        cfg.validate()
+    except (TypeError, ValueError) as e:
+        raise SystemExit(f"shadowmap train: {e}") from None
+    return cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    from shadowmap.learning.train import train
+
+    cfg = config_from_args(args)
+    try:
+        train(cfg, resume=args.resume)
+    except (FileExistsError, FileNotFoundError, ValueError) as e:
+        raise SystemExit(f"shadowmap train: {e}") from None
+    return 0

@@ -1,0 +1,78 @@
+"""The paper's study: train every variant with one budget, then evaluate them side by side."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from .data import open_split
+from .evaluate import KeypointFn, RetargetFn, compare, predict, shadow_keypoints
+from .runs import DONE_FILE, LAST, Run, load_run
+from .train import TrainConfig, train
+from .variants import ALL_VARIANTS
+
+
+def keypoints_for(run: Run, hand: Any = None) -> KeypointFn | None:
+    """Shadow FK if the run predicts the Shadow hand's joints, else None (no keypoint metrics)."""
+    try:
+        import shadowmap
+    except ImportError:
+        return None
+    names = getattr(shadowmap, "JOINT_NAMES", None)
+    return (
+        shadow_keypoints(hand)
+        if names is not None and tuple(run.space.names) == tuple(names)
+        else None
+    )
+
+
+def _unique_names(runs: list[Run]) -> None:
+    seen: dict[str, int] = {}
+    for r in runs:
+        n = r.name
+        seen[n] = seen.get(n, 0) + 1
+        if seen[n] > 1:
+            r.config = {**r.config, "name": f"{n}#{seen[n]}"}
+
+
+def evaluate_runs(
+    runs: Sequence[str | Path],
+    data: str,
+    out: str | Path,
+    split: str = "test",
+    batch_size: int = 256,
+    keypoint_fn: KeypointFn | None = None,
+    retarget: RetargetFn | None = None,
+) -> list[dict[str, Any]]:
+    loaded = [load_run(r) for r in runs]
+    _unique_names(loaded)
+    ds = open_split(data, split, train=False)
+    preds = [predict(r, ds, batch_size, retarget) for r in loaded]
+    kfn = keypoint_fn if keypoint_fn is not None else keypoints_for(loaded[0])
+    if kfn is None:
+        print("keypoint metrics skipped: the runs do not predict the Shadow hand's joints")
+    return compare(preds, out, kfn)
+
+
+def run_study(
+    data: str, out: str | Path, variants: Sequence[str] = ALL_VARIANTS, **common: Any
+) -> list[dict[str, Any]]:
+    """Train (or finish) `out/runs/<variant>` per variant alike, then evaluate into `out/eval`."""
+    unknown = [v for v in variants if v not in ALL_VARIANTS]
+    if unknown:
+        raise ValueError(f"unknown variants {unknown}; choose from {list(ALL_VARIANTS)}")
+    out = Path(out)
+    run_dirs = []
+    for v in variants:
+        rd = out / "runs" / v
+        run_dirs.append(rd)
+        if (rd / DONE_FILE).is_file():
+            print(f"{v}: already trained, kept")
+            continue
+        print(f"{v}: training")
+        train(
+            TrainConfig(data=data, out=str(rd), variant=v, name=v, **common),
+            resume=(rd / LAST).is_file(),
+        )
+    return evaluate_runs(run_dirs, data, out / "eval")
