@@ -2,7 +2,8 @@
 
 See docs/teachnet.md. Networks read 100x100 normalised depth crops and emit
 the dataset's active joints, bounded to the hand model's limits and expanded
-to the canonical 24-joint vector for consumers.
+to the canonical 24-joint vector for consumers. Train with
+`shadowmap.learning.train.train(TrainConfig(...))` (the module keeps its name).
 """
 
 from .data import FakePairs, open_split
@@ -13,7 +14,7 @@ from .losses import Discriminator, hard_consistency, joint_mse, limit_loss
 from .models import CONFIGS, Branch, BranchConfig, branch_config
 from .runs import Run, load_run
 from .study import evaluate_runs, run_study
-from .train import TrainConfig, Trainer, train
+from .train import TrainConfig, Trainer
 from .variants import ALL_VARIANTS, HANDIK, VARIANTS, JointPolicy, KeypointNet, TeachNet
 
 __all__ = [
@@ -46,5 +47,4 @@ __all__ = [
     "open_split",
     "predict",
     "run_study",
-    "train",
 ]

@@ -106,10 +106,13 @@ class JointSpace:
         return len(self.active)
 
     def active_limits(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """float32 limits of the active joints, rounded inwards so float32 outputs stay inside."""
         idx = list(self.active)
-        lo = torch.tensor([self.lower[i] for i in idx], dtype=torch.float32)
-        hi = torch.tensor([self.upper[i] for i in idx], dtype=torch.float32)
-        return lo, hi
+        lo64, hi64 = np.asarray(self.lower)[idx], np.asarray(self.upper)[idx]
+        lo, hi = lo64.astype(np.float32), hi64.astype(np.float32)
+        lo = np.where(lo < lo64, np.nextafter(lo, np.float32(np.inf)), lo)
+        hi = np.where(hi > hi64, np.nextafter(hi, np.float32(-np.inf)), hi)
+        return torch.from_numpy(lo), torch.from_numpy(hi)
 
     def expand(self, q_active: torch.Tensor) -> torch.Tensor:
         """(N, A) active joints -> (N, 24) full vector with the fixed values elsewhere."""

@@ -150,11 +150,15 @@ class Bounded(nn.Module):
         self.register_buffer("upper", upper.clone().float())
 
     def forward(self, raw: torch.Tensor) -> torch.Tensor:
-        raw = raw.float()
+        # a NaN (e.g. from a corrupt crop) becomes the range centre, never a command
+        raw = torch.nan_to_num(raw.float(), nan=0.0)
         if self.mode == "sigmoid":
-            return torch.sigmoid(raw) * (self.upper - self.lower) + self.lower
-        q = raw + 0.5 * (self.lower + self.upper)
-        return q if self.training else torch.maximum(torch.minimum(q, self.upper), self.lower)
+            q = torch.sigmoid(raw) * (self.upper - self.lower) + self.lower
+        else:
+            q = raw + 0.5 * (self.lower + self.upper)
+            if self.training:
+                return q  # the limit loss sees the excursion
+        return torch.maximum(torch.minimum(q, self.upper), self.lower)  # float rounding
 
 
 def count_params(m: nn.Module) -> int:
