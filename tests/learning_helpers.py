@@ -22,7 +22,9 @@ def tiny(monkeypatch):
 def fake_retarget(ds: FakePairs, n: int = 400):
     """A stand-in for shadowmap.retarget in the fake world: least squares keypoints -> joints."""
     items = [ds[i] for i in range(n)]
-    kp = np.stack([(it["human_keypoints"] - it["human_keypoints"][:1]).numpy().ravel() for it in items])
+    kp = np.stack(
+        [(it["human_keypoints"] - it["human_keypoints"][:1]).numpy().ravel() for it in items]
+    )
     q = np.stack([it["joints"].numpy() for it in items])
     a = np.c_[kp, np.ones(len(kp))]
     w, *_ = np.linalg.lstsq(a, q, rcond=None)

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 import torch
-from learning_helpers import tiny  # noqa: F401  (fixture)
 
+from learning_helpers import tiny  # noqa: F401  (fixture)
 from shadowmap.learning import train as train_mod
 from shadowmap.learning.runs import load_checkpoint, load_run
 from shadowmap.learning.train import TrainConfig, train
@@ -118,12 +118,16 @@ def test_cli_merges_a_config_file_with_options(tmp_path, tiny):  # noqa: F811
     cli_train.add_parser(parser.add_subparsers())
     conf = tmp_path / "c.json"
     conf.write_text(json.dumps({"data": "fake:64", "model": tiny, "epochs": 5, "threads": 1}))
-    args = parser.parse_args(["train", "--config", str(conf), "--out", str(tmp_path / "r"), "--epochs", "1"])
+    args = parser.parse_args(
+        ["train", "--config", str(conf), "--out", str(tmp_path / "r"), "--epochs", "1"]
+    )
     c = cli_train.config_from_args(args)
     assert c.epochs == 1 and c.model == tiny and c.data == "fake:64"
     assert args.func(args) == 0
     assert (tmp_path / "r" / "best.pt").is_file()
-    bad = parser.parse_args(["train", "--data", "fake:8", "--out", str(tmp_path / "x"), "--variant", "no"])
+    bad = parser.parse_args(
+        ["train", "--data", "fake:8", "--out", str(tmp_path / "x"), "--variant", "no"]
+    )
     with pytest.raises(SystemExit, match="variant"):
         cli_train.config_from_args(bad)
 
@@ -138,9 +142,19 @@ def test_ddp_two_processes_on_cpu(tmp_path):
         " batch_size=16, threads=1))\n"
     )
     env = {**os.environ, "PYTHONPATH": str(REPO / "python"), "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29517"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node=2",
+        "--master_port=29517",
+    ]
     proc = subprocess.run(
-        [*cmd, str(script), str(tmp_path / "run")], env=env, capture_output=True, text=True, timeout=300
+        [*cmd, str(script), str(tmp_path / "run")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (tmp_path / "run" / "best.pt").is_file()

@@ -7,6 +7,7 @@ The exported graph is the deployable `JointPolicy`: (N, 1, 100, 100) crop in,
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,13 @@ def _example(batch: int = 2) -> torch.Tensor:
 
 def export_onnx(policy: torch.nn.Module, path: str | Path, opset: int = 17) -> Path:
     path = Path(path)
+    with warnings.catch_warnings():  # the legacy exporter warns that it is legacy
+        warnings.simplefilter("ignore", DeprecationWarning)
+        _onnx_export(policy, path, opset)
+    return path
+
+
+def _onnx_export(policy: torch.nn.Module, path: Path, opset: int) -> None:
     torch.onnx.export(
         policy,
         (_example(),),
@@ -42,12 +50,12 @@ def export_onnx(policy: torch.nn.Module, path: str | Path, opset: int = 17) -> P
         opset_version=opset,
         dynamo=False,  # the TorchScript-based exporter: no onnxscript dependency
     )
-    return path
 
 
 def export_torchscript(policy: torch.nn.Module, path: str | Path) -> Path:
     path = Path(path)
-    with torch.no_grad():
+    with torch.no_grad(), warnings.catch_warnings():  # deprecated in torch 2.x, still supported
+        warnings.simplefilter("ignore", FutureWarning)
         torch.jit.trace(policy, (_example(),)).save(str(path))
     return path
 
@@ -66,7 +74,9 @@ def check_outputs(
         sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
         diffs["onnx"] = float(np.abs(sess.run(None, {"crop": x.numpy()})[0] - ref).max())
     if ts_path is not None:
-        ts = torch.jit.load(str(ts_path))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            ts = torch.jit.load(str(ts_path))
         with torch.no_grad():
             diffs["torchscript"] = float(np.abs(ts(x).numpy() - ref).max())
     return diffs

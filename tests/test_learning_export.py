@@ -1,0 +1,73 @@
+"""Export of the deployable branch: ONNX and TorchScript give PyTorch's outputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+import torch
+
+from learning_helpers import tiny  # noqa: F401  (fixture)
+from shadowmap.learning.export import export_run
+from shadowmap.learning.runs import load_run
+from shadowmap.learning.train import TrainConfig, train
+
+
+@pytest.fixture
+def trained(tmp_path, tiny):  # noqa: F811
+    run = tmp_path / "run"
+    train(
+        TrainConfig(data="fake:128", out=str(run), model=tiny, epochs=1, batch_size=32, threads=1)
+    )
+    return load_run(run)
+
+
+def test_onnx_and_torchscript_match_pytorch(trained, tmp_path):
+    meta = export_run(trained, tmp_path / "exp")
+    assert set(meta["max_abs_diff"]) == {"onnx", "torchscript"}
+    policy = trained.model.policy("human").eval()
+    x = torch.rand(3, 1, 100, 100) * 2 - 1
+    with torch.no_grad():
+        ref = policy(x).numpy()
+    sess = ort.InferenceSession(str(tmp_path / "exp" / "policy.onnx"))
+    for batch in (1, 3):  # the batch axis is dynamic
+        got = sess.run(None, {"crop": x[:batch].numpy()})[0]
+        assert got.shape == (batch, 24)
+        np.testing.assert_allclose(got, ref[:batch], atol=1e-5)
+    ts = torch.jit.load(str(tmp_path / "exp" / "policy.pt"))
+    np.testing.assert_allclose(ts(x).detach().numpy(), ref, atol=1e-6)
+    rec = json.loads((tmp_path / "exp" / "policy.json").read_text())
+    assert rec["joint_space"] == trained.space.to_dict()
+
+
+def test_exported_graph_keeps_outputs_in_limits(trained, tmp_path):
+    export_run(trained, tmp_path / "exp", torchscript=False)
+    sess = ort.InferenceSession(str(tmp_path / "exp" / "policy.onnx"))
+    x = np.concatenate([np.full((1, 1, 100, 100), v, np.float32) for v in (-1e6, 1e6, np.nan)])
+    q = sess.run(None, {"crop": x})[0]
+    assert np.isfinite(q).all()
+    sp = trained.space
+    assert (q >= np.float32(sp.lower)).all() and (q <= np.float32(sp.upper)).all()
+
+
+def test_handik_and_missing_branches_are_refused(tmp_path, tiny):  # noqa: F811
+    run = tmp_path / "ik"
+    train(
+        TrainConfig(data="fake:64", out=str(run), model=tiny, variant="handik", epochs=1, threads=1)
+    )
+    with pytest.raises(ValueError, match="keypoints"):
+        export_run(load_run(run), tmp_path / "x")
+    run = tmp_path / "robot"
+    train(
+        TrainConfig(
+            data="fake:64", out=str(run), model=tiny, variant="single-robot", epochs=1, threads=1
+        )
+    )
+    with pytest.raises(ValueError, match="no human branch"):
+        export_run(load_run(run), tmp_path / "y")
+    assert (
+        export_run(load_run(run), tmp_path / "z", side="robot", torchscript=False)["side"]
+        == "robot"
+    )
