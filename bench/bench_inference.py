@@ -1,0 +1,91 @@
+"""Inference latency of the deployable human branch at batch 1 (CPU; GPU when present).
+
+    PYTHONPATH=python python bench/bench_inference.py [--threads 1 2] [--models light faithful]
+
+Reports median and 90th-percentile milliseconds per frame for PyTorch eager
+(NCHW and channels_last) and ONNX Runtime, on untrained weights (latency does
+not depend on them). The paper's network: 105 ms per frame on an i7-4720HQ.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from shadowmap.learning.data import toy_space
+from shadowmap.learning.export import export_onnx
+from shadowmap.learning.models import branch_config, count_params
+from shadowmap.learning.variants import TeachNet, get_variant
+
+
+def timeit(fn, warmup: int, reps: int) -> tuple[float, float]:
+    for _ in range(warmup):
+        fn()
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    ts.sort()
+    return 1e3 * statistics.median(ts), 1e3 * ts[int(0.9 * (len(ts) - 1))]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--models", nargs="+", default=["light", "faithful"])
+    ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
+    ap.add_argument("--reps", type=int, default=200)
+    args = ap.parse_args()
+    x = torch.rand(1, 1, 100, 100) * 2 - 1
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} default threads")
+    for name in args.models:
+        torch.manual_seed(0)
+        policy = TeachNet(get_variant("single-human"), branch_config(name), toy_space()).policy()
+        policy.eval()
+        print(f"\n{name}: {count_params(policy) / 1e6:.2f} M parameters")
+        reps = args.reps if name == "light" else max(args.reps // 5, 20)
+        onnx_path = Path(tempfile.mkdtemp()) / "p.onnx"
+        export_onnx(policy, onnx_path)
+        for th in args.threads:
+            torch.set_num_threads(th)
+            for fmt in ("nchw", "channels_last"):
+                cl = fmt == "channels_last"
+                m = policy.to(memory_format=torch.channels_last if cl else torch.contiguous_format)
+                xi = x.contiguous(memory_format=torch.channels_last) if cl else x
+
+                def run(m=m, xi=xi):
+                    with torch.inference_mode():
+                        m(xi)
+
+                med, p90 = timeit(run, 10, reps)
+                print(f"  torch {fmt:<13} {th} thread(s): median {med:7.2f} ms  p90 {p90:7.2f} ms")
+            import onnxruntime as ort
+
+            so = ort.SessionOptions()
+            so.intra_op_num_threads, so.inter_op_num_threads = th, 1
+            sess = ort.InferenceSession(str(onnx_path), so, providers=["CPUExecutionProvider"])
+            xn = x.numpy()
+            med, p90 = timeit(lambda sess=sess, xn=xn: sess.run(None, {"crop": xn}), 10, reps)
+            print(f"  onnxruntime         {th} thread(s): median {med:7.2f} ms  p90 {p90:7.2f} ms")
+        if torch.cuda.is_available():
+            g = policy.cuda()
+            xg = x.cuda()
+
+            def run_gpu(g=g, xg=xg):
+                with torch.inference_mode():
+                    g(xg)
+                torch.cuda.synchronize()
+
+            med, p90 = timeit(run_gpu, 20, reps)
+            print(f"  torch cuda ({torch.cuda.get_device_name()}): median {med:.3f} ms  p90 {p90:.3f} ms")
+    _ = np  # numpy is onnxruntime's input type
+
+
+if __name__ == "__main__":
+    main()
