@@ -15,7 +15,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from shadowmap.learning.data import toy_space
@@ -83,8 +82,8 @@ def main() -> None:
                 torch.cuda.synchronize()
 
             med, p90 = timeit(run_gpu, 20, reps)
-            print(f"  torch cuda ({torch.cuda.get_device_name()}): median {med:.3f} ms  p90 {p90:.3f} ms")
-    _ = np  # numpy is onnxruntime's input type
+            gpu = torch.cuda.get_device_name()
+            print(f"  torch cuda ({gpu}): median {med:.3f} ms  p90 {p90:.3f} ms")
 
 
 if __name__ == "__main__":

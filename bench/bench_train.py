@@ -1,6 +1,6 @@
 """Training throughput (pairs per second) of one optimisation step, per model and variant.
 
-    PYTHONPATH=python python bench/bench_train.py [--models light] [--variants single-human hard-late]
+    PYTHONPATH=python python bench/bench_train.py [--models light] [--variants hard-late]
 
 Times `Trainer._step` on a fixed pre-collated batch, so it measures the model,
 losses and optimiser, not data loading (the dataset issue measures that).
@@ -58,7 +58,8 @@ def main() -> None:
                     torch.cuda.synchronize()
                 rate = args.steps * args.batch_size / (time.perf_counter() - t)
                 amp = str(tr.amp).replace("torch.", "") if tr.amp else "fp32"
-                print(f"{model:<9} {variant:<13} {tr.device.type} {amp} {th} thread(s): {rate:7.0f} pairs/s")
+                where = f"{tr.device.type} {amp} {th} thread(s)"
+                print(f"{model:<9} {variant:<13} {where}: {rate:7.0f} pairs/s")
 
 
 if __name__ == "__main__":
