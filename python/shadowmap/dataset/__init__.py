@@ -1,0 +1,17 @@
+"""Paired human/robot depth datasets: zarr stores, builds, the PyTorch Dataset."""
+
+from .build import ChunkResult, Producer, build
+from .splits import assign_subjects, split_indices
+from .store import Compression, Field, PairStore, StoreError
+
+__all__ = [
+    "ChunkResult",
+    "Compression",
+    "Field",
+    "PairStore",
+    "Producer",
+    "StoreError",
+    "assign_subjects",
+    "build",
+    "split_indices",
+]
