@@ -15,24 +15,32 @@ import numpy as np
 from shadowmap.dataset.build import ChunkResult
 from shadowmap.dataset.store import Field
 
-FIELDS = [
-    Field("human", (32, 32), "float16", image=True),
-    Field("robot", (9, 32, 32), "float16", image=True),
-    Field("joints", (24,), "float32"),
-    Field("human_keypoints", (21, 3), "float32"),
-    Field("human_center", (3,), "float32"),
-    Field("robot_keypoints", (20, 3), "float32"),
-    Field("subject", (), "int32"),
-    Field("source_index", (), "int64"),
-    Field("valid", (), "bool"),
-    Field("residual", (), "float32"),
-]
+
+def fields(size: int) -> list[Field]:
+    return [
+        Field("human", (size, size), "float16", image=True),
+        Field("robot", (9, size, size), "float16", image=True),
+        Field("joints", (24,), "float32"),
+        Field("human_keypoints", (21, 3), "float32"),
+        Field("human_center", (3,), "float32"),
+        Field("robot_keypoints", (20, 3), "float32"),
+        Field("subject", (), "int32"),
+        Field("source_index", (), "int64"),
+        Field("valid", (), "bool"),
+        Field("residual", (), "float32"),
+    ]
 
 
 def _blob(rng: np.random.Generator, size: int) -> np.ndarray:
     img = np.ones((size, size), np.float32)
     c = rng.integers(size // 4, 3 * size // 4, 2)
-    cv2.circle(img, (int(c[0]), int(c[1])), int(rng.integers(3, size // 4)), float(rng.uniform(-0.9, 0.5)), -1)
+    cv2.circle(
+        img,
+        (int(c[0]), int(c[1])),
+        int(rng.integers(3, size // 4)),
+        float(rng.uniform(-0.9, 0.5)),
+        -1,
+    )
     return img
 
 
@@ -40,27 +48,53 @@ class StandIn:
     """``finite``: BigHand-like (slots are frames, rejects leave holes);
     otherwise synthetic-like (rejects are replaced, every slot filled)."""
 
-    fields = FIELDS
-
-    def __init__(self, n: int, seed: int = 0, subjects: int = 10, delay: float = 0.0, finite: bool = False):
-        self.n_slots, self.seed, self.subjects, self.delay, self.finite = n, seed, subjects, delay, finite
+    def __init__(
+        self,
+        n: int,
+        seed: int = 0,
+        subjects: int = 10,
+        delay: float = 0.0,
+        finite: bool = False,
+        size: int = 32,
+    ):
+        self.n_slots, self.seed, self.subjects, self.delay, self.finite = (
+            n,
+            seed,
+            subjects,
+            delay,
+            finite,
+        )
+        self.size = size
+        self.fields = fields(size)
 
     def spec(self):
-        return {"source": "standin", "n": self.n_slots, "seed": self.seed, "subjects": self.subjects, "finite": self.finite}
+        return {
+            "source": "standin",
+            "n": self.n_slots,
+            "seed": self.seed,
+            "subjects": self.subjects,
+            "finite": self.finite,
+            "size": self.size,
+        }
 
     def attrs(self):
-        return {"seed": self.seed, "joint_names": [f"J{i}" for i in range(24)], "lower": [-1.0] * 24, "upper": [1.0] * 24}
+        return {
+            "seed": self.seed,
+            "joint_names": [f"J{i}" for i in range(24)],
+            "lower": [-1.0] * 24,
+            "upper": [1.0] * 24,
+        }
 
     def produce(self, k: int, slots: range) -> ChunkResult:
         rng = np.random.default_rng([self.seed, k])
         time.sleep(self.delay)
-        out: dict[str, list] = {f.name: [] for f in FIELDS}
+        out: dict[str, list] = {f.name: [] for f in self.fields}
         rejects = {"not_collision_free": 0, "empty_human_crop": 0}
         attempts = 0
         while len(out["valid"]) < len(slots) and not (self.finite and attempts == len(slots)):
             attempts += 1
             u = rng.uniform()
-            human = _blob(rng, 32)
+            human = _blob(rng, self.size)
             if u < 0.1:
                 rejects["not_collision_free"] += 1
                 continue
@@ -68,14 +102,19 @@ class StandIn:
                 rejects["empty_human_crop"] += 1
                 continue
             out["human"].append(human)
-            out["robot"].append(np.stack([_blob(rng, 32) for _ in range(9)]))
+            out["robot"].append(np.stack([_blob(rng, self.size) for _ in range(9)]))
             out["joints"].append(rng.uniform(-1, 1, 24))
             out["human_keypoints"].append(rng.normal(0, 50, (21, 3)) + [0, 0, 500])
             out["human_center"].append([0.0, 0.0, 500.0])
             out["robot_keypoints"].append(rng.normal(0, 0.05, (20, 3)))
             out["subject"].append(rng.integers(self.subjects))
-            out["source_index"].append(slots.start + attempts - 1 if self.finite else k * 10**6 + attempts - 1)
+            out["source_index"].append(
+                slots.start + attempts - 1 if self.finite else k * 10**6 + attempts - 1
+            )
             out["valid"].append(True)
             out["residual"].append(rng.exponential(2.0))
-        arrays = {f.name: np.asarray(out[f.name], dtype=f.dtype).reshape(-1, *f.shape) for f in FIELDS}
+        arrays = {
+            f.name: np.asarray(out[f.name], dtype=f.dtype).reshape(-1, *f.shape)
+            for f in self.fields
+        }
         return ChunkResult(arrays, rejects, attempts)

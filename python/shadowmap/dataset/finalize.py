@@ -64,7 +64,9 @@ def finalize(store: PairStore, seconds: float, resumed: int = 0) -> dict[str, An
         if not f.image and f.shape == () and np.dtype(f.dtype).kind == "f":
             stats[name] = _stats(group[name][:][valid])
         elif not f.image and f.shape == () and np.dtype(f.dtype).kind == "b" and name != "valid":
-            stats[name] = {"fraction_true": float(group[name][:][valid].mean()) if valid.any() else 0.0}
+            stats[name] = {
+                "fraction_true": float(group[name][:][valid].mean()) if valid.any() else 0.0
+            }
     summary["stats"] = stats
     if "subject" in store.fields:
         subjects = group["subject"][:]

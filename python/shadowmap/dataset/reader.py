@@ -58,7 +58,10 @@ class ImageReader:
             size = self._n_index * 16 + 4
             end = os.fstat(fd).st_size
             raw = os.pread(fd, size, end - size)
-            if len(raw) != size or np.uint32(google_crc32c.value(raw[:-4])).astype("<u4").tobytes() != raw[-4:]:
+            if (
+                len(raw) != size
+                or np.uint32(google_crc32c.value(raw[:-4])).astype("<u4").tobytes() != raw[-4:]
+            ):
                 raise StoreError(f"{self.field.name}: shard {k} has a corrupt index")
             index = np.frombuffer(raw[:-4], dtype="<u8").reshape(-1, 2)
             self._index[k] = index

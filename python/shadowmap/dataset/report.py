@@ -70,7 +70,9 @@ def joint_histograms(store: PairStore, path: Path, bins: int = 30) -> None:
         for b, c in enumerate(counts):
             bh = int(round(c / top * (ph - 45)))
             bx = int(x0 + 10 + b * bw)
-            cv2.rectangle(img, (bx, y0 + ph - 20 - bh), (int(bx + bw) - 1, y0 + ph - 20), (180, 110, 40), -1)
+            cv2.rectangle(
+                img, (bx, y0 + ph - 20 - bh), (int(bx + bw) - 1, y0 + ph - 20), (180, 110, 40), -1
+            )
         cv2.line(img, (x0 + 10, y0 + ph - 20), (x0 + pw - 10, y0 + ph - 20), (0, 0, 0), 1)
         cv2.putText(img, names[j], (x0 + 10, y0 + 16), _FONT, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
         limits = f"[{lo:.2f}, {hi:.2f}] rad"

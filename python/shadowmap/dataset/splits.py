@@ -39,7 +39,10 @@ def assign_subjects(
 
 
 def split_indices(
-    subjects: ArrayLike, assignment: dict[str, list[int]], split: str, valid: ArrayLike | None = None
+    subjects: ArrayLike,
+    assignment: dict[str, list[int]],
+    split: str,
+    valid: ArrayLike | None = None,
 ) -> NDArray[np.int64]:
     """Pair slots of ``split`` (valid slots only, if a mask is given)."""
     if split not in assignment:

@@ -103,7 +103,9 @@ class PairStore:
     def __init__(self, root: Path, manifest: dict[str, Any]):
         self.root = Path(root)
         self.manifest = manifest
-        self.fields = {f["name"]: Field(**{**f, "shape": tuple(f["shape"])}) for f in manifest["fields"]}
+        self.fields = {
+            f["name"]: Field(**{**f, "shape": tuple(f["shape"])}) for f in manifest["fields"]
+        }
         self.chunk = int(manifest["chunk"])
         self.n_slots = int(manifest["n_slots"])
         self.n_chunks = -(-self.n_slots // self.chunk)
@@ -268,7 +270,9 @@ class PairStore:
         for name, field in self.fields.items():
             values = np.asarray(arrays[name])
             if values.shape[1:] != field.shape:
-                raise ValueError(f"chunk {k}: '{name}' has shape {values.shape[1:]}, want {field.shape}")
+                raise ValueError(
+                    f"chunk {k}: '{name}' has shape {values.shape[1:]}, want {field.shape}"
+                )
             data = self.encode_chunk(field, values)
             key = self.chunk_key(field, k)
             path = self.root / ZARR_DIR / key
@@ -288,7 +292,9 @@ class PairStore:
                 marker = json.loads(path.read_text())
                 k = int(marker["chunk"])
             except (OSError, ValueError, KeyError, TypeError) as e:
-                raise StoreError(f"{path}: unreadable chunk marker ({e}); the store is corrupted") from e
+                raise StoreError(
+                    f"{path}: unreadable chunk marker ({e}); the store is corrupted"
+                ) from e
             if path.name != f"chunk-{k:06d}.json" or not 0 <= k < self.n_chunks:
                 raise StoreError(f"{path}: marker for chunk {k} does not belong here")
             if verify:
@@ -299,15 +305,22 @@ class PairStore:
     def _verify(self, k: int, marker: dict[str, Any]) -> None:
         expected = {self.chunk_key(f, k) for f in self.fields.values()}
         if set(marker.get("files", {})) != expected:
-            raise StoreError(f"chunk {k}: marker lists {sorted(marker.get('files', {}))}, want {sorted(expected)}")
+            raise StoreError(
+                f"chunk {k}: marker lists {sorted(marker.get('files', {}))}, "
+                f"want {sorted(expected)}"
+            )
         for key, info in marker["files"].items():
             path = self.root / ZARR_DIR / key
             try:
                 data = path.read_bytes()
             except OSError as e:
-                raise StoreError(f"chunk {k}: {path} unreadable ({e}); the store is corrupted") from e
+                raise StoreError(
+                    f"chunk {k}: {path} unreadable ({e}); the store is corrupted"
+                ) from e
             if len(data) != info["bytes"] or hashlib.sha256(data).hexdigest() != info["sha256"]:
-                raise StoreError(f"chunk {k}: {path} does not match its marker; the store is corrupted")
+                raise StoreError(
+                    f"chunk {k}: {path} does not match its marker; the store is corrupted"
+                )
 
     def remove_stale(self) -> int:
         """Delete temporary files a killed writer left behind; returns how many."""

@@ -1,0 +1,207 @@
+"""The PyTorch ``Dataset`` over a built store.
+
+Items are dicts: ``human`` (1, H, W) float32, ``robot`` (1, H, W) float32
+(or (V, H, W) with ``view="all"``), ``joints`` (24,) float32, canonical
+order, ``human_keypoints`` (21, 3) float32 mm camera frame,
+``robot_keypoints`` (20, 3) float32 m palm frame, plus ``view`` and
+``index`` (the store slot).
+
+Robot view: uniformly random per item in training; at evaluation the fixed
+``EVAL_VIEW`` (the frontal camera, view 0) or all of them, so metrics are
+deterministic. Augmentation (training only by default) is the paper's:
+in-plane rotation about the crop centre, with nearest-neighbour resampling
+(no depths invented across the silhouette) and the rotated-in corners set to
+the background value, and a depth shift of the hand pixels; the human
+keypoints get the same rotation and shift, so they stay consistent with the
+image. Joint angles are unchanged by either.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from .finalize import load_summary
+from .reader import ImageReader
+from .splits import split_indices
+from .store import PairStore, StoreError
+
+#: The robot view used at evaluation when one view is asked for.
+EVAL_VIEW = 0
+BACKGROUND = 1.0
+
+
+def augment(
+    human: np.ndarray,
+    keypoints: np.ndarray | None,
+    center: np.ndarray | None,
+    angle_deg: float,
+    shift_mm: float,
+    cube_z_mm: float,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Rotates the normalised crop ``human`` by ``angle_deg`` (counter-clockwise
+    as displayed) and shifts its hand depths by ``shift_mm``.
+
+    ``keypoints`` (21, 3) mm and the crop centre ``center`` (3,) mm, both in
+    the camera frame, are moved the same way: a crop pixel's offset from the
+    crop centre is proportional to ``(x/z - xc/zc, y/z - yc/zc)`` with the
+    same factor on both axes, so rotating those ratios is exact.
+    """
+    h, w = human.shape
+    m = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), angle_deg, 1.0)
+    img = cv2.warpAffine(
+        human,
+        m,
+        (w, h),
+        flags=cv2.INTER_NEAREST,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=BACKGROUND,
+    )
+    shift = np.float32(shift_mm / (cube_z_mm / 2.0))
+    hand = img < BACKGROUND
+    img[hand] = np.clip(img[hand] + shift, -1.0, BACKGROUND)  # past the far face: background
+    if keypoints is None or center is None:
+        return img, None
+    kp = np.asarray(keypoints, np.float64)
+    c = np.asarray(center, np.float64)
+    z = kp[:, 2:3]
+    ratio = kp[:, :2] / z - c[:2] / c[2]
+    rotated = ratio @ m[:, :2].T  # pixel offsets rotate as the ratios do (equal scale)
+    xy = (rotated + c[:2] / c[2]) * (z + shift_mm)
+    return img, np.concatenate([xy, z + shift_mm], axis=1).astype(np.float32)
+
+
+class PairDataset(torch.utils.data.Dataset):
+    """Pairs of one subject split of a completed build.
+
+    ``view``: ``"random"`` (default for ``split="train"``), an int (default
+    ``EVAL_VIEW`` otherwise) or ``"all"``. ``augment`` defaults to training
+    only; ``rotation_deg`` is the half-range of the uniform rotation,
+    ``depth_shift_mm`` that of the uniform depth shift.
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        split: str = "train",
+        view: str | int | None = None,
+        augment: bool | None = None,
+        rotation_deg: float = 180.0,
+        depth_shift_mm: float = 20.0,
+    ):
+        self.store = PairStore.open(Path(root))
+        summary = load_summary(self.store.root)
+        if summary is None or not summary.get("complete") or "splits" not in summary:
+            raise StoreError(
+                f"{root}: the build is not complete; run build-dataset again to finish it"
+            )
+        group = self.store.group()
+        subjects, valid = group["subject"][:], group["valid"][:]
+        assignment = {k: v["subjects"] for k, v in summary["splits"].items()}
+        self.slots = split_indices(subjects, assignment, split, valid)
+        self.split = split
+        self.views = self.store.fields["robot"].shape[0]
+        view = ("random" if split == "train" else EVAL_VIEW) if view is None else view
+        if not (view in ("random", "all") or (isinstance(view, int) and 0 <= view < self.views)):
+            raise ValueError(f"view must be 'random', 'all' or 0..{self.views - 1}, got {view!r}")
+        self.view = view
+        self.augment = split == "train" if augment is None else bool(augment)
+        if rotation_deg < 0 or depth_shift_mm < 0:
+            raise ValueError("rotation_deg and depth_shift_mm must be >= 0")
+        self.rotation_deg, self.depth_shift_mm = float(rotation_deg), float(depth_shift_mm)
+        crop = group.attrs.asdict().get("shadowmap", {}).get("crop", {})
+        self.cube_z_mm = float(crop.get("cube", (250.0,) * 3)[2])
+        take = self.slots
+        self.joints = group["joints"][:][take].astype(np.float32)
+        self.human_kp = group["human_keypoints"][:][take].astype(np.float32)
+        self.robot_kp = group["robot_keypoints"][:][take].astype(np.float32)
+        self.center = group["human_center"][:][take].astype(np.float64)
+        self.human = ImageReader(self.store, "human")
+        self.robot = ImageReader(self.store, "robot")
+        self._rng: np.random.Generator | None = None  # per process, see rng()
+        self._rng_seed: int | None = None
+
+    def __len__(self) -> int:
+        return len(self.slots)
+
+    def rng(self) -> np.random.Generator:
+        # One stream per DataLoader worker, from torch's per-worker seed.
+        seed = torch.initial_seed()
+        if self._rng is None or self._rng_seed != seed:
+            self._rng, self._rng_seed = np.random.default_rng(seed), seed
+        return self._rng
+
+    def _index(self, i: int) -> int:
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"index {i} out of range for {len(self)} pairs")
+        return int(i) % len(self)
+
+    def __getitem__(self, i):
+        """One item for an int; a batch (the same keys, stacked) for a sequence
+        of ints, which is what ``loader`` asks for (no per-item collation)."""
+        if isinstance(i, (int, np.integer)):
+            batch = self._batch([self._index(i)])
+            return {k: v[0] if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+        return self._batch([self._index(j) for j in i])
+
+    def _batch(self, items: list[int]) -> dict[str, torch.Tensor]:
+        n = len(items)
+        h, w = self.human.image_shape
+        nv = self.views if self.view == "all" else 1
+        human = np.empty((n, 1, h, w), np.float32)
+        robot = np.empty((n, nv, h, w), np.float32)
+        hkp = self.human_kp[items].copy()
+        views = np.full(n, -1, np.int64)
+        rng = self.rng() if self.augment or self.view == "random" else None
+        for j, i in enumerate(items):
+            slot = int(self.slots[i])
+            human[j, 0] = self.human.read(slot)
+            if self.view == "all":
+                robot[j] = self.robot.read_pair(slot)
+                continue
+            v = int(rng.integers(self.views)) if self.view == "random" else int(self.view)
+            robot[j, 0] = self.robot.read(slot, v)
+            views[j] = v
+        if self.augment:
+            angles = rng.uniform(-self.rotation_deg, self.rotation_deg, n)
+            shifts = rng.uniform(-self.depth_shift_mm, self.depth_shift_mm, n)
+            for j, i in enumerate(items):
+                human[j, 0], hkp[j] = augment(
+                    human[j, 0], hkp[j], self.center[i], angles[j], shifts[j], self.cube_z_mm
+                )
+        return {
+            "human": torch.from_numpy(human),
+            "robot": torch.from_numpy(robot),
+            "joints": torch.from_numpy(self.joints[items]),
+            "human_keypoints": torch.from_numpy(hkp),
+            "robot_keypoints": torch.from_numpy(self.robot_kp[items]),
+            "view": torch.from_numpy(views),
+            "index": torch.from_numpy(self.slots[items].astype(np.int64)),
+        }
+
+
+def loader(
+    dataset: PairDataset,
+    batch_size: int = 256,
+    shuffle: bool | None = None,
+    num_workers: int = 2,
+    drop_last: bool = False,
+    **kwargs,
+) -> torch.utils.data.DataLoader:
+    """A DataLoader that fetches whole batches from ``dataset`` (one call per
+    batch instead of per item plus collation: several times faster).
+    ``shuffle`` defaults to training splits only."""
+    shuffle = dataset.split == "train" if shuffle is None else shuffle
+    base = torch.utils.data.RandomSampler(dataset) if shuffle else range(len(dataset))
+    sampler = torch.utils.data.BatchSampler(base, batch_size, drop_last)
+    return torch.utils.data.DataLoader(
+        dataset,
+        batch_size=None,
+        sampler=sampler,
+        num_workers=num_workers,
+        persistent_workers=num_workers > 0,
+        **kwargs,
+    )
