@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
+import os
+import socket
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -99,6 +101,7 @@ def run_chunk(store: PairStore, producer: Producer, k: int) -> dict[str, Any]:
         "rejects": {r: int(n) for r, n in sorted(result.rejects.items())},
         "attempts": int(result.attempts),
         "seconds": round(time.perf_counter() - t0, 4),
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
     }
     store.write_chunk(k, result.arrays, record)
     count = len(next(iter(result.arrays.values())))

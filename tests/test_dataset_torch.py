@@ -1,0 +1,139 @@
+"""The PyTorch Dataset, augmentation and subject splits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from dataset_standin import StandIn
+from shadowmap.dataset import StoreError, assign_subjects, build, split_indices
+from shadowmap.dataset.torch_dataset import BACKGROUND, EVAL_VIEW, PairDataset, augment, loader
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds") / "d"
+    build(out, StandIn(600, seed=2, subjects=10, size=100), chunk=128, progress=False)
+    return out
+
+
+def test_item_shapes_and_dtypes(store):
+    ds = PairDataset(store, "train")
+    item = ds[0]
+    assert item["human"].shape == (1, 100, 100) and item["human"].dtype == torch.float32
+    assert item["robot"].shape == (1, 100, 100) and item["robot"].dtype == torch.float32
+    assert item["joints"].shape == (24,) and item["joints"].dtype == torch.float32
+    assert (
+        item["human_keypoints"].shape == (21, 3) and item["human_keypoints"].dtype == torch.float32
+    )
+    assert (
+        item["robot_keypoints"].shape == (20, 3) and item["robot_keypoints"].dtype == torch.float32
+    )
+    for key in ("human", "robot"):
+        v = item[key]
+        assert torch.isfinite(v).all() and v.min() >= -1 and v.max() <= 1
+    every = PairDataset(store, "test", view="all")
+    assert every[0]["robot"].shape == (9, 100, 100)
+    with pytest.raises(ValueError, match="view"):
+        PairDataset(store, "test", view=9)
+    with pytest.raises(IndexError):
+        ds[len(ds)]
+
+
+def test_splits_are_disjoint_by_subject_and_cover_everything(store):
+    parts = {s: PairDataset(store, s) for s in ("train", "val", "test")}
+    subjects = {s: set(d.store.group()["subject"][:][d.slots]) for s, d in parts.items()}
+    assert all(subjects.values())
+    assert not (subjects["train"] & subjects["val"] or subjects["train"] & subjects["test"])
+    assert not subjects["val"] & subjects["test"]
+    assert sum(len(d) for d in parts.values()) == 600
+    with pytest.raises(ValueError, match="split"):
+        PairDataset(store, "holdout")
+
+
+def test_assign_subjects_rules():
+    a = assign_subjects(np.repeat(np.arange(20), 5), seed=1)
+    assert [len(a[s]) for s in ("train", "val", "test")] == [16, 2, 2]
+    assert a == assign_subjects(np.arange(20), seed=1)
+    assert a != assign_subjects(np.arange(20), seed=2)
+    small = assign_subjects([4, 7, 9])
+    assert sorted(len(v) for v in small.values()) == [1, 1, 1]
+    assert assign_subjects([3]) == {"train": [3], "val": [], "test": []}
+    with pytest.raises(ValueError):
+        assign_subjects([1, 2], fractions=(1, -1, 0))
+    idx = split_indices([0, 1, 1, 2], {"train": [1], "val": [], "test": []}, "train", [1, 1, 0, 1])
+    assert idx.tolist() == [1]
+
+
+def test_evaluation_is_deterministic_and_training_views_are_random(store):
+    ev = PairDataset(store, "val")
+    assert not ev.augment and ev.view == EVAL_VIEW
+    a, b = ev[3], ev[3]
+    assert all(torch.equal(a[k], b[k]) for k in ("human", "robot", "human_keypoints"))
+    assert int(a["view"]) == EVAL_VIEW
+    tr = PairDataset(store, "train")
+    views = tr[list(range(len(tr)))]["view"].numpy()
+    counts = np.bincount(views, minlength=9)
+    assert (counts > 0).all() and counts.max() < 3 * counts.min() + 20
+    i = 5
+    batch = tr[[i] * 40]
+    chosen = batch["view"].numpy()
+    stored = tr.store.group()["robot"][int(tr.slots[i])]
+    for j in range(40):  # each item's robot image is the stored view it names
+        assert np.array_equal(batch["robot"][j, 0].numpy(), stored[chosen[j]].astype(np.float32))
+
+
+def test_rotation_brings_in_background_not_blends():
+    hand = np.full((100, 100), -0.5, np.float32)
+    img, _ = augment(hand, None, None, angle_deg=45.0, shift_mm=0.0, cube_z_mm=250.0)
+    assert img[0, 0] == BACKGROUND and img[99, 99] == BACKGROUND and img[0, 99] == BACKGROUND
+    assert img[50, 50] == -0.5
+    assert set(np.unique(img)) == {-0.5, BACKGROUND}  # nearest neighbour: no mixed depths
+    shifted, _ = augment(hand, None, None, angle_deg=30.0, shift_mm=25.0, cube_z_mm=250.0)
+    assert set(np.unique(shifted)) == {np.float32(-0.5 + 0.2), BACKGROUND}
+    far, _ = augment(np.full((100, 100), 0.9, np.float32), None, None, 0.0, 50.0, 250.0)
+    assert (far == BACKGROUND).all()  # pushed past the far face: background
+
+
+def test_keypoints_follow_the_rotated_image():
+    # Crop geometry: pixel offset from the crop centre = n*zc/cube * (x/z - xc/zc).
+    n, cube, center = 100, 250.0, np.array([30.0, -20.0, 500.0])
+    rng = np.random.default_rng(0)
+    kp = center + rng.uniform(-80, 80, (21, 3))
+
+    def pixels(points, c):
+        r = points[:, :2] / points[:, 2:3] - c[:2] / c[2]
+        return r * n * c[2] / cube + (n - 1) / 2.0
+
+    img = np.ones((n, n), np.float32)
+    px = np.rint(pixels(kp, center)).astype(int)
+    inside = ((px >= 2) & (px < n - 2)).all(1)
+    img[px[inside, 1], px[inside, 0]] = -0.3
+    out, moved = augment(img, kp, center, angle_deg=37.0, shift_mm=10.0, cube_z_mm=cube)
+    assert np.allclose(moved[:, 2], kp[:, 2] + 10.0, atol=1e-3)
+    new_px = pixels(moved.astype(np.float64), center)
+    hand_v, hand_u = np.nonzero(out < 1)
+    marks = np.stack([hand_u, hand_v], 1)
+    for p in new_px[inside]:
+        assert np.min(np.linalg.norm(marks - p, axis=1)) <= 1.0
+
+
+def test_loader_with_workers_serves_every_pair_once(store):
+    ds = PairDataset(store, "test")
+    seen = []
+    for batch in loader(ds, batch_size=32, num_workers=2):
+        assert batch["human"].shape[1:] == (1, 100, 100)
+        seen += batch["index"].tolist()
+    assert sorted(seen) == sorted(ds.slots.tolist())
+    torch.manual_seed(0)
+    first = next(iter(loader(PairDataset(store, "train"), 16, num_workers=2)))
+    torch.manual_seed(0)
+    again = next(iter(loader(PairDataset(store, "train"), 16, num_workers=2)))
+    assert torch.equal(first["human"], again["human"]) and torch.equal(first["view"], again["view"])
+
+
+def test_incomplete_store_is_refused(tmp_path):
+    build(tmp_path / "d", StandIn(300), chunk=100, progress=False, max_chunks=1)
+    with pytest.raises(StoreError, match="not complete"):
+        PairDataset(tmp_path / "d")
