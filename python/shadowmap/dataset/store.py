@@ -42,6 +42,9 @@ MANIFEST = "dataset.json"
 ZARR_DIR = "pairs.zarr"
 MARKER_DIR = "build"
 _EMPTY = np.uint64(2**64 - 1)
+# Images are ~20 kB: blosc's thread pool costs more than it saves (and the
+# Rust core already uses every core), so blosc runs in the calling thread.
+numcodecs.blosc.use_threads = False
 
 
 class StoreError(RuntimeError):
@@ -70,8 +73,8 @@ class Field:
 class Compression:
     """Blosc settings for every array (see docs/dataset.md for the measurements)."""
 
-    cname: str = "zstd"
-    clevel: int = 1
+    cname: str = "lz4"
+    clevel: int = 5
     shuffle: str = "shuffle"
 
     def numcodec(self) -> numcodecs.Blosc:

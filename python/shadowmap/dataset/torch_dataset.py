@@ -46,32 +46,59 @@ def augment(
     as displayed) and shifts its hand depths by ``shift_mm``.
 
     ``keypoints`` (21, 3) mm and the crop centre ``center`` (3,) mm, both in
-    the camera frame, are moved the same way: a crop pixel's offset from the
-    crop centre is proportional to ``(x/z - xc/zc, y/z - yc/zc)`` with the
-    same factor on both axes, so rotating those ratios is exact.
+    the camera frame, are moved the same way (see :func:`augment_batch`).
     """
-    h, w = human.shape
-    m = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), angle_deg, 1.0)
-    img = cv2.warpAffine(
-        human,
-        m,
-        (w, h),
-        flags=cv2.INTER_NEAREST,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=BACKGROUND,
-    )
-    shift = np.float32(shift_mm / (cube_z_mm / 2.0))
-    hand = img < BACKGROUND
-    img[hand] = np.clip(img[hand] + shift, -1.0, BACKGROUND)  # past the far face: background
-    if keypoints is None or center is None:
-        return img, None
+    imgs = np.array(human, np.float32)[None]
+    kp = None if keypoints is None else np.asarray(keypoints, np.float32)[None]
+    c = None if center is None else np.asarray(center, np.float64)[None]
+    kp = augment_batch(imgs, kp, c, np.array([angle_deg]), np.array([shift_mm]), cube_z_mm)
+    return imgs[0], None if kp is None else kp[0]
+
+
+def augment_batch(
+    images: np.ndarray,
+    keypoints: np.ndarray | None,
+    centers: np.ndarray | None,
+    angles_deg: np.ndarray,
+    shifts_mm: np.ndarray,
+    cube_z_mm: float,
+) -> np.ndarray | None:
+    """In place on ``images`` (n, H, W); returns the moved keypoints (n, 21, 3).
+
+    Nearest-neighbour rotation about the crop centre (no depths invented
+    across the silhouette), rotated-in corners set to background, then the
+    hand pixels shifted in depth (past the far face they become background).
+    A crop pixel's offset from the crop centre is ``n*zc/cube`` times
+    ``(x/z - xc/zc, y/z - yc/zc)`` on both axes, so rotating those ratios
+    moves the keypoints exactly with the image; the shift adds to z at fixed
+    pixel.
+    """
+    n, h, w = images.shape
+    mats = np.empty((n, 2, 3))
+    for j in range(n):
+        mats[j] = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), float(angles_deg[j]), 1.0)
+        images[j] = cv2.warpAffine(
+            images[j],
+            mats[j],
+            (w, h),
+            flags=cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=BACKGROUND,
+        )
+    shift = (np.asarray(shifts_mm, np.float32) / np.float32(cube_z_mm / 2.0))[:, None, None]
+    hand = images < BACKGROUND
+    images += np.where(hand, shift, np.float32(0.0))
+    np.clip(images, -1.0, BACKGROUND, out=images)
+    if keypoints is None or centers is None:
+        return None
     kp = np.asarray(keypoints, np.float64)
-    c = np.asarray(center, np.float64)
-    z = kp[:, 2:3]
-    ratio = kp[:, :2] / z - c[:2] / c[2]
-    rotated = ratio @ m[:, :2].T  # pixel offsets rotate as the ratios do (equal scale)
-    xy = (rotated + c[:2] / c[2]) * (z + shift_mm)
-    return img, np.concatenate([xy, z + shift_mm], axis=1).astype(np.float32)
+    c = np.asarray(centers, np.float64)
+    z = kp[..., 2:3]
+    ratio = kp[..., :2] / z - (c[:, :2] / c[:, 2:3])[:, None, :]
+    rotated = np.einsum("nij,nkj->nki", mats[:, :, :2], ratio)
+    dz = np.asarray(shifts_mm, np.float64)[:, None, None]
+    xy = (rotated + (c[:, :2] / c[:, 2:3])[:, None, :]) * (z + dz)
+    return np.concatenate([xy, z + dz], axis=-1).astype(np.float32)
 
 
 class PairDataset(torch.utils.data.Dataset):
@@ -168,10 +195,9 @@ class PairDataset(torch.utils.data.Dataset):
         if self.augment:
             angles = rng.uniform(-self.rotation_deg, self.rotation_deg, n)
             shifts = rng.uniform(-self.depth_shift_mm, self.depth_shift_mm, n)
-            for j, i in enumerate(items):
-                human[j, 0], hkp[j] = augment(
-                    human[j, 0], hkp[j], self.center[i], angles[j], shifts[j], self.cube_z_mm
-                )
+            hkp = augment_batch(
+                human[:, 0], hkp, self.center[items], angles, shifts, self.cube_z_mm
+            )
         return {
             "human": torch.from_numpy(human),
             "robot": torch.from_numpy(robot),

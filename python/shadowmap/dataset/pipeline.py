@@ -1,0 +1,309 @@
+"""The real per-chunk work: human frames -> crops, retarget, FK, nine robot views.
+
+``TeachNetPairs`` is the build's producer. It holds only its configuration
+(it travels to workers) and builds the generator, reader, hand model,
+retargeter and cameras on first use in each process.
+
+Chunk ``k`` of a synthetic build draws frames from its own reserved range
+``[k * STRIDE * C, (k + 1) * STRIDE * C)`` of the generator (frame ``i``
+depends only on ``(seed, i)``), in batches sized from the chunk's own accept
+rate, until it has ``C`` accepted pairs: every slot is filled and the result
+depends on ``k`` alone. A BigHand chunk takes frames ``[k*C, (k+1)*C)``;
+rejected frames leave empty slots (``valid`` false).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .build import ChunkResult
+from .store import Field
+
+#: Frames reserved per slot of a synthetic chunk (a chunk may reject 3 of 4).
+STRIDE = 4
+REJECTS = ("empty_human_crop", "not_collision_free", "out_of_limits", "empty_robot_view")
+
+
+def pair_fields(size: int, views: int) -> list[Field]:
+    return [
+        Field("human", (size, size), "float16", image=True),
+        Field("robot", (views, size, size), "float16", image=True),
+        Field("joints", (24,), "float32"),
+        Field("human_keypoints", (21, 3), "float32"),
+        Field("human_center", (3,), "float32"),
+        Field("robot_keypoints", (20, 3), "float32"),
+        Field("subject", (), "int32"),
+        Field("source_index", (), "int64"),
+        Field("valid", (), "bool"),
+        Field("residual", (), "float32"),
+        Field("iterations", (), "int32"),
+        Field("converged", (), "bool"),
+        Field("min_distance", (), "float32"),
+    ]
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    source: str  # "synthetic" or "bighand"
+    n: int | None = None  # synthetic: pairs; bighand: first n frames (None: all)
+    root: str | None = None  # bighand folder
+    seed: int = 0
+    subjects: int = 8  # synthetic hand shapes
+    noise: str = "structured_light"  # synthetic sensor noise, or "none"
+    cube_mm: float = 250.0
+    size: int = 100
+    min_hand_pixels: int = 100
+    retarget: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.source not in ("synthetic", "bighand"):
+            raise ValueError(f"source must be 'synthetic' or 'bighand', got {self.source!r}")
+        if self.source == "synthetic" and (self.n is None or self.n < 1):
+            raise ValueError("a synthetic build needs n >= 1 pairs")
+        if self.source == "bighand" and not self.root:
+            raise ValueError("a BigHand build needs root (the dataset folder)")
+
+
+def missing_components() -> list[str]:
+    """Which pieces the real pipeline needs that this build of shadowmap lacks."""
+    import shadowmap
+
+    need = {
+        "shadowmap.retarget / Retargeter": hasattr(shadowmap, "Retargeter"),
+        "shadowmap.teachnet_views": hasattr(shadowmap, "teachnet_views"),
+        "ShadowHand.render_depth": hasattr(shadowmap.ShadowHand, "render_depth"),
+    }
+    try:
+        from shadowmap.data import synthetic  # noqa: F401
+
+        need["shadowmap.data.synthetic"] = True
+    except ImportError:
+        need["shadowmap.data.synthetic"] = False
+    return [name for name, ok in need.items() if not ok]
+
+
+def _describe(obj: Any) -> Any:
+    for attr in ("to_dict", "as_dict"):
+        if callable(getattr(obj, attr, None)):
+            return getattr(obj, attr)()
+    return repr(obj)
+
+
+class TeachNetPairs:
+    """The dataset producer (see the module docstring)."""
+
+    def __init__(self, config: PipelineConfig):
+        missing = missing_components()
+        if missing:
+            raise RuntimeError(
+                "this build of shadowmap cannot make datasets yet; missing: " + ", ".join(missing)
+            )
+        self.config = config
+        self._state: dict[str, Any] | None = None
+        if config.source == "synthetic":
+            self.n_slots = int(config.n)
+        else:
+            n = len(self._get()["reader"])
+            self.n_slots = n if config.n is None else min(n, int(config.n))
+        self.fields = pair_fields(config.size, len(self._get()["cameras"]))
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "_state": None}
+
+    def _get(self) -> dict[str, Any]:
+        if self._state is None:
+            import shadowmap
+            from shadowmap.data.camera import BIGHAND_INTRINSICS
+            from shadowmap.data.crop import CropSpec
+
+            c = self.config
+            state: dict[str, Any] = {
+                "hand": shadowmap.ShadowHand(),
+                "cameras": shadowmap.teachnet_views(),
+                "retargeter": shadowmap.Retargeter(**c.retarget),
+                "crop": CropSpec((c.cube_mm,) * 3, c.size),
+            }
+            if c.source == "synthetic":
+                from shadowmap.data.noise import DepthNoise
+                from shadowmap.data.synthetic import SyntheticHands
+
+                noise = None if c.noise == "none" else getattr(DepthNoise, c.noise)()
+                state["source"] = SyntheticHands(c.seed, c.subjects, noise=noise)
+            else:
+                from shadowmap.data.bighand import BigHandReader
+
+                state["reader"] = BigHandReader(c.root)
+            state["crop_intrinsics"] = (
+                state["source"].intrinsics if c.source == "synthetic" else BIGHAND_INTRINSICS
+            )
+            self._state = state
+        return self._state
+
+    def spec(self) -> dict[str, Any]:
+        import shadowmap
+        from shadowmap import _core
+
+        return {
+            **asdict(self.config),
+            "hand_sha256": hashlib.sha256(_core.SHADOW_HAND_URDF.encode()).hexdigest(),
+            "version": shadowmap.__version__,
+        }
+
+    def attrs(self) -> dict[str, Any]:
+        import shadowmap
+
+        s = self._get()
+        options = getattr(s["retargeter"], "options", self.config.retarget)
+        return {
+            **self.spec(),
+            "crop": {"cube": [self.config.cube_mm] * 3, "size": self.config.size, "unit": "mm"},
+            "cameras": [_describe(cam) for cam in s["cameras"]],
+            "retarget_options": _describe(options) if not isinstance(options, dict) else options,
+            "joint_names": list(shadowmap.JOINT_NAMES),
+            "keypoint_names": list(shadowmap.KEYPOINT_NAMES),
+            "lower": s["hand"].lower.tolist(),
+            "upper": s["hand"].upper.tolist(),
+            "human_keypoint_order": "BigHand2.2M (REFERENCE section 4), mm, camera frame",
+            "robot_keypoint_frame": "palm, m",
+        }
+
+    # -- the work -----------------------------------------------------------------
+
+    def produce(self, k: int, slots: range) -> ChunkResult:
+        if self.config.source == "bighand":
+            arrays, reason = self._pairs(*self._bighand(slots.start, len(slots)))
+            return ChunkResult(arrays, _count(reason), len(slots))
+        return self._fill(len(slots), STRIDE * slots.start, STRIDE * slots.stop)
+
+    def _fill(self, need: int, start: int, stop: int) -> ChunkResult:
+        """The first ``need`` accepted frames of ``start..stop`` (in order)."""
+        state = self._get()
+        parts, reasons, nxt, got = [], [], start, 0
+        while got < need:
+            tried = nxt - start
+            rate = max(got / tried if tried else 1.0, 0.25)
+            batch = min(stop - nxt, max(16, int(np.ceil((need - got) / rate * 1.1))))
+            if batch <= 0:
+                raise RuntimeError(
+                    f"frames {start}..{stop}: more than {STRIDE - 1} in {STRIDE} rejected "
+                    f"({_count(np.concatenate(reasons))}); check the retargeting options"
+                )
+            f = state["source"].crops(nxt, batch, state["crop"])
+            arrays, reason = self._pairs(f.depth, f.center, f.keypoints, f.subject, f.index)
+            parts.append(arrays)
+            reasons.append(reason)
+            got += len(arrays["valid"])
+            nxt += batch
+        arrays = {name: np.concatenate([p[name] for p in parts])[:need] for name in parts[0]}
+        reason = np.concatenate(reasons)
+        last = int(np.flatnonzero(reason < 0)[need - 1])  # frames after it are not used
+        return ChunkResult(arrays, _count(reason[: last + 1]), last + 1)
+
+    def _pairs(self, crop_mm, center_uvz, keypoints, subject, index):
+        """Accepted pairs of one batch, and a reject code per frame (-1: kept)."""
+        from shadowmap.data.crop import normalize_depth
+
+        state, c = self._get(), self.config
+        n = len(crop_mm)
+        reason = np.full(n, -1, np.int8)
+        human = np.stack(
+            [normalize_depth(crop_mm[j], center_uvz[j, 2], c.cube_mm) for j in range(n)]
+        )
+        reason[(human < 1.0).sum((1, 2)) < c.min_hand_pixels] = REJECTS.index("empty_human_crop")
+        ok = np.flatnonzero(reason < 0)
+        kp = np.asarray(keypoints, np.float64)
+        q, diag = state["retargeter"].retarget(kp[ok], return_diagnostics=True)
+        q = np.asarray(q, np.float64)
+        bad = ~np.asarray(_diag(diag, "collision_free"), bool)
+        reason[ok[bad]] = REJECTS.index("not_collision_free")
+        hand = state["hand"]
+        outside = (
+            ~np.isfinite(q).all(1) | (q < hand.lower - 1e-9).any(1) | (q > hand.upper + 1e-9).any(1)
+        )
+        reason[ok[outside & ~bad]] = REJECTS.index("out_of_limits")
+        keep = ~(bad | outside)
+        q, ok = q[keep], ok[keep]
+        robot = self._render(q)
+        empty = ((robot < 1.0).sum((2, 3)) < c.min_hand_pixels // 4).any(1)
+        reason[ok[empty]] = REJECTS.index("empty_robot_view")
+        sel = ~empty
+        q, ok, robot = q[sel], ok[sel], robot[sel]
+        centers = state["crop_intrinsics"].backproject(np.asarray(center_uvz, np.float64)[ok])
+        per_frame = {
+            k: np.asarray(_diag(diag, k))[keep][sel]
+            for k in ("iterations", "converged", "min_distance")
+        }
+        arrays = {
+            "human": human[ok].astype(np.float16),
+            "robot": robot.astype(np.float16),
+            "joints": q.astype(np.float32),
+            "human_keypoints": kp[ok].astype(np.float32),
+            "human_center": centers.astype(np.float32),
+            "robot_keypoints": hand.keypoints(q, frame="palm").astype(np.float32),
+            "subject": np.asarray(subject)[ok].astype(np.int32),
+            "source_index": np.asarray(index)[ok].astype(np.int64),
+            "valid": np.ones(len(ok), bool),
+            "residual": _per_frame(_diag(diag, "residuals"))[keep][sel].astype(np.float32),
+            "iterations": per_frame["iterations"].astype(np.int32),
+            "converged": per_frame["converged"].astype(bool),
+            "min_distance": per_frame["min_distance"].astype(np.float32),
+        }
+        return arrays, reason
+
+    def _render(self, q: np.ndarray) -> np.ndarray:
+        """The nine robot views (m, V, S, S), normalised like the human crop.
+
+        The crop cube is centred on the mean of the palm origin and the 20
+        keypoints (the robot's counterpart of ``keypoint_center``).
+        """
+        from shadowmap import KEYPOINT_LINKS
+        from shadowmap.data.crop import normalize_depth
+
+        state, c = self._get(), self.config
+        cams, cube = state["cameras"], c.cube_mm / 1000.0
+        if len(q) == 0:
+            return np.zeros((0, len(cams), c.size, c.size), np.float32)
+        hand = state["hand"]
+        centers = hand.link_positions(q, ["palm", *KEYPOINT_LINKS], frame=None).mean(1)
+        depth = np.asarray(hand.render_depth(q, cams, crop=(centers, cube, c.size)), np.float32)
+        out = np.empty(depth.shape, np.float32)
+        for v, cam in enumerate(cams):
+            z = np.asarray(cam.world_to_camera(centers))[:, 2]
+            for j in range(len(q)):
+                out[j, v] = normalize_depth(depth[j, v], float(z[j]), cube)
+        return out
+
+    def _bighand(self, start: int, count: int):
+        from shadowmap.data.crop import crop_from_keypoints
+
+        reader, spec = self._get()["reader"], self._get()["crop"]
+        crops, centers, kps, subjects = [], [], [], []
+        for i in range(start, start + count):
+            frame = reader[i]
+            crop, _, center = crop_from_keypoints(
+                frame.depth(), frame.keypoints, frame.intrinsics, spec
+            )
+            crops.append(crop)
+            centers.append(center)
+            kps.append(frame.keypoints)
+            subjects.append(-1 if frame.subject is None else frame.subject)
+        index = np.arange(start, start + count, dtype=np.int64)
+        return np.stack(crops), np.stack(centers), np.stack(kps), np.asarray(subjects), index
+
+
+def _count(reason: np.ndarray) -> dict[str, int]:
+    return {name: int((reason == i).sum()) for i, name in enumerate(REJECTS)}
+
+
+def _diag(diag: Any, name: str) -> Any:
+    return diag[name] if isinstance(diag, dict) else getattr(diag, name)
+
+
+def _per_frame(residuals: Any) -> np.ndarray:
+    """One residual per frame: the largest goal residual if given per goal."""
+    r = np.asarray(residuals, np.float64)
+    return r if r.ndim == 1 else np.abs(r.reshape(len(r), -1)).max(1)
