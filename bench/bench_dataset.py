@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import sys
 import tempfile
@@ -25,16 +26,24 @@ from shadowmap.dataset import build
 from shadowmap.dataset.torch_dataset import PairDataset, loader
 
 
-def loader_rate(root: Path, workers: int, epochs: int = 2, batch: int = 256) -> float:
+def _cpu() -> float:
+    own, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def loader_rate(root: Path, workers: int, epochs: int = 3, batch: int = 256) -> tuple[float, float]:
+    """Samples/s (wall) and CPU seconds per sample (all processes), workers
+    started and reaped inside the measurement so their CPU time is counted."""
     ds = PairDataset(root, "train")
-    dl = loader(ds, batch, num_workers=workers, drop_last=True)
-    it = iter(dl)
-    next(it)  # start the workers
-    n, t = 0, time.perf_counter()
+    dl = loader(ds, batch, num_workers=workers, drop_last=True, persistent_workers=False)
+    n, t, c = 0, time.perf_counter(), _cpu()
     for _ in range(epochs):
         for b in dl:
             n += len(b["human"])
-    return n / (time.perf_counter() - t)
+    return n / (time.perf_counter() - t), (_cpu() - c) / n
 
 
 def main() -> int:
@@ -72,7 +81,11 @@ def main() -> int:
     print(f"  {s['bytes'] / 1e6:.1f} MB on disk, {s['bytes_per_pair']:.0f} bytes per pair")
     print(f"  rejects {s['rejects']}")
     for w in args.loader_workers:
-        print(f"Dataset via loader(), {w} workers, batch 256: {loader_rate(out, w):.0f} samples/s")
+        rate, cpu = loader_rate(out, w)
+        print(
+            f"Dataset via loader(), {w} workers, batch 256: {rate:.0f} samples/s wall, "
+            f"{cpu * 1e6:.0f} us CPU per sample (= {2 / cpu:.0f} samples/s on 2 idle cores)"
+        )
     if args.out is None:
         shutil.rmtree(out.parent)
     return 0

@@ -178,8 +178,8 @@ class PairDataset(torch.utils.data.Dataset):
         n = len(items)
         h, w = self.human.image_shape
         nv = self.views if self.view == "all" else 1
-        human = np.empty((n, 1, h, w), np.float32)
-        robot = np.empty((n, nv, h, w), np.float32)
+        human_t, robot_t = _empty((n, 1, h, w)), _empty((n, nv, h, w))
+        human, robot = human_t.numpy(), robot_t.numpy()
         hkp = self.human_kp[items].copy()
         views = np.full(n, -1, np.int64)
         rng = self.rng() if self.augment or self.view == "random" else None
@@ -199,14 +199,21 @@ class PairDataset(torch.utils.data.Dataset):
                 human[:, 0], hkp, self.center[items], angles, shifts, self.cube_z_mm
             )
         return {
-            "human": torch.from_numpy(human),
-            "robot": torch.from_numpy(robot),
+            "human": human_t,
+            "robot": robot_t,
             "joints": torch.from_numpy(self.joints[items]),
             "human_keypoints": torch.from_numpy(hkp),
             "robot_keypoints": torch.from_numpy(self.robot_kp[items]),
             "view": torch.from_numpy(views),
             "index": torch.from_numpy(self.slots[items].astype(np.int64)),
         }
+
+
+def _empty(shape: tuple[int, ...]) -> torch.Tensor:
+    """A float32 batch buffer; in a DataLoader worker it is allocated in shared
+    memory, so handing it to the main process copies nothing."""
+    t = torch.empty(shape, dtype=torch.float32)
+    return t.share_memory_() if torch.utils.data.get_worker_info() is not None else t
 
 
 def loader(
@@ -228,6 +235,5 @@ def loader(
         batch_size=None,
         sampler=sampler,
         num_workers=num_workers,
-        persistent_workers=num_workers > 0,
-        **kwargs,
+        **{"persistent_workers": num_workers > 0, **kwargs},
     )
