@@ -1,0 +1,44 @@
+"""``shadowmap build-dataset``: argument handling and the summary it prints."""
+
+from __future__ import annotations
+
+import pytest
+
+from dataset_standin import StandIn
+from shadowmap.cli import main
+from shadowmap.cli.build_dataset import _options, format_summary
+from shadowmap.dataset import build
+from shadowmap.dataset.pipeline import PipelineConfig, missing_components
+
+
+def test_refuses_clearly_without_the_pipeline(tmp_path, capsys):
+    if not missing_components():
+        pytest.skip("the real pipeline is available; covered by the pipeline tests")
+    rc = main(["build-dataset", "--source", "synthetic", "--n", "10", "--out", str(tmp_path / "d")])
+    assert rc == 2
+    assert "missing" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
+
+
+def test_config_and_options_are_checked():
+    with pytest.raises(ValueError, match="n >= 1"):
+        PipelineConfig("synthetic", n=0)
+    with pytest.raises(ValueError, match="root"):
+        PipelineConfig("bighand")
+    with pytest.raises(ValueError, match="source"):
+        PipelineConfig("kinect", n=5)
+    assert _options(["weight=0.2", "mode=fixed", "on=true"]) == {
+        "weight": 0.2,
+        "mode": "fixed",
+        "on": True,
+    }
+    with pytest.raises(SystemExit):
+        _options(["novalue"])
+
+
+def test_summary_text_names_rejects_and_splits(tmp_path):
+    out = tmp_path / "d"
+    text = format_summary(build(out, StandIn(300), chunk=100, progress=False), out)
+    assert "300 pairs" in text and "not_collision_free" in text and "train:" in text
+    partial = build(tmp_path / "e", StandIn(300), chunk=100, progress=False, max_chunks=1)
+    assert "run the same command again" in format_summary(partial, tmp_path / "e")
