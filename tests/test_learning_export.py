@@ -24,6 +24,7 @@ def trained(tmp_path, tiny):  # noqa: F811
     return load_run(run)
 
 
+@pytest.mark.filterwarnings("ignore::FutureWarning")
 def test_onnx_and_torchscript_match_pytorch(trained, tmp_path):
     meta = export_run(trained, tmp_path / "exp")
     assert set(meta["max_abs_diff"]) == {"onnx", "torchscript"}

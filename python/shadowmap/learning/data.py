@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import BatchSampler, DataLoader, Dataset
 
 from .joints import JointSpace
 
@@ -38,24 +38,74 @@ def open_split(data: str, split: str, train: bool, hand: Any = None) -> Dataset:
         return FakePairs(
             sizes[split], seed={"train": 0, "val": 1, "test": 2}[split], space=_fake_space(hand)
         )
-    from shadowmap.dataset import (
-        PairDataset,
-    )  # the dataset package's torch Dataset over the zarr store
+    from shadowmap.dataset.torch_dataset import PairDataset  # the zarr store (issue 6)
 
-    return PairDataset(data, split=split, augment=train, random_view=train)
+    return PairDataset(data, split=split, view="random" if train else None, augment=train)
 
 
 def joint_space_of(ds: Dataset, hand: Any = None) -> JointSpace:
-    """The dataset's mapping (active joints, fixed values) with the hand model's limits."""
+    """The dataset's mapping (active joints, fixed values) with the hand model's limits.
+
+    In order: the dataset's own `joint_space` / `active_joints` + `fixed_joints`;
+    the store's retargeting options with those keys; else inferred from the
+    joints themselves (a joint constant over the split is fixed at its value).
+    """
     space = getattr(ds, "joint_space", None)
     if isinstance(space, JointSpace):
         return space
     active, fixed = getattr(ds, "active_joints", None), getattr(ds, "fixed_joints", None)
     if active is None or fixed is None:
-        raise ValueError(
-            f"{type(ds).__name__} lacks active_joints / fixed_joints (the mapping options)"
-        )
+        opts = _store_attrs(ds).get("retarget_options") or {}
+        active, fixed = opts.get("active_joints"), opts.get("fixed_joints")
+    if active is None or fixed is None:
+        joints = getattr(ds, "joints", None)
+        if joints is None:
+            raise ValueError(f"{type(ds).__name__} tells neither its active joints nor its joints")
+        return _inferred_space(np.asarray(joints, np.float64), hand)
     return JointSpace.from_hand(list(active), fixed, hand)
+
+
+def _store_attrs(ds: Dataset) -> dict[str, Any]:
+    store = getattr(ds, "store", None)
+    try:
+        return dict(store.group().attrs.asdict().get("shadowmap", {}))
+    except AttributeError:
+        return {}
+
+
+def _inferred_space(joints: np.ndarray, hand: Any) -> JointSpace:
+    import shadowmap
+
+    if joints.ndim != 2 or joints.shape[1] != len(shadowmap.JOINT_NAMES) or not len(joints):
+        raise ValueError(f"dataset joints have shape {joints.shape}, expected (N, 24)")
+    constant = np.ptp(joints, axis=0) < 1e-6
+    names = shadowmap.JOINT_NAMES
+    active = [n for n, c in zip(names, constant, strict=True) if not c]
+    fixed = {n: float(joints[0, i]) for i, n in enumerate(names) if constant[i]}
+    return JointSpace.from_hand(active, fixed, hand)
+
+
+def batched(ds: Dataset) -> bool:
+    """Whether `ds[list_of_indices]` returns a whole batch (the zarr PairDataset does)."""
+    return type(ds).__name__ == "PairDataset"
+
+
+def make_loader(
+    ds: Dataset,
+    batch_size: int,
+    sampler: Any = None,
+    workers: int = 0,
+    drop_last: bool = False,
+    **kw: Any,
+) -> DataLoader:
+    """A DataLoader that asks batched datasets for whole batches (no per-item collation)."""
+    if batched(ds):
+        base = sampler if sampler is not None else range(len(ds))
+        bs = BatchSampler(base, batch_size, drop_last)
+        return DataLoader(ds, batch_size=None, sampler=bs, num_workers=workers, **kw)
+    return DataLoader(
+        ds, batch_size=batch_size, sampler=sampler, num_workers=workers, drop_last=drop_last, **kw
+    )
 
 
 def _fake_space(hand: Any) -> JointSpace:

@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import Dataset
 
+from .data import make_loader
 from .metrics import HIGH_PRECISION, fraction_below, joint_errors, keypoint_errors, summary
 from .runs import Run
 from .variants import HANDIK
@@ -75,7 +76,7 @@ def predict(
     """A run's joint predictions over a dataset (human branch; robot for Single Robot)."""
     model = run.model.eval()
     preds, trues = [], []
-    for b in DataLoader(data, batch_size=batch_size):
+    for b in make_loader(data, batch_size):
         trues.append(b["joints"].numpy())
         if run.variant == HANDIK:
             kp = model(b["human"]).numpy().astype(np.float64)

@@ -21,11 +21,11 @@ import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
-from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler
+from torch.utils.data import Dataset, DistributedSampler, RandomSampler
 from tqdm import tqdm
 
 from . import losses
-from .data import batch_to, joint_space_of, open_split
+from .data import batch_to, joint_space_of, make_loader, open_split
 from .joints import JointSpace
 from .metrics import joint_errors, summary
 from .models import branch_config
@@ -260,7 +260,7 @@ class Trainer:
     @torch.no_grad()
     def validate(self) -> dict[str, float]:
         self.model.eval()
-        loader = DataLoader(self.val_set, batch_size=256, num_workers=self.cfg.workers)
+        loader = make_loader(self.val_set, 256, workers=self.cfg.workers)
         preds, trues = [], []
         for raw in loader:
             b = batch_to(raw, self.device, self.keys, self.cfg.channels_last)
@@ -331,13 +331,12 @@ class Trainer:
                 sampler = DistributedSampler(self.train_set, seed=cfg.seed + epoch)
             else:
                 sampler = RandomSampler(self.train_set, generator=g)
-            loader = DataLoader(
+            loader = make_loader(
                 self.train_set,
-                batch_size=cfg.batch_size,
-                sampler=sampler,
-                num_workers=cfg.workers,
-                drop_last=len(self.train_set)
-                >= 2 * cfg.batch_size * self.world,  # BN needs > 1 sample
+                cfg.batch_size,
+                sampler,
+                cfg.workers,
+                drop_last=len(self.train_set) >= 2 * cfg.batch_size * self.world,  # BN needs > 1
                 pin_memory=self.device.type == "cuda",
                 generator=g,
             )

@@ -1,0 +1,73 @@
+"""The learning code on shadowmap's own pieces: the Shadow hand model and the zarr dataset."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import shadowmap
+from dataset_standin import StandIn
+from learning_helpers import tiny  # noqa: F401  (fixture)
+from shadowmap.dataset import build
+from shadowmap.learning.data import FakePairs, joint_space_of, open_split
+from shadowmap.learning.evaluate import shadow_keypoints
+from shadowmap.learning.joints import JointSpace
+from shadowmap.learning.runs import load_run
+from shadowmap.learning.train import TrainConfig, train
+
+
+def test_limits_come_from_the_hand_model(hand):
+    active = ["FFJ3", "THJ5"]
+    fixed = {n: 0.0 for n in shadowmap.JOINT_NAMES}
+    sp = JointSpace.from_hand(active, fixed, hand)
+    assert sp.names == tuple(shadowmap.JOINT_NAMES)
+    order = [list(hand.joint_names).index(n) for n in sp.names]
+    assert np.allclose(sp.lower, np.asarray(hand.lower)[order])
+    assert sp.active_names == active
+
+
+def test_fake_set_uses_the_papers_seventeen_joints():
+    sp = FakePairs(4).joint_space
+    assert sp.n_active == 17
+    assert not any(n.startswith("WR") or n.endswith("J1") for n in sp.active_names)
+
+
+def test_keypoint_metric_uses_fifteen_fk_points(hand):
+    fk = shadow_keypoints(hand)
+    q = np.zeros((2, 24))
+    kp = fk(q)
+    assert kp.shape == (2, 15, 3)
+    q[1, shadowmap.JOINT_NAMES.index("FFJ3")] = 1.0  # bending a finger moves its points
+    assert np.linalg.norm(fk(q)[1] - kp[0], axis=-1).max() > 0.01
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds") / "d"
+    build(out, StandIn(300, seed=3, subjects=10, size=100), chunk=100, progress=False)
+    return out
+
+
+def test_the_zarr_dataset_trains_and_evaluates(store, tmp_path, tiny):  # noqa: F811
+    ds = open_split(str(store), "train", train=True)
+    sp = joint_space_of(ds)
+    assert sp.n_active == 24  # the stand-in varies every joint: nothing inferred as fixed
+    run = tmp_path / "run"
+    train(
+        TrainConfig(data=str(store), out=str(run), model=tiny, epochs=1, batch_size=16, threads=1)
+    )
+    r = load_run(run)
+    assert r.space == sp
+    test = open_split(str(store), "test", train=False)
+    x = test[0]["human"][None]
+    q = r.model.policy()(x)
+    assert q.shape == (1, 24) and torch.isfinite(q).all()
+
+
+def test_inferred_mapping_fixes_constant_joints(store, hand):
+    ds = open_split(str(store), "val", train=False)
+    i = shadowmap.JOINT_NAMES.index("WRJ1")
+    ds.joints[:, i] = 0.25
+    sp = joint_space_of(ds, hand)
+    assert "WRJ1" not in sp.active_names and sp.fixed[i] == pytest.approx(0.25)
