@@ -8,6 +8,7 @@ the joint space and the branch architecture.
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 from dataclasses import dataclass
@@ -101,3 +102,35 @@ def load_run(path: str | Path, which: str = BEST) -> Run:
 
 def write_config(out: Path, config: dict[str, Any]) -> None:
     (out / CONFIG_FILE).write_text(json.dumps(config, indent=2, sort_keys=True) + "\n")
+
+
+# -- the per-epoch CSV log ------------------------------------------------------------
+def append_log(path: Path, row: dict[str, Any]) -> None:
+    rows = read_log(path)
+    rows.append({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in row.items()})
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def read_log(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def truncate_log(path: Path, last_epoch: int) -> None:
+    """Drop rows a killed run logged after its last checkpoint."""
+    rows = [r for r in read_log(path) if int(r["epoch"]) <= last_epoch]
+    path.unlink(missing_ok=True)
+    for r in rows:
+        append_log(path, r)
+
+
+def format_row(row: dict[str, Any]) -> str:
+    return "  ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items())

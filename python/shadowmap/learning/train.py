@@ -1,4 +1,4 @@
-"""The training loop behind `shadowmap train`.
+"""The training loop behind `shadowmap train` (settings in `config.TrainConfig`).
 
 CPU or GPU (mixed precision on GPU), DDP when launched by `torchrun`, state-dict
 checkpoints written atomically every epoch, resume, the config recorded with
@@ -8,12 +8,10 @@ CSV log of every loss and metric, early stopping on the validation metric.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +23,7 @@ from torch.utils.data import Dataset, DistributedSampler, RandomSampler
 from tqdm import tqdm
 
 from . import losses
+from .config import TrainConfig, stored_config
 from .data import batch_to, joint_space_of, make_loader, open_split
 from .joints import JointSpace
 from .metrics import joint_errors, summary
@@ -35,70 +34,15 @@ from .runs import (
     DONE_FILE,
     LAST,
     LOG_FILE,
+    append_log,
     build_model,
+    format_row,
     load_checkpoint,
     save_atomic,
+    truncate_log,
     write_config,
 )
-from .variants import ALL_VARIANTS, HANDIK, TeachNet, discriminator_for
-
-
-@dataclass
-class TrainConfig:
-    data: str
-    out: str
-    variant: str = "hard-late"
-    model: str = "light"
-    epochs: int = 20
-    batch_size: int = 64
-    lr: float = 1e-3
-    weight_decay: float = 0.0
-    lr_step: int = 8  # StepLR period in epochs (the paper: 80 of 200)
-    lr_gamma: float = 0.5
-    consistency_weight: float = 1.0  # hard variants
-    soft_alpha: float = 0.1  # soft variants (the paper's alpha)
-    bound: str = "sigmoid"  # or "clamp" + the joint-limit loss
-    limit_weight: float = 1.0  # used with bound="clamp"
-    share_head: bool = True
-    keypoint_scale_mm: float = 125.0  # HandIK target scale (half the crop cube)
-    patience: int = 5  # epochs without validation improvement before stopping; 0 = never
-    max_minutes: float = 0.0  # wall-clock budget, checked per epoch; 0 = none
-    seed: int = 0
-    workers: int = 0
-    device: str = "auto"
-    amp: str = "auto"  # auto (GPU: bf16/fp16; CPU: bf16 if native), off, bf16, fp16
-    threads: int = 0  # torch intra-op threads; 0 = torch's default
-    channels_last: bool = True
-    max_train_batches: int = 0  # per epoch, 0 = all (smoke tests, budgets)
-    name: str = ""
-
-    # fields that may differ when resuming (they do not change what is learnt)
-    RESUMABLE = ("epochs", "patience", "max_minutes", "workers", "device", "threads", "out", "data")
-
-    def validate(self) -> None:
-        if self.variant not in ALL_VARIANTS:
-            raise ValueError(
-                f"unknown variant {self.variant!r}; choose one of {list(ALL_VARIANTS)}"
-            )
-        branch_config(self.model)
-        for f in ("epochs", "batch_size"):
-            if getattr(self, f) < 1:
-                raise ValueError(f"{f} must be >= 1, got {getattr(self, f)}")
-        if not (self.lr > 0 and math.isfinite(self.lr)):
-            raise ValueError(f"lr must be positive, got {self.lr}")
-        if self.amp not in ("auto", "off", "bf16", "fp16"):
-            raise ValueError(f"amp must be auto, off, bf16 or fp16, got {self.amp!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"unknown training config keys {sorted(unknown)}")
-        return cls(**d)
+from .variants import HANDIK, TeachNet, discriminator_for
 
 
 def _setup_distributed(cfg: TrainConfig) -> tuple[torch.device, int, int]:
@@ -317,7 +261,7 @@ class Trainer:
             self.disc.load_state_dict(ck["disc"])
             self.disc_opt.load_state_dict(ck["disc_opt"])
         self.start_epoch, self.best, self.bad_epochs = ck["epoch"] + 1, ck["best"], ck["bad_epochs"]
-        _truncate_log(self.out / LOG_FILE, ck["epoch"])
+        truncate_log(self.out / LOG_FILE, ck["epoch"])
 
     # -- the loop -----------------------------------------------------------------------
     def fit(self) -> dict[str, float]:
@@ -373,9 +317,9 @@ class Trainer:
                 )
                 row.update(metrics)
                 row["elapsed_s"] = time.monotonic() - t0
-                _append_log(self.out / LOG_FILE, row)
+                append_log(self.out / LOG_FILE, row)
                 self.save(epoch, {k: float(v) for k, v in row.items()}, improved)
-                tqdm.write(_format_row(row))
+                tqdm.write(format_row(row))
                 out_of_time = cfg.max_minutes > 0 and row["elapsed_s"] > 60 * cfg.max_minutes
                 if (cfg.patience and self.bad_epochs >= cfg.patience) or out_of_time:
                     stop[0] = 1
@@ -393,43 +337,12 @@ class Trainer:
         return last
 
 
-def _append_log(path: Path, row: dict[str, Any]) -> None:
-    rows = _read_log(path)
-    rows.append({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in row.items()})
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-    os.replace(tmp, path)
-
-
-def _read_log(path: Path) -> list[dict[str, Any]]:
-    if not path.is_file():
-        return []
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def _truncate_log(path: Path, last_epoch: int) -> None:
-    """Drop rows a killed run logged after its last checkpoint."""
-    rows = [r for r in _read_log(path) if int(r["epoch"]) <= last_epoch]
-    path.unlink(missing_ok=True)
-    for r in rows:
-        _append_log(path, r)
-
-
-def _format_row(row: dict[str, Any]) -> str:
-    return "  ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items())
-
-
 def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str, float]:
     """Train one run into `cfg.out`; returns the last epoch's log row."""
     cfg.validate()
     out = Path(cfg.out)
     if resume:
-        stored = _stored_config(out)
+        stored = stored_config(out)
         changed = {
             k
             for k, v in cfg.to_dict().items()
@@ -465,12 +378,3 @@ def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str,
     finally:
         if dist.is_initialized():
             dist.destroy_process_group()
-
-
-def _stored_config(out: Path) -> dict[str, Any]:
-    try:
-        return json.loads((out / CONFIG_FILE).read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"--resume: {out / CONFIG_FILE} does not exist") from None
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{out / CONFIG_FILE} is not valid JSON: {e}") from None
