@@ -78,11 +78,11 @@ def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(models.CONFIGS, "tiny", TINY)
-        mp.setattr("shadowmap.learning.evaluate.shadow_retarget", fake_retarget(FakePairs(400)))
         run_study(
             "fake:256",
             out,
             ["single-robot", "hard-late", "handik"],
+            retarget=fake_retarget(FakePairs(400)),
             model="tiny",
             epochs=2,
             threads=1,
@@ -123,6 +123,15 @@ def test_a_second_run_with_the_same_name_is_told_apart(study, tmp_path):
 def test_unknown_study_variant_is_refused(tmp_path):
     with pytest.raises(ValueError, match="unknown variants"):
         run_study("fake:16", tmp_path, ["medium"])
+
+
+def test_handik_without_a_retargeter_fails_before_training(tmp_path, monkeypatch):
+    import shadowmap
+
+    monkeypatch.delattr(shadowmap, "retarget", raising=False)
+    with pytest.raises(ImportError, match="retarget"):
+        run_study("fake:16", tmp_path, ["hard-late", "handik"])
+    assert not (tmp_path / "runs").exists()
 
 
 def test_training_config_records_the_study_settings(study):

@@ -10,7 +10,7 @@ from .data import open_split
 from .evaluate import KeypointFn, RetargetFn, compare, predict, shadow_keypoints
 from .runs import DONE_FILE, LAST, Run, load_run
 from .train import TrainConfig, train
-from .variants import ALL_VARIANTS
+from .variants import ALL_VARIANTS, HANDIK
 
 
 def keypoints_for(run: Run, hand: Any = None) -> KeypointFn | None:
@@ -56,12 +56,21 @@ def evaluate_runs(
 
 
 def run_study(
-    data: str, out: str | Path, variants: Sequence[str] = ALL_VARIANTS, **common: Any
+    data: str,
+    out: str | Path,
+    variants: Sequence[str] = ALL_VARIANTS,
+    retarget: RetargetFn | None = None,
+    **common: Any,
 ) -> list[dict[str, Any]]:
     """Train (or finish) `out/runs/<variant>` per variant alike, then evaluate into `out/eval`."""
     unknown = [v for v in variants if v not in ALL_VARIANTS]
     if unknown:
         raise ValueError(f"unknown variants {unknown}; choose from {list(ALL_VARIANTS)}")
+    if HANDIK in variants and retarget is None:
+        import shadowmap
+
+        if not hasattr(shadowmap, "retarget"):  # fail before hours of training, not after
+            raise ImportError("HandIK needs shadowmap.retarget, which this build lacks")
     out = Path(out)
     run_dirs = []
     for v in variants:
@@ -75,4 +84,4 @@ def run_study(
             TrainConfig(data=data, out=str(rd), variant=v, name=v, **common),
             resume=(rd / LAST).is_file(),
         )
-    return evaluate_runs(run_dirs, data, out / "eval")
+    return evaluate_runs(run_dirs, data, out / "eval", retarget=retarget)
