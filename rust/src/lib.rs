@@ -5,6 +5,7 @@ pub mod error;
 pub mod joint_order;
 pub mod kinematics;
 pub mod model;
+pub mod render;
 
 #[cfg(feature = "python")]
 mod py;

@@ -1,0 +1,124 @@
+//! Many configurations x many cameras in one call, parallel over images
+//! with rayon. Output is `(N, V, H, W)` row-major, written in place.
+use nalgebra::Point3;
+use rayon::prelude::*;
+
+use super::camera::Camera;
+use super::raster::render;
+use super::scene::{HandScene, Scene};
+use crate::error::{Error, Result};
+use crate::kinematics::Data;
+use crate::model::HandModel;
+
+/// Crop every image around a root-frame centre, one per configuration.
+#[derive(Debug, Clone)]
+pub struct CropSpec {
+    pub centers: Vec<Point3<f64>>,
+    pub cube: f64,
+    pub size: usize,
+}
+
+/// The camera of each output image, `n * V + v`; all of one resolution.
+pub fn image_cameras(n: usize, cameras: &[Camera], crop: Option<&CropSpec>) -> Result<Vec<Camera>> {
+    if cameras.is_empty() {
+        return Err(Error::Invalid("no cameras given".into()));
+    }
+    let out: Vec<Camera> = match crop {
+        None => (0..n).flat_map(|_| cameras.iter().copied()).collect(),
+        Some(c) => {
+            if c.centers.len() != n {
+                return Err(Error::Shape {
+                    what: "crop centres".into(),
+                    expected: format!("one per configuration ({n})"),
+                    got: c.centers.len().to_string(),
+                });
+            }
+            let mut out = Vec::with_capacity(n * cameras.len());
+            for (i, centre) in c.centers.iter().enumerate() {
+                for (v, cam) in cameras.iter().enumerate() {
+                    let crop = cam.crop(centre, c.cube, c.size).map_err(|e| {
+                        Error::Invalid(format!("crop of configuration {i}, camera {v}: {e}"))
+                    })?;
+                    out.push(crop);
+                }
+            }
+            out
+        }
+    };
+    let (w, h) = (cameras[0].intrinsics.width, cameras[0].intrinsics.height);
+    if let Some(v) = cameras.iter().position(|c| (c.intrinsics.width, c.intrinsics.height) != (w, h)) {
+        if crop.is_none() {
+            return Err(Error::Invalid(format!(
+                "camera {v} is {}x{} but camera 0 is {w}x{h}: one call renders one resolution",
+                cameras[v].intrinsics.width, cameras[v].intrinsics.height
+            )));
+        }
+    }
+    Ok(out)
+}
+
+fn check_out(what: &str, len: usize, images: usize, px: usize) -> Result<()> {
+    if len == images * px {
+        return Ok(());
+    }
+    Err(Error::Shape { what: what.into(), expected: format!("{images} images x {px} pixels"), got: len.to_string() })
+}
+
+/// Renders the hand at each configuration of `qs` (`N * dof`, row-major) from
+/// each camera (cropped if `crop` is given) into `depth` and `labels`.
+pub fn render_hand(
+    model: &HandModel,
+    qs: &[f64],
+    cameras: &[Camera],
+    crop: Option<&CropSpec>,
+    depth: &mut [f32],
+    labels: Option<&mut [i32]>,
+) -> Result<()> {
+    let dof = model.dof();
+    if qs.is_empty() || qs.len() % dof != 0 {
+        return Err(Error::Shape {
+            what: "joint configurations".into(),
+            expected: format!("N x {dof} values, N >= 1"),
+            got: qs.len().to_string(),
+        });
+    }
+    let n = qs.len() / dof;
+    for (i, q) in qs.chunks(dof).enumerate() {
+        model.check_q(q).map_err(|e| Error::Invalid(format!("configuration {i}: {e}")))?;
+    }
+    let cams = image_cameras(n, cameras, crop)?;
+    let px = cams[0].intrinsics.pixels();
+    check_out("depth output", depth.len(), cams.len(), px)?;
+    let views = cameras.len();
+    let init = || (Data::new(model), HandScene::new(model));
+    let draw = |(data, hand): &mut (Data, HandScene), i: usize, d: &mut [f32], l: Option<&mut [i32]>| {
+        let q = &qs[(i / views) * dof..][..dof];
+        model.forward(q, data);
+        hand.update(data);
+        render(&hand.scene, &cams[i], d, l)
+    };
+    match labels {
+        Some(l) => {
+            check_out("label output", l.len(), cams.len(), px)?;
+            depth.par_chunks_mut(px).zip(l.par_chunks_mut(px)).enumerate()
+                .try_for_each_init(init, |ws, (i, (d, l))| draw(ws, i, d, Some(l)))
+        }
+        None => depth.par_chunks_mut(px).enumerate()
+            .try_for_each_init(init, |ws, (i, d)| draw(ws, i, d, None)),
+    }
+}
+
+/// Renders one scene from each camera (all of one resolution).
+pub fn render_scene(scene: &Scene, cameras: &[Camera], depth: &mut [f32], labels: Option<&mut [i32]>) -> Result<()> {
+    let cams = image_cameras(1, cameras, None)?;
+    let px = cams[0].intrinsics.pixels();
+    check_out("depth output", depth.len(), cams.len(), px)?;
+    match labels {
+        Some(l) => {
+            check_out("label output", l.len(), cams.len(), px)?;
+            depth.par_chunks_mut(px).zip(l.par_chunks_mut(px)).zip(&cams)
+                .try_for_each(|((d, l), c)| render(scene, c, d, Some(l)))
+        }
+        None => depth.par_chunks_mut(px).zip(&cams).try_for_each(|(d, c)| render(scene, c, d, None)),
+    }
+}

@@ -1,0 +1,21 @@
+//! Depth rendering by parry ray casting: cameras, posed scenes, crops.
+//!
+//! Conventions: cameras are OpenCV-style (x right, y down, z forward) with
+//! poses camera-to-root; images are row-major `height x width`; depth is the
+//! z-depth along the optical axis in metres (not the ray length), 0 where
+//! nothing is hit; labels are the hit shape's label, -1 where nothing is hit.
+pub mod batch;
+pub mod camera;
+pub mod raster;
+pub mod scene;
+
+pub use batch::{render_hand, render_scene, CropSpec};
+pub use camera::{Camera, Intrinsics};
+pub use raster::render;
+pub use scene::{HandScene, Scene, SceneShape};
+
+/// The nine TeachNet views as data (`assets/cameras/teachnet.json`).
+pub const TEACHNET_VIEWS_JSON: &str = include_str!("../../../assets/cameras/teachnet.json");
+
+#[cfg(test)]
+mod tests;

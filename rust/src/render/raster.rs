@@ -1,0 +1,170 @@
+//! The ray caster: one ray per pixel centre, cast with parry against each
+//! shape only inside that shape's projected bounding box, nearest hit kept.
+//!
+//! Rays start on the near plane and see surfaces from both sides, so a
+//! camera inside a shape sees that shape's inner wall; nothing nearer than
+//! `near` or farther than `far` is drawn. Depth is z along the optical axis.
+use nalgebra::{Isometry3, Point3};
+use parry3d::math::Vec3;
+use parry3d::query::Ray;
+use parry3d::shape::{Cylinder, Shape};
+
+use super::camera::Camera;
+use super::scene::Scene;
+use crate::error::{Error, Result};
+use crate::model::geometry::to_parry_pose;
+
+/// Inclusive pixel rectangle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rect {
+    pub u0: usize,
+    pub u1: usize,
+    pub v0: usize,
+    pub v1: usize,
+}
+
+/// Pixels whose rays can hit `shape` posed at `rel` (shape-to-camera), or
+/// `None` if none can: the projection of the shape's local AABB corners.
+pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Option<Rect> {
+    let k = &cam.intrinsics;
+    let aabb = shape.compute_local_aabb();
+    let (lo, hi) = (aabb.mins, aabb.maxs);
+    let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    let (mut zmin, mut zmax) = (f64::MAX, f64::MIN);
+    for i in 0..8 {
+        let pick = |bit: usize, a: f32, b: f32| f64::from(if i & bit == 0 { a } else { b });
+        let c = rel * Point3::new(pick(1, lo.x, hi.x), pick(2, lo.y, hi.y), pick(4, lo.z, hi.z));
+        zmin = zmin.min(c.z);
+        zmax = zmax.max(c.z);
+        if c.z > 0.0 {
+            let (u, v) = (k.cx + k.fx * c.x / c.z, k.cy + k.fy * c.y / c.z);
+            umin = umin.min(u);
+            umax = umax.max(u);
+            vmin = vmin.min(v);
+            vmax = vmax.max(v);
+        }
+    }
+    if zmax < cam.near || zmin > cam.far {
+        return None;
+    }
+    let (w, h) = (k.width as f64, k.height as f64);
+    if zmin <= cam.near {
+        // Corners at or behind the camera plane: their projections bound nothing.
+        return Some(Rect { u0: 0, u1: k.width - 1, v0: 0, v1: k.height - 1 });
+    }
+    // One pixel of slack absorbs f32 rounding of the pose.
+    let (u0, u1) = ((umin - 1.0).floor().max(0.0), (umax + 1.0).ceil().min(w - 1.0));
+    let (v0, v1) = ((vmin - 1.0).floor().max(0.0), (vmax + 1.0).ceil().min(h - 1.0));
+    if u0 > u1 || v0 > v1 {
+        return None;
+    }
+    Some(Rect { u0: u0 as usize, u1: u1 as usize, v0: v0 as usize, v1: v1 as usize })
+}
+
+/// Renders `scene` from `cam` into `depth` (metres, 0 = no hit) and, if
+/// given, `labels` (the hit shape's label, -1 = none); both row-major
+/// `height x width`. Allocates nothing.
+pub fn render(scene: &Scene, cam: &Camera, depth: &mut [f32], mut labels: Option<&mut [i32]>) -> Result<()> {
+    let k = cam.intrinsics;
+    let n = k.pixels();
+    let check = |what: &str, len: usize| {
+        if len == n {
+            Ok(())
+        } else {
+            Err(Error::Shape {
+                what: what.into(),
+                expected: format!("{} x {} = {n} pixels", k.height, k.width),
+                got: len.to_string(),
+            })
+        }
+    };
+    check("depth buffer", depth.len())?;
+    if let Some(l) = labels.as_deref() {
+        check("label buffer", l.len())?;
+    }
+    depth.fill(0.0);
+    if let Some(l) = labels.as_deref_mut() {
+        l.fill(-1);
+    }
+    let world_to_cam = cam.pose.inverse();
+    let (near, far) = (cam.near as f32, cam.far as f32);
+    for s in &scene.shapes {
+        let rel = world_to_cam * s.pose;
+        let Some(r) = screen_rect(&*s.shape, &rel, cam) else { continue };
+        // Shape-local rays: origin fixed, direction affine in (u, v) with
+        // camera z 1, so time of impact along it is the z-depth.
+        let p = to_parry_pose(&rel);
+        let inv = p.rotation.inverse();
+        let origin = p.inverse_transform_point(Vec3::ZERO);
+        let du = inv * Vec3::new((1.0 / k.fx) as f32, 0.0, 0.0);
+        let dv = inv * Vec3::new(0.0, (1.0 / k.fy) as f32, 0.0);
+        let d0 = inv * Vec3::new((-k.cx / k.fx) as f32, (-k.cy / k.fy) as f32, 1.0);
+        for v in r.v0..=r.v1 {
+            let row = d0 + dv * v as f32;
+            let base = v * k.width;
+            for u in r.u0..=r.u1 {
+                let dir = row + du * u as f32;
+                // Unit directions: parry's GJK casts (cylinders, hulls) assume them.
+                let inv_len = dir.length_recip();
+                let idx = base + u;
+                let current = if depth[idx] > 0.0 { depth[idx] } else { far };
+                let ray = Ray::new(origin + dir * near, dir * inv_len);
+                if let Some(t) = cast(&*s.shape, &ray, (current - near) / inv_len) {
+                    let z = near + t * inv_len;
+                    if z < current || depth[idx] == 0.0 {
+                        depth[idx] = z;
+                        if let Some(l) = labels.as_deref_mut() {
+                            l[idx] = s.label;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// First surface crossing along `ray` (unit direction) within `max`.
+#[inline]
+fn cast(shape: &dyn Shape, ray: &Ray, max: f32) -> Option<f32> {
+    match shape.as_cylinder() {
+        Some(c) => cast_cylinder(c, ray, max),
+        None => shape.cast_local_ray(ray, max, false),
+    }
+}
+
+/// Exact ray-cylinder crossing (axis y); parry's GJK cast is iterative,
+/// slower and only millimetre-accurate here.
+fn cast_cylinder(c: &Cylinder, ray: &Ray, max: f32) -> Option<f32> {
+    let (o, d, r, h) = (ray.origin, ray.dir, c.radius, c.half_height);
+    let mut best = f32::INFINITY;
+    let mut take = |t: f32| {
+        if (0.0..=max).contains(&t) && t < best {
+            best = t;
+        }
+    };
+    let a = d.x * d.x + d.z * d.z;
+    if a > 1e-12 {
+        let b = o.x * d.x + o.z * d.z;
+        let cc = o.x * o.x + o.z * o.z - r * r;
+        let disc = b * b - a * cc;
+        if disc >= 0.0 {
+            let sq = disc.sqrt();
+            for t in [(-b - sq) / a, (-b + sq) / a] {
+                if (o.y + t * d.y).abs() <= h {
+                    take(t);
+                }
+            }
+        }
+    }
+    if d.y.abs() > 1e-12 {
+        for y in [-h, h] {
+            let t = (y - o.y) / d.y;
+            let (x, z) = (o.x + t * d.x, o.z + t * d.z);
+            if x * x + z * z <= r * r {
+                take(t);
+            }
+        }
+    }
+    best.is_finite().then_some(best)
+}

@@ -1,0 +1,249 @@
+//! Renderer tests against analytic scenes and the hand's kinematics.
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use parry3d::query::PointQuery;
+use parry3d::shape::SharedShape;
+
+use super::*;
+use crate::model::geometry::to_parry_pose;
+use crate::{Data, HandModel};
+
+fn cam(w: usize, h: usize, f: f64) -> Camera {
+    let k = Intrinsics::new(f, f, (w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0, w, h).unwrap();
+    Camera::new(k, Isometry3::identity(), 0.05, 3.0).unwrap()
+}
+
+fn draw(scene: &Scene, c: &Camera) -> (Vec<f32>, Vec<i32>) {
+    let n = c.intrinsics.pixels();
+    let (mut d, mut l) = (vec![0.0; n], vec![0; n]);
+    render(scene, c, &mut d, Some(&mut l)).unwrap();
+    (d, l)
+}
+
+/// Camera-frame unit-z-scaled ray direction through pixel (u, v).
+fn ray_dir(c: &Camera, u: usize, v: usize) -> Vector3<f64> {
+    let k = &c.intrinsics;
+    Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0)
+}
+
+#[test]
+fn sphere_depth_and_silhouette_are_exact() {
+    let (r, centre) = (0.1, Vector3::new(0.02, -0.03, 0.8));
+    let mut s = Scene::new();
+    s.push(SharedShape::ball(r as f32), Isometry3::translation(centre.x, centre.y, centre.z), 7).unwrap();
+    let c = cam(81, 61, 120.0);
+    let (d, l) = draw(&s, &c);
+    let mut hits = 0;
+    for v in 0..61 {
+        for u in 0..81 {
+            let dir = ray_dir(&c, u, v);
+            // |t dir - centre|^2 = r^2, nearest root; t is the z-depth as dir.z = 1.
+            let (a, b, cc) = (dir.norm_squared(), dir.dot(&centre), centre.norm_squared() - r * r);
+            let disc = b * b - a * cc;
+            let i = v * 81 + u;
+            if disc.abs() < 1e-5 {
+                continue; // grazing ray: too close to the silhouette to call
+            }
+            if disc > 0.0 {
+                let z = (b - disc.sqrt()) / a;
+                assert!((d[i] as f64 - z).abs() < 1e-4, "pixel ({u},{v}): {} vs {z}", d[i]);
+                assert_eq!(l[i], 7);
+                hits += 1;
+            } else {
+                assert_eq!((d[i], l[i]), (0.0, -1), "pixel ({u},{v}) should miss");
+            }
+        }
+    }
+    assert!(hits > 200, "sphere covers {hits} pixels");
+}
+
+#[test]
+fn facing_box_gives_constant_z_depth_not_ray_length() {
+    let mut s = Scene::new();
+    s.push(SharedShape::cuboid(0.2, 0.15, 0.05), Isometry3::translation(0.0, 0.0, 1.0), 0).unwrap();
+    let c = cam(101, 101, 100.0);
+    let (d, _) = draw(&s, &c);
+    // The box's front face z = 0.95 covers |x| < 0.2 z, |y| < 0.15 z.
+    for (u, v) in [(50, 50), (60, 50), (50, 62), (68, 36), (32, 64)] {
+        let i = v * 101 + u;
+        assert!((d[i] - 0.95).abs() < 1e-4, "pixel ({u},{v}): {}", d[i]);
+        let ray_len = 0.95 * ray_dir(&c, u, v).norm();
+        assert!(u == 50 && v == 50 || ray_len - 0.95 > 1e-3);
+    }
+    assert_eq!(d[50 * 101 + 80], 0.0); // x = 0.3 z, beside the box
+}
+
+#[test]
+fn rotated_box_matches_slab_intersection() {
+    let h = Vector3::new(0.06, 0.04, 0.08);
+    let pose = Isometry3::from_parts(
+        Translation3::new(-0.03, 0.02, 0.6),
+        UnitQuaternion::from_euler_angles(0.4, -0.7, 0.3),
+    );
+    let mut s = Scene::new();
+    s.push(SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32), pose, 3).unwrap();
+    let c = cam(64, 48, 60.0);
+    let (d, _) = draw(&s, &c);
+    let mut hits = 0;
+    for v in 0..48 {
+        for u in 0..64 {
+            // Slab test in the box frame, f64.
+            let o = pose.inverse_transform_point(&Point3::origin()).coords;
+            let dir = pose.inverse_transform_vector(&ray_dir(&c, u, v));
+            let (mut t0, mut t1) = (f64::MIN, f64::MAX);
+            for a in 0..3 {
+                let (ta, tb) = ((-h[a] - o[a]) / dir[a], (h[a] - o[a]) / dir[a]);
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+            }
+            let i = v * 64 + u;
+            if (t1 - t0).abs() < 1e-4 {
+                continue;
+            }
+            if t0 < t1 {
+                assert!((d[i] as f64 - t0).abs() < 1e-4, "pixel ({u},{v}): {} vs {t0}", d[i]);
+                hits += 1;
+            } else {
+                assert_eq!(d[i], 0.0, "pixel ({u},{v}) should miss");
+            }
+        }
+    }
+    assert!(hits > 100);
+}
+
+#[test]
+fn nearest_shape_wins_and_other_primitives_render() {
+    let mut s = Scene::new();
+    s.push(SharedShape::cuboid(0.3, 0.3, 0.01), Isometry3::translation(0.0, 0.0, 1.0), 0).unwrap();
+    s.push(SharedShape::capsule_z(0.05, 0.03), Isometry3::translation(-0.1, 0.0, 0.7), 1).unwrap();
+    // parry cylinders run along y; this one faces the camera with its side.
+    s.push(SharedShape::cylinder(0.05, 0.04), Isometry3::translation(0.1, 0.0, 0.7), 2).unwrap();
+    let pts = [Point3::new(0.0, 0.0, 0.0), Point3::new(0.05, 0.0, 0.0), Point3::new(0.0, 0.05, 0.0), Point3::new(0.0, 0.0, 0.05)];
+    let hull = SharedShape::convex_hull(&pts.map(|p| parry3d::math::Vec3::new(p.x, p.y, p.z))).unwrap();
+    s.push(hull, Isometry3::translation(0.0, 0.1, 0.5), 3).unwrap();
+    let c = cam(101, 101, 100.0);
+    let (d, l) = draw(&s, &c);
+    let at = |x: f64, y: f64, z: f64| {
+        let (u, v) = ((50.0 + 100.0 * x / z).round() as usize, (50.0 + 100.0 * y / z).round() as usize);
+        (d[v * 101 + u], l[v * 101 + u])
+    };
+    // Seen along its axis: the cap's apex is at 0.7 - 0.05 - 0.03.
+    let (z, lab) = at(-0.1, 0.0, 0.62);
+    assert_eq!(lab, 1);
+    assert!((z - 0.62).abs() < 1e-3, "capsule front {z}");
+    let (z, lab) = at(0.1, 0.0, 0.66);
+    assert_eq!(lab, 2);
+    assert!((z - 0.66).abs() < 1e-3, "cylinder front {z}");
+    assert_eq!(at(0.01, 0.11, 0.5).1, 3);
+    assert_eq!(at(0.2, -0.2, 0.99), (0.99, 0));
+}
+
+#[test]
+fn empty_scene_and_bad_buffers() {
+    let c = cam(10, 8, 10.0);
+    let mut d = vec![1.0; 80];
+    render(&Scene::new(), &c, &mut d, None).unwrap();
+    assert!(d.iter().all(|&z| z == 0.0));
+    assert!(render(&Scene::new(), &c, &mut [0.0; 79], None).is_err());
+    let mut s = Scene::new();
+    let bad = Isometry3::translation(f64::NAN, 0.0, 0.0);
+    assert!(s.push(SharedShape::ball(0.1), bad, 0).is_err());
+    assert!(s.push(SharedShape::ball(0.1), Isometry3::identity(), -2).is_err());
+}
+
+#[test]
+fn camera_inside_a_sphere_sees_its_inner_wall_and_near_clips() {
+    let mut s = Scene::new();
+    s.push(SharedShape::ball(0.5), Isometry3::identity(), 0).unwrap();
+    let c = cam(11, 11, 10.0);
+    let (d, _) = draw(&s, &c);
+    assert!((d[5 * 11 + 5] - 0.5).abs() < 1e-5);
+    // A sphere wholly nearer than the near plane is not drawn.
+    let mut s = Scene::new();
+    s.push(SharedShape::ball(0.01), Isometry3::translation(0.0, 0.0, 0.03), 0).unwrap();
+    assert!(draw(&s, &c).0.iter().all(|&z| z == 0.0));
+}
+
+#[test]
+fn hand_pixels_lie_on_their_labelled_links() {
+    let m = HandModel::shadow_hand();
+    let mut data = Data::new(&m);
+    let q: Vec<f64> = (0..24).map(|i| m.lower[i] + 0.4 * (m.upper[i] - m.lower[i])).collect();
+    m.forward(&q, &mut data);
+    let mut hand = HandScene::new(&m);
+    hand.update(&data);
+    let c = Camera::from_gazebo([0.0, -0.5, 0.35], [0.0, 0.0, 1.57], Intrinsics::teachnet(), 0.05, 3.0).unwrap();
+    let (d, l) = draw(&hand.scene, &c);
+    let mut checked = 0;
+    for (i, (&z, &lab)) in d.iter().zip(&l).enumerate() {
+        if z == 0.0 {
+            continue;
+        }
+        let p = c.back_project((i % 640) as f64, (i / 640) as f64, z as f64);
+        // Distance to the nearest shape of the labelled link.
+        let dist = hand.scene.shapes.iter().filter(|s| s.label == lab).map(|s| {
+            let local = to_parry_pose(&s.pose).inverse_transform_point(parry3d::math::Vec3::new(p.x as f32, p.y as f32, p.z as f32));
+            s.shape.distance_to_local_point(local, false)
+        }).fold(f32::MAX, f32::min);
+        assert!(dist < 1e-3, "pixel {i} label {lab} ({}) is {dist} m off", m.links[lab as usize].name);
+        checked += 1;
+    }
+    assert!(checked > 5000, "hand covers {checked} pixels");
+}
+
+#[test]
+fn fingertip_moves_where_projection_predicts() {
+    let m = HandModel::shadow_hand();
+    let c = Camera::from_gazebo([0.0, -0.5, 0.35], [0.0, 0.0, 1.57], Intrinsics::teachnet(), 0.05, 3.0).unwrap();
+    let distal = m.link_index("ffdistal").unwrap();
+    let j3 = m.dof_index("FFJ3").unwrap();
+    let mut data = Data::new(&m);
+    let mut hand = HandScene::new(&m);
+    for flex in [0.0, 0.5, 1.0] {
+        let mut q = vec![0.0; 24];
+        q[j3] = flex;
+        m.forward(&q, &mut data);
+        hand.update(&data);
+        // Point on the distal capsule's axis, 12 mm out: its pixel must show
+        // ffdistal in front of it, by less than the capsule's reach (19 mm).
+        let p = data.poses[distal] * Point3::new(0.0, 0.0, 0.012);
+        let (u, v, z) = c.project(&p).unwrap();
+        let (d, l) = draw(&hand.scene, &c);
+        let i = v.round() as usize * 640 + u.round() as usize;
+        assert_eq!(l[i], distal as i32, "flex {flex}: pixel ({u:.1},{v:.1}) shows {}", l[i]);
+        assert!((z - d[i] as f64) > 0.0 && z - (d[i] as f64) < 0.019, "flex {flex}: {} vs axis {z}", d[i]);
+    }
+}
+
+#[test]
+fn batch_matches_single_renders_and_crops_are_consistent() {
+    let m = HandModel::shadow_hand();
+    let k = Intrinsics::teachnet();
+    let cams = [
+        Camera::from_gazebo([0.0, -0.5, 0.35], [0.0, 0.0, 1.57], k, 0.05, 3.0).unwrap(),
+        Camera::from_gazebo([0.35, -0.3, 0.65], [0.0, 0.52, 2.4], k, 0.05, 3.0).unwrap(),
+    ];
+    let mut qs = vec![0.0; 48];
+    qs[24 + 3] = 1.2;
+    let px = k.pixels();
+    let mut d = vec![0.0; 4 * px];
+    let mut l = vec![0; 4 * px];
+    render_hand(&m, &qs, &cams, None, &mut d, Some(&mut l)).unwrap();
+    let mut data = Data::new(&m);
+    let mut hand = HandScene::new(&m);
+    m.forward(&qs[24..], &mut data);
+    hand.update(&data);
+    let (single, _) = draw(&hand.scene, &cams[1]);
+    assert_eq!(&d[3 * px..], &single[..]);
+    // Bad batches are errors, not panics.
+    assert!(render_hand(&m, &qs[..47], &cams, None, &mut d, None).is_err());
+    let mut nan = qs.clone();
+    nan[5] = f64::NAN;
+    assert!(render_hand(&m, &nan, &cams, None, &mut d, None).is_err());
+    assert!(render_hand(&m, &qs, &[], None, &mut d, None).is_err());
+    let crop = CropSpec { centers: vec![Point3::new(0.0, 0.0, 0.3); 2], cube: 0.25, size: 100 };
+    let mut dc = vec![0.0; 4 * 100 * 100];
+    render_hand(&m, &qs, &cams, Some(&crop), &mut dc, None).unwrap();
+    assert!(dc.iter().filter(|&&z| z > 0.0).count() > 4 * 1000);
+    let behind = CropSpec { centers: vec![Point3::new(0.0, -0.6, 0.35); 2], cube: 0.25, size: 100 };
+    assert!(render_hand(&m, &qs, &cams, Some(&behind), &mut dc, None).is_err());
+}
