@@ -46,7 +46,10 @@ pub fn image_cameras(n: usize, cameras: &[Camera], crop: Option<&CropSpec>) -> R
         }
     };
     let (w, h) = (cameras[0].intrinsics.width, cameras[0].intrinsics.height);
-    if let Some(v) = cameras.iter().position(|c| (c.intrinsics.width, c.intrinsics.height) != (w, h)) {
+    if let Some(v) = cameras
+        .iter()
+        .position(|c| (c.intrinsics.width, c.intrinsics.height) != (w, h))
+    {
         if crop.is_none() {
             return Err(Error::Invalid(format!(
                 "camera {v} is {}x{} but camera 0 is {w}x{h}: one call renders one resolution",
@@ -61,7 +64,11 @@ fn check_out(what: &str, len: usize, images: usize, px: usize) -> Result<()> {
     if len == images * px {
         return Ok(());
     }
-    Err(Error::Shape { what: what.into(), expected: format!("{images} images x {px} pixels"), got: len.to_string() })
+    Err(Error::Shape {
+        what: what.into(),
+        expected: format!("{images} images x {px} pixels"),
+        got: len.to_string(),
+    })
 }
 
 /// Renders the hand at each configuration of `qs` (`N * dof`, row-major) from
@@ -84,41 +91,60 @@ pub fn render_hand(
     }
     let n = qs.len() / dof;
     for (i, q) in qs.chunks(dof).enumerate() {
-        model.check_q(q).map_err(|e| Error::Invalid(format!("configuration {i}: {e}")))?;
+        model
+            .check_q(q)
+            .map_err(|e| Error::Invalid(format!("configuration {i}: {e}")))?;
     }
     let cams = image_cameras(n, cameras, crop)?;
     let px = cams[0].intrinsics.pixels();
     check_out("depth output", depth.len(), cams.len(), px)?;
     let views = cameras.len();
     let init = || (Data::new(model), HandScene::new(model));
-    let draw = |(data, hand): &mut (Data, HandScene), i: usize, d: &mut [f32], l: Option<&mut [i32]>| {
-        let q = &qs[(i / views) * dof..][..dof];
-        model.forward(q, data);
-        hand.update(data);
-        render(&hand.scene, &cams[i], d, l)
-    };
+    let draw =
+        |(data, hand): &mut (Data, HandScene), i: usize, d: &mut [f32], l: Option<&mut [i32]>| {
+            let q = &qs[(i / views) * dof..][..dof];
+            model.forward(q, data);
+            hand.update(data);
+            render(&hand.scene, &cams[i], d, l)
+        };
     match labels {
         Some(l) => {
             check_out("label output", l.len(), cams.len(), px)?;
-            depth.par_chunks_mut(px).zip(l.par_chunks_mut(px)).enumerate()
+            depth
+                .par_chunks_mut(px)
+                .zip(l.par_chunks_mut(px))
+                .enumerate()
                 .try_for_each_init(init, |ws, (i, (d, l))| draw(ws, i, d, Some(l)))
         }
-        None => depth.par_chunks_mut(px).enumerate()
+        None => depth
+            .par_chunks_mut(px)
+            .enumerate()
             .try_for_each_init(init, |ws, (i, d)| draw(ws, i, d, None)),
     }
 }
 
 /// Renders one scene from each camera (all of one resolution).
-pub fn render_scene(scene: &Scene, cameras: &[Camera], depth: &mut [f32], labels: Option<&mut [i32]>) -> Result<()> {
+pub fn render_scene(
+    scene: &Scene,
+    cameras: &[Camera],
+    depth: &mut [f32],
+    labels: Option<&mut [i32]>,
+) -> Result<()> {
     let cams = image_cameras(1, cameras, None)?;
     let px = cams[0].intrinsics.pixels();
     check_out("depth output", depth.len(), cams.len(), px)?;
     match labels {
         Some(l) => {
             check_out("label output", l.len(), cams.len(), px)?;
-            depth.par_chunks_mut(px).zip(l.par_chunks_mut(px)).zip(&cams)
+            depth
+                .par_chunks_mut(px)
+                .zip(l.par_chunks_mut(px))
+                .zip(&cams)
                 .try_for_each(|((d, l), c)| render(scene, c, d, Some(l)))
         }
-        None => depth.par_chunks_mut(px).zip(&cams).try_for_each(|(d, c)| render(scene, c, d, None)),
+        None => depth
+            .par_chunks_mut(px)
+            .zip(&cams)
+            .try_for_each(|(d, c)| render(scene, c, d, None)),
     }
 }

@@ -22,12 +22,16 @@ impl Intrinsics {
     pub fn new(fx: f64, fy: f64, cx: f64, cy: f64, width: usize, height: usize) -> Result<Self> {
         for (name, v) in [("fx", fx), ("fy", fy)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(Error::Invalid(format!("camera {name} must be positive and finite, got {v}")));
+                return Err(Error::Invalid(format!(
+                    "camera {name} must be positive and finite, got {v}"
+                )));
             }
         }
         for (name, v) in [("cx", cx), ("cy", cy)] {
             if !v.is_finite() {
-                return Err(Error::Invalid(format!("camera {name} must be finite, got {v}")));
+                return Err(Error::Invalid(format!(
+                    "camera {name} must be finite, got {v}"
+                )));
             }
         }
         for (name, v) in [("width", width), ("height", height)] {
@@ -37,12 +41,26 @@ impl Intrinsics {
                 )));
             }
         }
-        Ok(Intrinsics { fx, fy, cx, cy, width, height })
+        Ok(Intrinsics {
+            fx,
+            fy,
+            cx,
+            cy,
+            width,
+            height,
+        })
     }
 
     /// TeachNet's simulated depth camera (REFERENCE section 3): 640x480, hfov 1.0472 rad.
     pub fn teachnet() -> Self {
-        Intrinsics { fx: 554.255, fy: 554.255, cx: 320.5, cy: 240.5, width: 640, height: 480 }
+        Intrinsics {
+            fx: 554.255,
+            fy: 554.255,
+            cx: 320.5,
+            cy: 240.5,
+            width: 640,
+            height: 480,
+        }
     }
 
     pub fn pixels(&self) -> usize {
@@ -73,19 +91,32 @@ impl Camera {
         let t = pose.translation.vector;
         let q = pose.rotation.coords;
         if !t.iter().chain(q.iter()).all(|v| v.is_finite()) {
-            return Err(Error::Invalid("camera pose contains a non-finite value (NaN or inf)".into()));
+            return Err(Error::Invalid(
+                "camera pose contains a non-finite value (NaN or inf)".into(),
+            ));
         }
         if !(near.is_finite() && far.is_finite() && near > 0.0 && near < far) {
             return Err(Error::Invalid(format!(
                 "camera clip planes need 0 < near < far (finite), got near={near}, far={far}"
             )));
         }
-        Ok(Camera { intrinsics, pose, near, far })
+        Ok(Camera {
+            intrinsics,
+            pose,
+            near,
+            far,
+        })
     }
 
     /// From a Gazebo-style pose: camera link at `xyz` with fixed-axis
     /// roll-pitch-yaw `rpy` in the root frame, looking along the link's +x.
-    pub fn from_gazebo(xyz: [f64; 3], rpy: [f64; 3], intrinsics: Intrinsics, near: f64, far: f64) -> Result<Self> {
+    pub fn from_gazebo(
+        xyz: [f64; 3],
+        rpy: [f64; 3],
+        intrinsics: Intrinsics,
+        near: f64,
+        far: f64,
+    ) -> Result<Self> {
         crate::error::check_finite("camera xyz", &xyz)?;
         crate::error::check_finite("camera rpy", &rpy)?;
         let link = Isometry3::from_parts(
@@ -96,7 +127,13 @@ impl Camera {
     }
 
     /// From OpenCV extrinsics: `x_cam = R x_root + t`.
-    pub fn from_opencv(r: &Matrix3<f64>, t: &Vector3<f64>, intrinsics: Intrinsics, near: f64, far: f64) -> Result<Self> {
+    pub fn from_opencv(
+        r: &Matrix3<f64>,
+        t: &Vector3<f64>,
+        intrinsics: Intrinsics,
+        near: f64,
+        far: f64,
+    ) -> Result<Self> {
         let rot = rotation_from_matrix(r, "R")?;
         crate::error::check_finite("t", t.as_slice())?;
         let world_to_cam = Isometry3::from_parts(Translation3::from(*t), rot);
@@ -135,7 +172,9 @@ impl Camera {
     pub fn crop(&self, center: &Point3<f64>, cube: f64, size: usize) -> Result<Camera> {
         crate::error::check_finite("crop centre", center.coords.as_slice())?;
         if !(cube.is_finite() && cube > 0.0) {
-            return Err(Error::Invalid(format!("crop cube must be positive and finite, got {cube}")));
+            return Err(Error::Invalid(format!(
+                "crop cube must be positive and finite, got {cube}"
+            )));
         }
         let c = self.to_camera(center);
         if c.z <= self.near {
@@ -164,7 +203,9 @@ pub fn rotation_from_matrix(r: &Matrix3<f64>, what: &str) -> Result<UnitQuaterni
             r.determinant()
         )));
     }
-    Ok(UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r)))
+    Ok(UnitQuaternion::from_rotation_matrix(
+        &Rotation3::from_matrix_unchecked(*r),
+    ))
 }
 
 #[cfg(test)]
@@ -174,7 +215,14 @@ mod tests {
 
     #[test]
     fn gazebo_frontal_view_looks_along_plus_y() {
-        let cam = Camera::from_gazebo([0.0, -0.5, 0.35], [0.0, 0.0, std::f64::consts::FRAC_PI_2], Intrinsics::teachnet(), 0.05, 3.0).unwrap();
+        let cam = Camera::from_gazebo(
+            [0.0, -0.5, 0.35],
+            [0.0, 0.0, std::f64::consts::FRAC_PI_2],
+            Intrinsics::teachnet(),
+            0.05,
+            3.0,
+        )
+        .unwrap();
         let (u, v, z) = cam.project(&Point3::new(0.0, 0.0, 0.35)).unwrap();
         assert_relative_eq!(z, 0.5, epsilon = 1e-12);
         assert_relative_eq!(u, 320.5, epsilon = 1e-9);
@@ -187,7 +235,14 @@ mod tests {
 
     #[test]
     fn opencv_extrinsics_round_trip() {
-        let cam = Camera::from_gazebo([0.3, -0.35, 0.12], [0.0, -0.52, 2.2689], Intrinsics::teachnet(), 0.05, 3.0).unwrap();
+        let cam = Camera::from_gazebo(
+            [0.3, -0.35, 0.12],
+            [0.0, -0.52, 2.2689],
+            Intrinsics::teachnet(),
+            0.05,
+            3.0,
+        )
+        .unwrap();
         let inv = cam.pose.inverse();
         let r = inv.rotation.to_rotation_matrix().into_inner();
         let t = inv.translation.vector;

@@ -33,7 +33,12 @@ pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Opt
     let (mut zmin, mut zmax) = (f64::MAX, f64::MIN);
     for i in 0..8 {
         let pick = |bit: usize, a: f32, b: f32| f64::from(if i & bit == 0 { a } else { b });
-        let c = rel * Point3::new(pick(1, lo.x, hi.x), pick(2, lo.y, hi.y), pick(4, lo.z, hi.z));
+        let c = rel
+            * Point3::new(
+                pick(1, lo.x, hi.x),
+                pick(2, lo.y, hi.y),
+                pick(4, lo.z, hi.z),
+            );
         zmin = zmin.min(c.z);
         zmax = zmax.max(c.z);
         if c.z > 0.0 {
@@ -50,21 +55,42 @@ pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Opt
     let (w, h) = (k.width as f64, k.height as f64);
     if zmin <= cam.near {
         // Corners at or behind the camera plane: their projections bound nothing.
-        return Some(Rect { u0: 0, u1: k.width - 1, v0: 0, v1: k.height - 1 });
+        return Some(Rect {
+            u0: 0,
+            u1: k.width - 1,
+            v0: 0,
+            v1: k.height - 1,
+        });
     }
     // One pixel of slack absorbs f32 rounding of the pose.
-    let (u0, u1) = ((umin - 1.0).floor().max(0.0), (umax + 1.0).ceil().min(w - 1.0));
-    let (v0, v1) = ((vmin - 1.0).floor().max(0.0), (vmax + 1.0).ceil().min(h - 1.0));
+    let (u0, u1) = (
+        (umin - 1.0).floor().max(0.0),
+        (umax + 1.0).ceil().min(w - 1.0),
+    );
+    let (v0, v1) = (
+        (vmin - 1.0).floor().max(0.0),
+        (vmax + 1.0).ceil().min(h - 1.0),
+    );
     if u0 > u1 || v0 > v1 {
         return None;
     }
-    Some(Rect { u0: u0 as usize, u1: u1 as usize, v0: v0 as usize, v1: v1 as usize })
+    Some(Rect {
+        u0: u0 as usize,
+        u1: u1 as usize,
+        v0: v0 as usize,
+        v1: v1 as usize,
+    })
 }
 
 /// Renders `scene` from `cam` into `depth` (metres, 0 = no hit) and, if
 /// given, `labels` (the hit shape's label, -1 = none); both row-major
 /// `height x width`. Allocates nothing.
-pub fn render(scene: &Scene, cam: &Camera, depth: &mut [f32], mut labels: Option<&mut [i32]>) -> Result<()> {
+pub fn render(
+    scene: &Scene,
+    cam: &Camera,
+    depth: &mut [f32],
+    mut labels: Option<&mut [i32]>,
+) -> Result<()> {
     let k = cam.intrinsics;
     let n = k.pixels();
     let check = |what: &str, len: usize| {
@@ -90,7 +116,9 @@ pub fn render(scene: &Scene, cam: &Camera, depth: &mut [f32], mut labels: Option
     let (near, far) = (cam.near as f32, cam.far as f32);
     for s in &scene.shapes {
         let rel = world_to_cam * s.pose;
-        let Some(r) = screen_rect(&*s.shape, &rel, cam) else { continue };
+        let Some(r) = screen_rect(&*s.shape, &rel, cam) else {
+            continue;
+        };
         // Shape-local rays: origin fixed, direction affine in (u, v) with
         // camera z 1, so time of impact along it is the z-depth.
         let p = to_parry_pose(&rel);

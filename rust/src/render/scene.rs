@@ -31,11 +31,20 @@ impl Scene {
     /// Adds a shape, checking its pose and label.
     pub fn push(&mut self, shape: SharedShape, pose: Isometry3<f64>, label: i32) -> Result<()> {
         let t = pose.translation.vector;
-        if !t.iter().chain(pose.rotation.coords.iter()).all(|v| v.is_finite()) {
-            return Err(Error::NonFinite { what: "scene shape pose".into(), index: self.shapes.len() });
+        if !t
+            .iter()
+            .chain(pose.rotation.coords.iter())
+            .all(|v| v.is_finite())
+        {
+            return Err(Error::NonFinite {
+                what: "scene shape pose".into(),
+                index: self.shapes.len(),
+            });
         }
         if label < 0 {
-            return Err(Error::Invalid(format!("scene label must be >= 0, got {label}")));
+            return Err(Error::Invalid(format!(
+                "scene label must be >= 0, got {label}"
+            )));
         }
         self.shapes.push(SceneShape { shape, pose, label });
         Ok(())
@@ -56,9 +65,17 @@ impl HandScene {
         let mut scene = Scene::new();
         let mut attach = Vec::new();
         for (i, link) in model.links.iter().enumerate() {
-            let shapes = if link.visual.is_empty() { &link.collision } else { &link.visual };
+            let shapes = if link.visual.is_empty() {
+                &link.collision
+            } else {
+                &link.visual
+            };
             for s in shapes {
-                scene.shapes.push(SceneShape { shape: s.shape.clone(), pose: s.origin, label: i as i32 });
+                scene.shapes.push(SceneShape {
+                    shape: s.shape.clone(),
+                    pose: s.origin,
+                    label: i as i32,
+                });
                 attach.push((i, s.origin));
             }
         }
