@@ -4,7 +4,7 @@ use nalgebra::Point3;
 use rayon::prelude::*;
 
 use super::camera::Camera;
-use super::raster::render;
+use super::raster::{render_with, Workspace};
 use super::scene::{HandScene, Scene};
 use crate::error::{Error, Result};
 use crate::kinematics::Data;
@@ -99,14 +99,22 @@ pub fn render_hand(
     let px = cams[0].intrinsics.pixels();
     check_out("depth output", depth.len(), cams.len(), px)?;
     let views = cameras.len();
-    let init = || (Data::new(model), HandScene::new(model));
-    let draw =
-        |(data, hand): &mut (Data, HandScene), i: usize, d: &mut [f32], l: Option<&mut [i32]>| {
-            let q = &qs[(i / views) * dof..][..dof];
-            model.forward(q, data);
-            hand.update(data);
-            render(&hand.scene, &cams[i], d, l)
-        };
+    let init = || {
+        (
+            Data::new(model),
+            HandScene::new(model),
+            Workspace::default(),
+        )
+    };
+    let draw = |(data, hand, ws): &mut (Data, HandScene, Workspace),
+                i: usize,
+                d: &mut [f32],
+                l: Option<&mut [i32]>| {
+        let q = &qs[(i / views) * dof..][..dof];
+        model.forward(q, data);
+        hand.update(data);
+        render_with(ws, &hand.scene, &cams[i], d, l)
+    };
     match labels {
         Some(l) => {
             check_out("label output", l.len(), cams.len(), px)?;
@@ -140,11 +148,15 @@ pub fn render_scene(
                 .par_chunks_mut(px)
                 .zip(l.par_chunks_mut(px))
                 .zip(&cams)
-                .try_for_each(|((d, l), c)| render(scene, c, d, Some(l)))
+                .try_for_each_init(Workspace::default, |ws, ((d, l), c)| {
+                    render_with(ws, scene, c, d, Some(l))
+                })
         }
         None => depth
             .par_chunks_mut(px)
             .zip(&cams)
-            .try_for_each(|(d, c)| render(scene, c, d, None)),
+            .try_for_each_init(Workspace::default, |ws, (d, c)| {
+                render_with(ws, scene, c, d, None)
+            }),
     }
 }

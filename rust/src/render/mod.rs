@@ -7,11 +7,12 @@
 pub mod batch;
 pub mod camera;
 pub mod raster;
+pub mod rays;
 pub mod scene;
 
 pub use batch::{render_hand, render_scene, CropSpec};
 pub use camera::{Camera, Intrinsics};
-pub use raster::render;
+pub use raster::{render, render_with, Workspace};
 pub use scene::{HandScene, Scene, SceneShape};
 
 /// The nine TeachNet views as data (`assets/cameras/teachnet.json`).

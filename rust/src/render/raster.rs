@@ -7,7 +7,9 @@
 use nalgebra::{Isometry3, Point3};
 use parry3d::math::Vec3;
 use parry3d::query::Ray;
-use parry3d::shape::{Cylinder, Shape};
+use parry3d::shape::Shape;
+
+use super::rays::Caster;
 
 use super::camera::Camera;
 use super::scene::Scene;
@@ -23,9 +25,10 @@ pub struct Rect {
     pub v1: usize,
 }
 
-/// Pixels whose rays can hit `shape` posed at `rel` (shape-to-camera), or
-/// `None` if none can: the projection of the shape's local AABB corners.
-pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Option<Rect> {
+/// Pixels whose rays can hit `shape` posed at `rel` (shape-to-camera) and a
+/// lower bound of its z-depth, or `None` if no ray can hit it: the
+/// projection of the shape's local AABB corners.
+pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Option<(Rect, f64)> {
     let k = &cam.intrinsics;
     let aabb = shape.compute_local_aabb();
     let (lo, hi) = (aabb.mins, aabb.maxs);
@@ -55,12 +58,13 @@ pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Opt
     let (w, h) = (k.width as f64, k.height as f64);
     if zmin <= cam.near {
         // Corners at or behind the camera plane: their projections bound nothing.
-        return Some(Rect {
+        let all = Rect {
             u0: 0,
             u1: k.width - 1,
             v0: 0,
             v1: k.height - 1,
-        });
+        };
+        return Some((all, cam.near));
     }
     // One pixel of slack absorbs f32 rounding of the pose.
     let (u0, u1) = (
@@ -74,18 +78,37 @@ pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Opt
     if u0 > u1 || v0 > v1 {
         return None;
     }
-    Some(Rect {
+    let r = Rect {
         u0: u0 as usize,
         u1: u1 as usize,
         v0: v0 as usize,
         v1: v1 as usize,
-    })
+    };
+    Some((r, zmin))
+}
+
+/// Reusable per-thread scratch for [`render_with`]: the shapes in view,
+/// nearest first.
+#[derive(Default)]
+pub struct Workspace {
+    visible: Vec<(f32, usize, Rect)>,
 }
 
 /// Renders `scene` from `cam` into `depth` (metres, 0 = no hit) and, if
 /// given, `labels` (the hit shape's label, -1 = none); both row-major
-/// `height x width`. Allocates nothing.
+/// `height x width`. Allocates a [`Workspace`]; see [`render_with`].
 pub fn render(
+    scene: &Scene,
+    cam: &Camera,
+    depth: &mut [f32],
+    labels: Option<&mut [i32]>,
+) -> Result<()> {
+    render_with(&mut Workspace::default(), scene, cam, depth, labels)
+}
+
+/// [`render`] with reused scratch: allocates nothing once `ws` has grown.
+pub fn render_with(
+    ws: &mut Workspace,
     scene: &Scene,
     cam: &Camera,
     depth: &mut [f32],
@@ -113,31 +136,48 @@ pub fn render(
         l.fill(-1);
     }
     let world_to_cam = cam.pose.inverse();
+    // Nearest first, so that occluded pixels are skipped by their depth bound.
+    ws.visible.clear();
+    for (i, s) in scene.shapes.iter().enumerate() {
+        if let Some((r, zmin)) = screen_rect(&*s.shape, &(world_to_cam * s.pose), cam) {
+            ws.visible.push((zmin as f32, i, r));
+        }
+    }
+    ws.visible.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
     let (near, far) = (cam.near as f32, cam.far as f32);
-    for s in &scene.shapes {
-        let rel = world_to_cam * s.pose;
-        let Some(r) = screen_rect(&*s.shape, &rel, cam) else {
-            continue;
-        };
+    // Longest z-scaled pixel ray: how far from the camera a ray may start.
+    let (w, h) = ((k.width - 1) as f64, (k.height - 1) as f64);
+    let reach = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+        .map(|(u, v)| ((u - k.cx) / k.fx).hypot((v - k.cy) / k.fy).hypot(1.0))
+        .into_iter()
+        .fold(1.0, f64::max) as f32;
+    for &(zmin, i, r) in &ws.visible {
+        let s = &scene.shapes[i];
         // Shape-local rays: origin fixed, direction affine in (u, v) with
         // camera z 1, so time of impact along it is the z-depth.
-        let p = to_parry_pose(&rel);
+        let p = to_parry_pose(&(world_to_cam * s.pose));
         let inv = p.rotation.inverse();
         let origin = p.inverse_transform_point(Vec3::ZERO);
         let du = inv * Vec3::new((1.0 / k.fx) as f32, 0.0, 0.0);
         let dv = inv * Vec3::new(0.0, (1.0 / k.fy) as f32, 0.0);
         let d0 = inv * Vec3::new((-k.cx / k.fx) as f32, (-k.cy / k.fy) as f32, 1.0);
+        // Exact fast paths need every ray origin (on the near plane) outside.
+        let outside = s.shape.distance_to_local_point(origin, true) > near * reach + 1e-4;
+        let caster = Caster::new(&*s.shape, outside);
         for v in r.v0..=r.v1 {
             let row = d0 + dv * v as f32;
             let base = v * k.width;
             for u in r.u0..=r.u1 {
-                let dir = row + du * u as f32;
-                // Unit directions: parry's GJK casts (cylinders, hulls) assume them.
-                let inv_len = dir.length_recip();
                 let idx = base + u;
                 let current = if depth[idx] > 0.0 { depth[idx] } else { far };
+                if current <= zmin {
+                    continue;
+                }
+                let dir = row + du * u as f32;
+                // Unit directions: parry's GJK casts (hulls) assume them.
+                let inv_len = dir.length_recip();
                 let ray = Ray::new(origin + dir * near, dir * inv_len);
-                if let Some(t) = cast(&*s.shape, &ray, (current - near) / inv_len) {
+                if let Some(t) = caster.cast(&ray, (current - near) / inv_len) {
                     let z = near + t * inv_len;
                     if z < current || depth[idx] == 0.0 {
                         depth[idx] = z;
@@ -150,49 +190,4 @@ pub fn render(
         }
     }
     Ok(())
-}
-
-/// First surface crossing along `ray` (unit direction) within `max`.
-#[inline]
-fn cast(shape: &dyn Shape, ray: &Ray, max: f32) -> Option<f32> {
-    match shape.as_cylinder() {
-        Some(c) => cast_cylinder(c, ray, max),
-        None => shape.cast_local_ray(ray, max, false),
-    }
-}
-
-/// Exact ray-cylinder crossing (axis y); parry's GJK cast is iterative,
-/// slower and only millimetre-accurate here.
-fn cast_cylinder(c: &Cylinder, ray: &Ray, max: f32) -> Option<f32> {
-    let (o, d, r, h) = (ray.origin, ray.dir, c.radius, c.half_height);
-    let mut best = f32::INFINITY;
-    let mut take = |t: f32| {
-        if (0.0..=max).contains(&t) && t < best {
-            best = t;
-        }
-    };
-    let a = d.x * d.x + d.z * d.z;
-    if a > 1e-12 {
-        let b = o.x * d.x + o.z * d.z;
-        let cc = o.x * o.x + o.z * o.z - r * r;
-        let disc = b * b - a * cc;
-        if disc >= 0.0 {
-            let sq = disc.sqrt();
-            for t in [(-b - sq) / a, (-b + sq) / a] {
-                if (o.y + t * d.y).abs() <= h {
-                    take(t);
-                }
-            }
-        }
-    }
-    if d.y.abs() > 1e-12 {
-        for y in [-h, h] {
-            let t = (y - o.y) / d.y;
-            let (x, z) = (o.x + t * d.x, o.z + t * d.z);
-            if x * x + z * z <= r * r {
-                take(t);
-            }
-        }
-    }
-    best.is_finite().then_some(best)
 }
