@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 EXT := python/shadowmap/_core.abi3.so
-RUST_SRC := $(shell find rust/src -name '*.rs') Cargo.toml assets/shadow_hand_right.urdf
+RUST_SRC := $(shell find rust/src -name '*.rs') Cargo.toml assets/shadow_hand_right.urdf assets/cameras/teachnet.json
 OUT ?= out
 export PYTHONPATH := $(CURDIR)/python
 

@@ -15,8 +15,22 @@ from .hand import (
     from_teachnet,
     to_teachnet,
 )
+from .render import (
+    Camera,
+    load_cameras,
+    random_views,
+    render_shapes,
+    save_depth_png,
+    teachnet_views,
+)
 
 __all__ = [
+    "Camera",
+    "load_cameras",
+    "random_views",
+    "render_shapes",
+    "save_depth_png",
+    "teachnet_views",
     "FINGERS",
     "JOINT_NAMES",
     "KEYPOINT_LINKS",

@@ -1,6 +1,7 @@
 # Hand-checked stub of the Rust extension `shadowmap._core`.
 from collections.abc import Sequence
 from os import PathLike
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,3 +52,88 @@ class HandModel:
         axis: tuple[float, float, float] = (0.0, 0.0, 1.0),
         frame: str | None = None,
     ) -> NDArray[np.float64]: ...
+    # Defined in rust/src/py/render.rs.
+    def render_depth(
+        self,
+        q: ArrayLike,
+        cameras: Camera | Sequence[Camera],
+        *,
+        crop: ArrayLike | None = None,
+        cube: float = 0.25,
+        size: int = 100,
+        return_labels: bool = False,
+        units: Literal["m", "mm"] = "m",
+    ) -> NDArray[Any] | tuple[NDArray[Any], NDArray[np.int32]]: ...
+
+TEACHNET_VIEWS_JSON: str
+
+class Camera:
+    def __new__(
+        cls,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        pose: ArrayLike | None = None,
+        near: float = 0.05,
+        far: float = 3.0,
+    ) -> Camera: ...
+    @classmethod
+    def from_gazebo(
+        cls,
+        xyz: ArrayLike,
+        rpy: ArrayLike,
+        fx: float = 554.255,
+        fy: float = 554.255,
+        cx: float = 320.5,
+        cy: float = 240.5,
+        width: int = 640,
+        height: int = 480,
+        near: float = 0.05,
+        far: float = 3.0,
+    ) -> Camera: ...
+    @classmethod
+    def from_opencv(
+        cls,
+        r: ArrayLike,
+        t: ArrayLike,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        near: float = 0.05,
+        far: float = 3.0,
+    ) -> Camera: ...
+    def crop(self, center: ArrayLike, cube: float = 0.25, size: int = 100) -> Camera: ...
+    def project(self, points: ArrayLike) -> NDArray[np.float64]: ...
+    def back_project(self, uvz: ArrayLike) -> NDArray[np.float64]: ...
+    @property
+    def fx(self) -> float: ...
+    @property
+    def fy(self) -> float: ...
+    @property
+    def cx(self) -> float: ...
+    @property
+    def cy(self) -> float: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+    @property
+    def near(self) -> float: ...
+    @property
+    def far(self) -> float: ...
+    @property
+    def pose(self) -> NDArray[np.float64]: ...
+
+def render_shapes(
+    shapes: Sequence[tuple[str, ArrayLike, ArrayLike, int]],
+    cameras: Camera | Sequence[Camera],
+    *,
+    return_labels: bool = False,
+    units: Literal["m", "mm"] = "m",
+) -> NDArray[Any] | tuple[NDArray[Any], NDArray[np.int32]]: ...

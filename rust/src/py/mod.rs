@@ -2,6 +2,7 @@
 //! Each concept has its own file; this one registers them as `shadowmap._core`.
 pub mod convert;
 mod hand;
+mod render;
 
 use pyo3::prelude::*;
 
@@ -24,5 +25,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FINGERS", crate::joint_order::FINGERS.to_vec())?;
     m.add("SHADOW_HAND_URDF", crate::model::SHADOW_HAND_URDF)?;
     m.add_class::<hand::HandModel>()?;
+    render::register(m)?;
     Ok(())
 }

@@ -1,7 +1,7 @@
 //! Ray-shape crossings: exact closed forms for capsules and cylinders (the
 //! hand's primitives; parry's capsule cast is robust but slow, its cylinder
 //! cast iterative), parry's `RayCast` for everything else.
-use parry3d::query::{Ray, RayCast};
+use parry3d::query::Ray;
 use parry3d::shape::{Capsule, Cylinder, Shape};
 
 /// How one shape is ray cast; rays have unit directions.
@@ -113,7 +113,7 @@ pub fn cylinder_crossing(c: &Cylinder, ray: &Ray, max: f32) -> Option<f32> {
 mod tests {
     use super::*;
     use parry3d::math::Vec3;
-    use parry3d::query::PointQuery;
+    use parry3d::query::{PointQuery, RayCast};
 
     /// A small deterministic generator, enough for test rays.
     fn lcg(state: &mut u64) -> f32 {

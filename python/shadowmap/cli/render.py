@@ -1,0 +1,88 @@
+"""``shadowmap render``: depth images of one hand pose from a camera set."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    from shadowmap.render import GESTURES
+
+    p = sub.add_parser(
+        "render", help="write the depth views of a pose as 16-bit PNGs and a contact sheet"
+    )
+    pose = p.add_mutually_exclusive_group()
+    pose.add_argument(
+        "--gesture", default="zero", help=f"named pose: {', '.join(sorted(GESTURES))}"
+    )
+    pose.add_argument(
+        "--q",
+        help="joint values in rad, 24 comma-separated (canonical order) or "
+        "NAME=VALUE pairs (others 0), e.g. FFJ3=1.2,THJ4=0.8",
+    )
+    p.add_argument("--views", type=Path, help="camera-set JSON file (default: TeachNet's nine)")
+    p.add_argument(
+        "--crop", action="store_true", help="render hand-centred crops (cube 250 mm, 100x100)"
+    )
+    p.add_argument("--cube", type=float, default=0.25, help="crop cube side, m")
+    p.add_argument("--size", type=int, default=100, help="crop side, pixels")
+    p.add_argument("--urdf", help="URDF file (default: the bundled Shadow hand)")
+    p.add_argument("--package-path", action="append", default=[], help="package:// search dir")
+    p.add_argument("--out", type=Path, default=Path("out/render"), help="output folder")
+    p.set_defaults(func=run)
+
+
+def parse_q(text: str, hand) -> np.ndarray:
+    """Joint vector from ``--q``: 24 numbers or NAME=VALUE pairs; clamped nowhere."""
+    parts = [t.strip() for t in text.split(",") if t.strip()]
+    if parts and all("=" in t for t in parts):
+        q = np.zeros(hand.dof)
+        for t in parts:
+            name, value = t.split("=", 1)
+            if name.strip() not in hand.joint_names:
+                raise ValueError(f"--q: unknown joint {name.strip()!r}")
+            q[hand.joint_names.index(name.strip())] = float(value)
+        return q
+    q = np.array([float(t) for t in parts])
+    if q.shape != (hand.dof,):
+        raise ValueError(f"--q: expected {hand.dof} values or NAME=VALUE pairs, got {len(q)}")
+    return q
+
+
+def run(args: argparse.Namespace) -> int:
+    import cv2
+
+    from shadowmap import ShadowHand
+    from shadowmap.render import (
+        contact_sheet,
+        gesture,
+        hand_center,
+        load_cameras,
+        save_depth_png,
+        teachnet_views,
+    )
+
+    hand = ShadowHand(args.urdf, package_paths=args.package_path)
+    for w in hand.geometry_warnings:
+        print(f"warning: {w}")
+    q = parse_q(args.q, hand) if args.q else gesture(args.gesture, hand)
+    outside = (q < hand.lower) | (q > hand.upper)
+    if outside.any():
+        names = [n for n, o in zip(hand.joint_names, outside, strict=True) if o]
+        raise SystemExit(f"joint values outside the model's limits: {names}")
+    cams = load_cameras(args.views) if args.views else teachnet_views()
+    crop = hand_center(hand, q) if args.crop else None
+    depth, labels = hand.render_depth(
+        q, cams, crop=crop, cube=args.cube, size=args.size, return_labels=True
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    for i, d in enumerate(depth):
+        save_depth_png(args.out / f"view{i}_depth.png", d)
+    titles = [f"view {i}: {int((lab >= 0).sum())} px" for i, lab in enumerate(labels)]
+    sheet = contact_sheet(list(depth), cols=3, titles=titles)
+    cv2.imwrite(str(args.out / "contact_sheet.png"), sheet)
+    print(f"wrote {len(depth)} depth PNGs (uint16 mm) and contact_sheet.png to {args.out}")
+    return 0
