@@ -81,9 +81,7 @@ def main() -> None:
     cases = CASES + (MESH_CASES if args.mesh_dir else [])
     for name, threads, label in cases:
         env = {**os.environ, "RAYON_NUM_THREADS": str(threads)}
-        env["PYTHONPATH"] = os.pathsep.join(
-            [os.path.dirname(__file__), env.get("PYTHONPATH", "")]
-        )
+        env["PYTHONPATH"] = os.pathsep.join([os.path.dirname(__file__), env.get("PYTHONPATH", "")])
         cmd = [sys.executable, __file__, "--case", name, "--poses", str(args.poses)]
         if args.mesh_dir:
             cmd += ["--mesh-dir", args.mesh_dir]

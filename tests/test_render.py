@@ -102,7 +102,11 @@ def urdf_capsules():
         # Only capsules along the link's z axis (all finger phalanges).
         if cap is not None and vis.find("origin").get("rpy", "0 0 0").split() == ["0"] * 3:
             xyz = [float(t) for t in vis.find("origin").get("xyz").split()]
-            out[link.get("name")] = (np.array(xyz), float(cap.get("radius")), float(cap.get("length")) / 2)
+            out[link.get("name")] = (
+                np.array(xyz),
+                float(cap.get("radius")),
+                float(cap.get("length")) / 2,
+            )
     return out
 
 
@@ -195,7 +199,9 @@ def test_batch_shapes_and_consistency(hand, rng):
     centres = hand_center(hand, q)
     crops = hand.render_depth(q, cams, crop=centres, size=64)
     assert crops.shape == (3, 2, 64, 64)
-    np.testing.assert_array_equal(crops[1, 0], hand.render_depth(q[1], cams[0].crop(centres[1], size=64)))
+    np.testing.assert_array_equal(
+        crops[1, 0], hand.render_depth(q[1], cams[0].crop(centres[1], size=64))
+    )
     assert hand.render_depth(q, cams, crop=centres[0]).shape == (3, 2, 100, 100)
 
 
@@ -223,7 +229,9 @@ def test_random_views_look_at_the_centre(hand):
         assert 0.4 - 1e-9 <= z <= 0.6 + 1e-9 and cam.pose[1, 3] < centre[1]
         # Root +z projects upwards in the image.
         assert cam.project((centre + [0, 0, 0.01])[None])[0, 1] < v + 1e-9
-    assert (hand.render_depth(np.zeros(24), random_views(4, rng=1)) > 0).sum(axis=(1, 2)).min() > 1000
+    assert (hand.render_depth(np.zeros(24), random_views(4, rng=1)) > 0).sum(
+        axis=(1, 2)
+    ).min() > 1000
     looking_down = look_at([0, 0, 1], [0, 0, 0])
     assert np.isfinite(looking_down.pose).all()
 

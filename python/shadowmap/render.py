@@ -183,7 +183,11 @@ def _teachnet_intrinsics() -> dict:
 GESTURES: dict[str, dict[str, float]] = {
     "zero": {},
     "fist": {
-        **{f"{f}J{j}": v for f in ("FF", "MF", "RF", "LF") for j, v in ((3, 1.45), (2, 1.5), (1, 1.0))},
+        **{
+            f"{f}J{j}": v
+            for f in ("FF", "MF", "RF", "LF")
+            for j, v in ((3, 1.45), (2, 1.5), (1, 1.0))
+        },
         "THJ5": 0.6,
         "THJ4": 1.1,
         "THJ2": 0.5,
@@ -266,5 +270,8 @@ def contact_sheet(images: Sequence[ArrayLike], cols: int = 3, titles=None, gap: 
         y, x = gap + (i // cols) * (h + gap), gap + (i % cols) * (w + gap)
         sheet[y : y + h, x : x + w] = t
         if titles is not None:
-            cv2.putText(sheet, str(titles[i]), (x + 4, y + 16), 0, 0.5, (255, 255, 255), 1)
+            scale = max(0.25, w / 1280)
+            cv2.putText(
+                sheet, str(titles[i]), (x + 4, y + int(32 * scale)), 0, scale, (255,) * 3, 1
+            )
     return sheet

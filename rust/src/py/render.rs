@@ -23,12 +23,17 @@ pub struct Camera {
 fn isometry(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Isometry3<f64>> {
     let a = f64_array(obj, name)?;
     if a.shape != [4, 4] {
-        return Err(value_err(format!("{name}: expected a 4x4 matrix, got shape {:?}", a.shape)));
+        return Err(value_err(format!(
+            "{name}: expected a 4x4 matrix, got shape {:?}",
+            a.shape
+        )));
     }
     let m = Matrix4::from_row_slice(a.slice()?);
     let last = [m[(3, 0)], m[(3, 1)], m[(3, 2)], m[(3, 3)]];
     if last != [0.0, 0.0, 0.0, 1.0] {
-        return Err(value_err(format!("{name}: last row must be [0, 0, 0, 1], got {last:?}")));
+        return Err(value_err(format!(
+            "{name}: last row must be [0, 0, 0, 1], got {last:?}"
+        )));
     }
     let rot = rotation_from_matrix(&m.fixed_view::<3, 3>(0, 0).into_owned(), name).map_err(err)?;
     let t = Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]);
@@ -39,15 +44,27 @@ fn vec3(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f64; 3]> {
     let a = f64_array(obj, name)?;
     match a.slice()? {
         [x, y, z] if a.shape.len() == 1 => Ok([*x, *y, *z]),
-        _ => Err(value_err(format!("{name}: expected 3 values, got shape {:?}", a.shape))),
+        _ => Err(value_err(format!(
+            "{name}: expected 3 values, got shape {:?}",
+            a.shape
+        ))),
     }
 }
 
 fn intrinsics(fx: f64, fy: f64, cx: f64, cy: f64, width: i64, height: i64) -> PyResult<Intrinsics> {
     let side = |v: i64, what: &str| {
-        usize::try_from(v).map_err(|_| value_err(format!("camera {what} must be positive, got {v}")))
+        usize::try_from(v)
+            .map_err(|_| value_err(format!("camera {what} must be positive, got {v}")))
     };
-    Intrinsics::new(fx, fy, cx, cy, side(width, "width")?, side(height, "height")?).map_err(err)
+    Intrinsics::new(
+        fx,
+        fy,
+        cx,
+        cy,
+        side(width, "width")?,
+        side(height, "height")?,
+    )
+    .map_err(err)
 }
 
 #[pymethods]
@@ -72,7 +89,9 @@ impl Camera {
             Some(p) => isometry(p, "pose")?,
             None => Isometry3::identity(),
         };
-        Ok(Camera { cam: r::Camera::new(k, pose, near, far).map_err(err)? })
+        Ok(Camera {
+            cam: r::Camera::new(k, pose, near, far).map_err(err)?,
+        })
     }
 
     /// From a Gazebo-style pose: position `xyz`, fixed-axis `rpy`, looking along its +x.
@@ -94,7 +113,9 @@ impl Camera {
     ) -> PyResult<Self> {
         let k = intrinsics(fx, fy, cx, cy, width, height)?;
         let cam = r::Camera::from_gazebo(vec3(xyz, "xyz")?, vec3(rpy, "rpy")?, k, near, far);
-        Ok(Camera { cam: cam.map_err(err)? })
+        Ok(Camera {
+            cam: cam.map_err(err)?,
+        })
     }
 
     /// From OpenCV extrinsics, `x_cam = R @ x_root + t`.
@@ -117,11 +138,16 @@ impl Camera {
         let k = intrinsics(fx, fy, cx, cy, width, height)?;
         let ra = f64_array(r, "R")?;
         if ra.shape != [3, 3] {
-            return Err(value_err(format!("R: expected a 3x3 matrix, got shape {:?}", ra.shape)));
+            return Err(value_err(format!(
+                "R: expected a 3x3 matrix, got shape {:?}",
+                ra.shape
+            )));
         }
         let rm = Matrix3::from_row_slice(ra.slice()?);
         let tv = Vector3::from(vec3(t, "t")?);
-        Ok(Camera { cam: r::Camera::from_opencv(&rm, &tv, k, near, far).map_err(err)? })
+        Ok(Camera {
+            cam: r::Camera::from_opencv(&rm, &tv, k, near, far).map_err(err)?,
+        })
     }
 
     /// The virtual camera of a DeepPrior++ crop: `size` x `size` pixels covering
@@ -130,14 +156,23 @@ impl Camera {
     fn crop(&self, center: &Bound<'_, PyAny>, cube: f64, size: i64) -> PyResult<Self> {
         let c = Point3::from(vec3(center, "center")?);
         let size = crop_size(size)?;
-        Ok(Camera { cam: self.cam.crop(&c, cube, size).map_err(err)? })
+        Ok(Camera {
+            cam: self.cam.crop(&c, cube, size).map_err(err)?,
+        })
     }
 
     /// Root-frame points (..., 3) to (..., 3) = (u, v, z); z <= 0 is behind.
-    fn project<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    fn project<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let a = f64_array(points, "points")?;
         if a.shape.last() != Some(&3) {
-            return Err(value_err(format!("points: expected shape (..., 3), got {:?}", a.shape)));
+            return Err(value_err(format!(
+                "points: expected shape (..., 3), got {:?}",
+                a.shape
+            )));
         }
         let k = &self.cam.intrinsics;
         let mut out = Vec::with_capacity(a.slice()?.len());
@@ -149,33 +184,64 @@ impl Camera {
     }
 
     /// Pixel coordinates and z-depth (..., 3) back to root-frame points (..., 3).
-    fn back_project<'py>(&self, py: Python<'py>, uvz: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    fn back_project<'py>(
+        &self,
+        py: Python<'py>,
+        uvz: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let a = f64_array(uvz, "uvz")?;
         if a.shape.last() != Some(&3) {
-            return Err(value_err(format!("uvz: expected shape (..., 3), got {:?}", a.shape)));
+            return Err(value_err(format!(
+                "uvz: expected shape (..., 3), got {:?}",
+                a.shape
+            )));
         }
-        let out: Vec<f64> = a.slice()?.chunks(3)
-            .flat_map(|p| self.cam.back_project(p[0], p[1], p[2]).coords.as_slice().to_vec())
+        let out: Vec<f64> = a
+            .slice()?
+            .chunks(3)
+            .flat_map(|p| {
+                self.cam
+                    .back_project(p[0], p[1], p[2])
+                    .coords
+                    .as_slice()
+                    .to_vec()
+            })
             .collect();
         to_numpy(py, out, &a.shape)
     }
 
     #[getter]
-    fn fx(&self) -> f64 { self.cam.intrinsics.fx }
+    fn fx(&self) -> f64 {
+        self.cam.intrinsics.fx
+    }
     #[getter]
-    fn fy(&self) -> f64 { self.cam.intrinsics.fy }
+    fn fy(&self) -> f64 {
+        self.cam.intrinsics.fy
+    }
     #[getter]
-    fn cx(&self) -> f64 { self.cam.intrinsics.cx }
+    fn cx(&self) -> f64 {
+        self.cam.intrinsics.cx
+    }
     #[getter]
-    fn cy(&self) -> f64 { self.cam.intrinsics.cy }
+    fn cy(&self) -> f64 {
+        self.cam.intrinsics.cy
+    }
     #[getter]
-    fn width(&self) -> usize { self.cam.intrinsics.width }
+    fn width(&self) -> usize {
+        self.cam.intrinsics.width
+    }
     #[getter]
-    fn height(&self) -> usize { self.cam.intrinsics.height }
+    fn height(&self) -> usize {
+        self.cam.intrinsics.height
+    }
     #[getter]
-    fn near(&self) -> f64 { self.cam.near }
+    fn near(&self) -> f64 {
+        self.cam.near
+    }
     #[getter]
-    fn far(&self) -> f64 { self.cam.far }
+    fn far(&self) -> f64 {
+        self.cam.far
+    }
 
     /// 4x4 camera-to-root transform (OpenCV axes).
     #[getter]
@@ -189,8 +255,13 @@ impl Camera {
         let c = &slf.get().cam;
         let k = &c.intrinsics;
         let pose = slf.get().pose(py)?;
-        let args = (k.fx, k.fy, k.cx, k.cy, k.width, k.height, pose, c.near, c.far);
-        Ok((py.get_type::<Camera>().into_any(), args.into_pyobject(py)?.into_any()))
+        let args = (
+            k.fx, k.fy, k.cx, k.cy, k.width, k.height, pose, c.near, c.far,
+        );
+        Ok((
+            py.get_type::<Camera>().into_any(),
+            args.into_pyobject(py)?.into_any(),
+        ))
     }
 
     fn __repr__(&self) -> String {
@@ -204,7 +275,10 @@ impl Camera {
 }
 
 fn crop_size(size: i64) -> PyResult<usize> {
-    usize::try_from(size).ok().filter(|&s| s > 0).ok_or_else(|| value_err(format!("crop size must be positive, got {size}")))
+    usize::try_from(size)
+        .ok()
+        .filter(|&s| s > 0)
+        .ok_or_else(|| value_err(format!("crop size must be positive, got {size}")))
 }
 
 /// A Camera or a sequence of Cameras: (cameras, whether a V axis is returned).
@@ -212,11 +286,15 @@ fn cameras_of(obj: &Bound<'_, PyAny>) -> PyResult<(Vec<r::Camera>, bool)> {
     if let Ok(c) = obj.cast::<Camera>() {
         return Ok((vec![c.get().cam], false));
     }
-    let seq = obj.cast::<PySequence>().map_err(|_| value_err("cameras: expected a Camera or a sequence of Cameras"))?;
+    let seq = obj
+        .cast::<PySequence>()
+        .map_err(|_| value_err("cameras: expected a Camera or a sequence of Cameras"))?;
     let mut out = Vec::new();
     for (i, item) in seq.try_iter()?.enumerate() {
         let item = item?;
-        let c = item.cast::<Camera>().map_err(|_| value_err(format!("cameras[{i}] is not a Camera")))?;
+        let c = item
+            .cast::<Camera>()
+            .map_err(|_| value_err(format!("cameras[{i}] is not a Camera")))?;
         out.push(c.get().cam);
     }
     if out.is_empty() {
@@ -228,13 +306,32 @@ fn cameras_of(obj: &Bound<'_, PyAny>) -> PyResult<(Vec<r::Camera>, bool)> {
 type Rendered<'py> = (Bound<'py, PyAny>, Option<Bound<'py, PyAny>>);
 
 /// Wraps depth (metres, or millimetres as uint16) and labels as NumPy arrays.
-fn outputs<'py>(py: Python<'py>, depth: Vec<f32>, labels: Option<Vec<i32>>, shape: &[usize], units: &str) -> PyResult<Bound<'py, PyAny>> {
+fn outputs<'py>(
+    py: Python<'py>,
+    depth: Vec<f32>,
+    labels: Option<Vec<i32>>,
+    shape: &[usize],
+    units: &str,
+) -> PyResult<Bound<'py, PyAny>> {
     let d = match units {
         "m" => to_numpy(py, depth, shape)?.into_any(),
         // Rounded, saturating at 65.535 m; 0 stays "no data".
-        _ => to_numpy(py, depth.iter().map(|&z| (z * 1000.0).round().min(65535.0) as u16).collect(), shape)?.into_any(),
+        _ => to_numpy(
+            py,
+            depth
+                .iter()
+                .map(|&z| (z * 1000.0).round().min(65535.0) as u16)
+                .collect(),
+            shape,
+        )?
+        .into_any(),
     };
-    let pair: Rendered = (d, labels.map(|l| to_numpy(py, l, shape).map(|a| a.into_any())).transpose()?);
+    let pair: Rendered = (
+        d,
+        labels
+            .map(|l| to_numpy(py, l, shape).map(|a| a.into_any()))
+            .transpose()?,
+    );
     match pair {
         (d, None) => Ok(d),
         (d, Some(l)) => Ok((d, l).into_pyobject(py)?.into_any()),
@@ -244,7 +341,9 @@ fn outputs<'py>(py: Python<'py>, depth: Vec<f32>, labels: Option<Vec<i32>>, shap
 fn check_units(units: &str) -> PyResult<()> {
     match units {
         "m" | "mm" => Ok(()),
-        _ => Err(value_err(format!("units: expected 'm' (float32) or 'mm' (uint16), got {units:?}"))),
+        _ => Err(value_err(format!(
+            "units: expected 'm' (float32) or 'mm' (uint16), got {units:?}"
+        ))),
     }
 }
 
@@ -284,7 +383,11 @@ impl HandModel {
                     [m, 3] if *m == n && !lead.is_empty() => flat.chunks(3).map(|p| Point3::new(p[0], p[1], p[2])).collect(),
                     s => return Err(value_err(format!("crop: expected centre(s) of shape (3,) or (N, 3) with N = {n} configurations, got {s:?}"))),
                 };
-                Some(CropSpec { centers: centres, cube, size: crop_size(size)? })
+                Some(CropSpec {
+                    centers: centres,
+                    cube,
+                    size: crop_size(size)?,
+                })
             }
         };
         let (w, h) = match &spec {
@@ -296,7 +399,14 @@ impl HandModel {
         let (depth, labels) = detached(py, || -> crate::Result<_> {
             let mut depth = vec![0.0f32; total];
             let mut labels = return_labels.then(|| vec![-1i32; total]);
-            r::render_hand(model, qs, &cams, spec.as_ref(), &mut depth, labels.as_deref_mut())?;
+            r::render_hand(
+                model,
+                qs,
+                &cams,
+                spec.as_ref(),
+                &mut depth,
+                labels.as_deref_mut(),
+            )?;
             Ok((depth, labels))
         })?
         .map_err(err)?;
@@ -313,18 +423,29 @@ impl HandModel {
 /// [hx, hy, hz] half extents, "capsule"/"cylinder" [r, half_length] along
 /// z, "convex" (M, 3) points.
 fn shape_of(item: &Bound<'_, PyAny>, i: usize) -> PyResult<(SharedShape, Isometry3<f64>, i32)> {
-    let (kind, size, pose, label): (String, Bound<'_, PyAny>, Bound<'_, PyAny>, i32) = item
-        .extract()
-        .map_err(|_| value_err(format!("shapes[{i}]: expected (kind, size, pose 4x4, label)")))?;
+    let (kind, size, pose, label): (String, Bound<'_, PyAny>, Bound<'_, PyAny>, i32) =
+        item.extract().map_err(|_| {
+            value_err(format!(
+                "shapes[{i}]: expected (kind, size, pose 4x4, label)"
+            ))
+        })?;
     let a = f64_array(&size, &format!("shapes[{i}] size"))?;
     let v = a.slice()?;
     let pose = isometry(&pose, &format!("shapes[{i}] pose"))?;
-    let bad = |want: &str| value_err(format!("shapes[{i}] {kind}: expected {want}, got shape {:?}", a.shape));
+    let bad = |want: &str| {
+        value_err(format!(
+            "shapes[{i}] {kind}: expected {want}, got shape {:?}",
+            a.shape
+        ))
+    };
     if kind != "convex" && v.iter().any(|&x| x <= 0.0) {
-        return Err(value_err(format!("shapes[{i}] {kind}: sizes must be positive, got {v:?}")));
+        return Err(value_err(format!(
+            "shapes[{i}] {kind}: sizes must be positive, got {v:?}"
+        )));
     }
     let f = |k: usize| v[k] as f32;
-    let z_to_y = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+    let z_to_y =
+        nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
     let shape = match (kind.as_str(), v.len()) {
         ("sphere", 1) => (SharedShape::ball(f(0)), pose),
         ("box", 3) => (SharedShape::cuboid(f(0), f(1), f(2)), pose),
@@ -332,18 +453,29 @@ fn shape_of(item: &Bound<'_, PyAny>, i: usize) -> PyResult<(SharedShape, Isometr
         // parry's cylinder runs along y.
         ("cylinder", 2) => (SharedShape::cylinder(f(1), f(0)), pose * z_to_y),
         ("convex", n) if n >= 12 && a.shape.len() == 2 && a.shape[1] == 3 => {
-            let pts: Vec<Vec3> = v.chunks(3).map(|p| Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32)).collect();
-            let hull = SharedShape::convex_hull(&pts).ok_or_else(|| value_err(format!("shapes[{i}] convex: the points span no volume")))?;
+            let pts: Vec<Vec3> = v
+                .chunks(3)
+                .map(|p| Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32))
+                .collect();
+            let hull = SharedShape::convex_hull(&pts).ok_or_else(|| {
+                value_err(format!("shapes[{i}] convex: the points span no volume"))
+            })?;
             (hull, pose)
         }
         ("sphere", _) => return Err(bad("[radius]")),
         ("box", _) => return Err(bad("[hx, hy, hz]")),
         ("capsule" | "cylinder", _) => return Err(bad("[radius, half_length]")),
         ("convex", _) => return Err(bad("(M, 3) points, M >= 4")),
-        _ => return Err(value_err(format!("shapes[{i}]: unknown kind {kind:?} (sphere, box, capsule, cylinder, convex)"))),
+        _ => {
+            return Err(value_err(format!(
+                "shapes[{i}]: unknown kind {kind:?} (sphere, box, capsule, cylinder, convex)"
+            )))
+        }
     };
     if label < 0 {
-        return Err(value_err(format!("shapes[{i}]: label must be >= 0, got {label}")));
+        return Err(value_err(format!(
+            "shapes[{i}]: label must be >= 0, got {label}"
+        )));
     }
     Ok((shape.0, shape.1, label))
 }
@@ -360,7 +492,9 @@ pub fn render_shapes<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     check_units(units)?;
     let (cams, has_v) = cameras_of(cameras)?;
-    let seq = shapes.cast::<PySequence>().map_err(|_| value_err("shapes: expected a sequence of (kind, size, pose, label)"))?;
+    let seq = shapes
+        .cast::<PySequence>()
+        .map_err(|_| value_err("shapes: expected a sequence of (kind, size, pose, label)"))?;
     let mut scene = Scene::new();
     for (i, item) in seq.try_iter()?.enumerate() {
         let (s, pose, label) = shape_of(&item?, i)?;
