@@ -82,7 +82,7 @@ pub fn render_hand(
     labels: Option<&mut [i32]>,
 ) -> Result<()> {
     let dof = model.dof();
-    if qs.is_empty() || qs.len() % dof != 0 {
+    if qs.is_empty() || !qs.len().is_multiple_of(dof) {
         return Err(Error::Shape {
             what: "joint configurations".into(),
             expected: format!("N x {dof} values, N >= 1"),
