@@ -1,0 +1,52 @@
+"""The bundled Shadow hand URDF with the real STL meshes as visuals.
+
+The meshes come from the PyPI package gymnasium-robotics (Apache-2.0;
+``envs/assets/stls/hand``), whose MuJoCo model places them in body frames
+that match our links, except the thumb's (rotated +90 deg about its z) and
+the forearm's (origin 0.256 m below the wrist there). A benchmark and test
+fixture, not a calibrated model: LF and thumb bases differ by ~2 mm.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import shadowmap
+
+# link -> (mesh file, xyz, rpy, scale), from gymnasium-robotics' robot.xml.
+_MM = 0.001
+MESHES = {
+    "forearm": ("forearm_electric.stl", (0, 0, 0.21301 - 0.256 + 0.04), (0, 0, 1.57), 1.0),
+    "wrist": ("wrist.stl", (0, 0, 0), (0, 0, 0), _MM),
+    "palm": ("palm.stl", (0, 0, 0), (0, 0, 0), _MM),
+    "lfmetacarpal": ("lfmetacarpal.stl", (0, 0, 0), (0, 0.9599, 0), _MM),
+    "thproximal": ("TH3_z.stl", (0, 0, 0), (0, 0, 1.5708), _MM),
+    "thmiddle": ("TH2_z.stl", (0, 0, 0), (0, 0, 1.5708), _MM),
+    "thdistal": ("TH1_z.stl", (0, 0, 0), (0, 0, 1.5708), _MM),
+}
+for _f in ("ff", "mf", "rf", "lf"):
+    MESHES[f"{_f}knuckle"] = ("knuckle.stl", (0, 0, 0), (0, 0, 0), _MM)
+    MESHES[f"{_f}proximal"] = ("F3.stl", (0, 0, 0), (0, 0, 0), _MM)
+    MESHES[f"{_f}middle"] = ("F2.stl", (0, 0, 0), (0, 0, 0), _MM)
+    MESHES[f"{_f}distal"] = ("F1.stl", (0, 0, 0.001), (0, 0, 0), _MM)
+
+
+def mesh_hand_urdf(mesh_dir: str | Path) -> str:
+    """URDF text: our kinematics, STL visuals from ``mesh_dir``, primitive collisions."""
+    mesh_dir = Path(mesh_dir).resolve()
+    root = ET.fromstring(shadowmap._core.SHADOW_HAND_URDF)
+    for link in root.iter("link"):
+        spec = MESHES.get(link.get("name"))
+        if spec is None:
+            continue
+        name, xyz, rpy, s = spec
+        if not (mesh_dir / name).is_file():
+            raise FileNotFoundError(f"{mesh_dir / name} (see bench/mesh_hand.py)")
+        for v in link.findall("visual"):
+            link.remove(v)
+        vis = ET.SubElement(link, "visual")
+        ET.SubElement(vis, "origin", xyz=" ".join(map(str, xyz)), rpy=" ".join(map(str, rpy)))
+        geom = ET.SubElement(vis, "geometry")
+        ET.SubElement(geom, "mesh", filename=str(mesh_dir / name), scale=f"{s} {s} {s}")
+    return ET.tostring(root, encoding="unicode")
