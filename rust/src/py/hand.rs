@@ -150,7 +150,7 @@ impl HandModel {
         let model = &self.model;
         let out = detached(py, || {
             let mut out = vec![0.0; rows * ids.len() * 3];
-            model.link_positions_batch(&qs, &ids, frame, &mut out);
+            model.link_positions_batch(qs, &ids, frame, &mut out);
             out
         })?;
         let mut shape = lead;
@@ -175,7 +175,7 @@ impl HandModel {
         let model = &self.model;
         let out = detached(py, || {
             let mut out = vec![0.0; rows * ids.len() * 16];
-            model.link_poses_batch(&qs, &ids, frame, &mut out);
+            model.link_poses_batch(qs, &ids, frame, &mut out);
             out
         })?;
         let mut shape = lead;
