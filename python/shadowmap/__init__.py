@@ -15,6 +15,14 @@ from .hand import (
     from_teachnet,
     to_teachnet,
 )
+from .render import (
+    Camera,
+    load_cameras,
+    random_views,
+    render_shapes,
+    save_depth_png,
+    teachnet_views,
+)
 from .retarget import (
     BIGHAND_NAMES,
     RetargetDiagnostics,
@@ -25,6 +33,12 @@ from .retarget import (
 
 __all__ = [
     "BIGHAND_NAMES",
+    "Camera",
+    "load_cameras",
+    "random_views",
+    "render_shapes",
+    "save_depth_png",
+    "teachnet_views",
     "FINGERS",
     "JOINT_NAMES",
     "KEYPOINT_LINKS",

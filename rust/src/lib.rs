@@ -7,6 +7,7 @@ pub mod joint_order;
 pub mod kinematics;
 pub mod model;
 pub mod retarget;
+pub mod render;
 
 #[cfg(feature = "python")]
 mod py;

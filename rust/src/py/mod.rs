@@ -4,6 +4,7 @@ mod collision;
 pub mod convert;
 mod hand;
 mod retarget;
+mod render;
 
 use pyo3::prelude::*;
 
@@ -30,5 +31,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<retarget::Retargeter>()?;
     m.add_function(wrap_pyfunction!(retarget::retarget_defaults, m)?)?;
     m.add("BIGHAND_NAMES", crate::retarget::BIGHAND_NAMES.to_vec())?;
+    render::register(m)?;
     Ok(())
 }
