@@ -79,7 +79,7 @@ def test_cold_round_trip_on_reachable_targets(hand, r, rng):
 def smooth_trajectory(hand, rng, keys=4, per=30):
     k = random_free(hand, rng, keys)
     t = np.linspace(0, 1, per, endpoint=False)[:, None]
-    return np.concatenate([a + t * (b - a) for a, b in zip(k[:-1], k[1:])])
+    return np.concatenate([a + t * (b - a) for a, b in zip(k[:-1], k[1:], strict=True)])
 
 
 def test_warm_trajectory_from_keypoints(hand, rng):
@@ -125,7 +125,7 @@ def humanlike(hand, r, truth, rng, noise=0.0):
     scale = [1.15, 0.9, 1.1, 0.85, 0.95]
     shift = [[-3, 4, -6], [2, 3, 5], [0, 0, 0], [0, 0, 0], [-2, -4, -7]]
     out = kp.copy()
-    for f, s, d in zip(fingers, scale, shift):
+    for f, s, d in zip(fingers, scale, shift, strict=True):
         base = kp[..., [f[0]], :] + d
         out[..., f, :] = base + (kp[..., f, :] - kp[..., [f[0]], :]) * s
     return to_camera(out + rng.normal(0, noise, out.shape) if noise else out)

@@ -32,9 +32,12 @@ class CollisionMixin:
         return self.collision_model.allowed
 
     def min_distance(self, q: ArrayLike) -> float | NDArray[np.float64]:
-        """Smallest signed distance (m) over checked pairs: float for (24,), (N,) for (N, 24)."""
+        """Smallest signed distance (m) over checked pairs.
+
+        A float for q (24,), an (N,) array for (N, 24).
+        """
         return self.collision_model.min_distance(q)
 
     def self_collision(self, q: ArrayLike, margin: float = 0.0) -> list[tuple[str, str, float]]:
-        """Checked pairs closer than ``margin`` (m) at ``q``: (link, link, distance), closest first."""
+        """Pairs closer than ``margin`` (m) at ``q``: (link, link, distance), closest first."""
         return self.collision_model.contacts(q, margin)

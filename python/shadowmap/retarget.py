@@ -147,7 +147,9 @@ class Retargeter:
         )
 
     @classmethod
-    def _wrap(cls, hand: ShadowHand, options: RetargetOptions, core: _core.Retargeter) -> Retargeter:
+    def _wrap(
+        cls, hand: ShadowHand, options: RetargetOptions, core: _core.Retargeter
+    ) -> Retargeter:
         r = cls.__new__(cls)
         r.hand, r.options, r._core = hand, options, core
         return r
@@ -229,14 +231,17 @@ class Retargeter:
                 if "position" in t:
                     add(link, 0, t["position"], t.get("weight", 1.0))
                 if "direction" in t:
-                    add(link, 1, t["direction"], t.get("direction_weight", self.options.direction_weight))
+                    add(
+                        link,
+                        1,
+                        t["direction"],
+                        t.get("direction_weight", self.options.direction_weight),
+                    )
             else:
                 add(link, 0, t, 1.0)
         if not links:
             raise ValueError("targets: expected at least one goal")
-        out = self._core.solve(
-            links, kinds, np.array(points), weights, frame, return_diagnostics
-        )
+        out = self._core.solve(links, kinds, np.array(points), weights, frame, return_diagnostics)
         if return_diagnostics:
             q, d = out
             return q, RetargetDiagnostics._of(d)

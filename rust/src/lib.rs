@@ -6,8 +6,8 @@ pub mod error;
 pub mod joint_order;
 pub mod kinematics;
 pub mod model;
-pub mod retarget;
 pub mod render;
+pub mod retarget;
 
 #[cfg(feature = "python")]
 mod py;

@@ -3,8 +3,8 @@
 mod collision;
 pub mod convert;
 mod hand;
-mod retarget;
 mod render;
+mod retarget;
 
 use pyo3::prelude::*;
 
