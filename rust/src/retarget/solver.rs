@@ -118,8 +118,14 @@ impl Solver<'_> {
             rep.collision_solve = true;
             if let Some(r) = self.coupled(p, targets, st.collision_weight, ws, sx) {
                 rep.iterations += r.iterations;
-                rep.converged &= r.converged;
-                rep.cost += r.cost;
+                let weight: f64 = sx.goals.iter().map(|&k| p.goals[k].weight).sum();
+                if (2.0 * r.cost / weight.max(1e-12)).sqrt() > st.restart_threshold {
+                    // Stuck far from the goals: solve these groups afresh below.
+                    sx.groups.iter_mut().for_each(|g| *g = false);
+                } else {
+                    rep.converged &= r.converged;
+                    rep.cost += r.cost;
+                }
             }
         }
         for (gi, g) in p.groups.iter().enumerate() {
