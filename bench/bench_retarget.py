@@ -65,12 +65,46 @@ def sequential(hand, r, truth, warm, label):
     )
 
 
+def humanlike(r, q, rng):
+    """Bone lengths scaled per finger and 3 mm of noise on every keypoint:
+    the targets are then not exactly reachable."""
+    kp = r.robot_keypoints(q)
+    out = kp.copy()
+    for f, s in zip(
+        [[1, 6, 7, 8], [2, 9, 10, 11], [3, 12, 13, 14], [4, 15, 16, 17], [5, 18, 19, 20]],
+        [1.15, 0.9, 1.1, 0.85, 0.95],
+        strict=True,
+    ):
+        out[:, f] = kp[:, f[:1]] + (kp[:, f] - kp[:, f[:1]]) * s
+    return out + rng.normal(0.0, 3.0, out.shape) + [0.0, 0.0, 500.0]
+
+
+def cold_humanlike(hand, r, truth, rng):
+    kp = humanlike(r, truth, rng)
+    times, tips = [], []
+    tip_goals = [i for i, n in enumerate(r.goal_names) if n.endswith("_tip")]
+    for k in kp:
+        r.reset()
+        t = time.perf_counter()
+        _, d = r.retarget(k, return_diagnostics=True)
+        times.append((time.perf_counter() - t) * 1e6)
+        tips.append(d.residuals[tip_goals])
+    tips = np.array(tips) * 1e3
+    print(
+        f"cold, human-like (scaled bones, 3 mm noise): {len(kp)} frames: "
+        f"median {np.median(times):.1f} us, "
+        f"p95 {np.percentile(times, 95):.1f} us; fingertip residual to the (not exactly "
+        f"reachable) targets mean {tips.mean():.3f} mm, max {tips.max():.3f} mm"
+    )
+
+
 def main() -> None:
     hand = ShadowHand()
     r = Retargeter(hand)
     rng = np.random.default_rng(0)
     sequential(hand, r, trajectory(hand, rng, 101, 30), True, "warm, 60 Hz trajectory")
     sequential(hand, r, random_free(hand, rng, 2000), False, "cold, random poses")
+    cold_humanlike(hand, r, random_free(hand, rng, 1000), rng)
     truth = trajectory(hand, rng, 3335, 30)
     kp = camera(r, truth)
     r.reset()
