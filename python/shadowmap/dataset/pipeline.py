@@ -269,10 +269,10 @@ class TeachNetPairs:
             return np.zeros((0, len(cams), c.size, c.size), np.float32)
         hand = state["hand"]
         centers = hand.link_positions(q, ["palm", *KEYPOINT_LINKS], frame=None).mean(1)
-        depth = np.asarray(hand.render_depth(q, cams, crop=(centers, cube, c.size)), np.float32)
+        depth = np.asarray(hand.render_depth(q, cams, crop=centers, cube=cube, size=c.size))
         out = np.empty(depth.shape, np.float32)
         for v, cam in enumerate(cams):
-            z = np.asarray(cam.world_to_camera(centers))[:, 2]
+            z = cam.project(centers)[:, 2]
             for j in range(len(q)):
                 out[j, v] = normalize_depth(depth[j, v], float(z[j]), cube)
         return out
