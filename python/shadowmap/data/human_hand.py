@@ -52,6 +52,7 @@ _FINGER_RADIUS = {"I": 9.0, "M": 9.2, "R": 8.6, "P": 7.8}
 _MIDDLE_FRAC, _DISTAL_FRAC = 0.86, 0.78
 _THUMB_RADII = (12.0, 9.5, 8.5)  # metacarpal (thenar), proximal, distal
 _PALM_RADIUS = 11.0
+_FINGER_LEAN = 1.0 / 3.0
 
 #: Joint ranges (rad). Fingers: MCP abduction (+ toward the thumb), MCP, PIP,
 #: DIP flexion. Thumb: CMC radial abduction, CMC anteposition, MCP, IP.
@@ -155,7 +156,7 @@ def _rpy(r: NDArray[np.float64]) -> tuple[float, float, float]:
 
 
 def _f(v: ArrayLike) -> str:
-    return " ".join(f"{x:.6g}" for x in np.ravel(v))
+    return " ".join(f"{x:.10g}" for x in np.ravel(v))
 
 
 class _Urdf:
@@ -191,7 +192,7 @@ def capsule(a: ArrayLike, b: ArrayLike, radius: float) -> str:
     length = float(np.linalg.norm(d))
     return (
         f'<origin xyz="{_f((a + b) / 2)}" rpy="{_f(rpy)}"/>'
-        f'<geometry><capsule radius="{radius:.6g}" length="{length:.6g}"/></geometry>'
+        f'<geometry><capsule radius="{radius:.10g}" length="{length:.10g}"/></geometry>'
     )
 
 
@@ -212,6 +213,16 @@ def palm_layout(p: HandParams) -> dict[str, NDArray[np.float64]]:
         out[f + "MCP"] = base + (dx, dy, np.sqrt(length**2 - dx**2 - dy**2))
     out["TMCP"] = np.array(_THUMB_CMC) * (s * pw, s, s * pl)
     return out
+
+
+def finger_rest_direction(lay: dict[str, NDArray[np.float64]], f: str) -> NDArray[np.float64]:
+    """Palm-frame direction of a straight finger at zero abduction.
+
+    The metacarpals fan out but fingers held together are nearly parallel:
+    keep a third of the metacarpal's sideways lean.
+    """
+    d = (lay[f + "MCP"] - lay[f + "base"]) * (_FINGER_LEAN, 1.0, 1.0)
+    return d / np.linalg.norm(d)
 
 
 def bones_m(p: HandParams) -> dict[str, NDArray[np.float64]]:
@@ -256,7 +267,7 @@ def build_urdf(p: HandParams, name: str = "human_hand_right") -> str:
         r1 = _FINGER_RADIUS[f] * s * th
         radii = (r1, r1 * _MIDDLE_FRAC, r1 * _DISTAL_FRAC)
         l1, l2, l3 = bones[f]
-        rest = _frame_along(lay[f + "MCP"] - lay[f + "base"])
+        rest = _frame_along(finger_rest_direction(lay, f))
         u.link(f"_{f}abd")
         u.joint(f"{f}_abd", "revolute", "Wrist", f"_{f}abd", lay[f + "MCP"], _rpy(rest),
                 (0, 1, 0), FINGER_RANGES["abd"])  # fmt: skip
