@@ -5,6 +5,15 @@ typed Python API.
 """
 
 from ._core import HandModel, ShadowmapError, __version__
+from .data import (
+    BigHandReader,
+    BigHandWriter,
+    DepthNoise,
+    HandParams,
+    HumanHand,
+    SyntheticHands,
+    write_bighand,
+)
 from .hand import (
     FINGERS,
     JOINT_NAMES,
@@ -22,6 +31,13 @@ __all__ = [
     "KEYPOINT_LINKS",
     "KEYPOINT_NAMES",
     "TEACHNET_JOINT_NAMES",
+    "BigHandReader",
+    "BigHandWriter",
+    "DepthNoise",
+    "HandParams",
+    "HumanHand",
+    "SyntheticHands",
+    "write_bighand",
     "HandModel",
     "ShadowHand",
     "ShadowmapError",

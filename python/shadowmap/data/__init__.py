@@ -1,1 +1,28 @@
-"""Human hand data: BigHand2.2M, synthetic hands, crops."""
+"""Human hand data: BigHand2.2M, synthetic hands, crops, sensor noise."""
+
+from .bighand import (
+    BIGHAND_JOINTS,
+    BigHandFormatError,
+    BigHandFrame,
+    BigHandReader,
+    BigHandWriter,
+    write_bighand,
+)
+from .human_hand import HandParams, HumanHand
+from .noise import DepthNoise
+from .synthetic import SyntheticFrames, SyntheticHands, Viewpoints
+
+__all__ = [
+    "BIGHAND_JOINTS",
+    "BigHandFormatError",
+    "BigHandFrame",
+    "BigHandReader",
+    "BigHandWriter",
+    "DepthNoise",
+    "HandParams",
+    "HumanHand",
+    "SyntheticFrames",
+    "SyntheticHands",
+    "Viewpoints",
+    "write_bighand",
+]

@@ -138,3 +138,27 @@ def locate_hand(
             break
         c = np.array([us_all[inside].mean(), vs_all[inside].mean(), np.median(zs_all[inside])])
     return c
+
+
+def keypoint_center(keypoints: ArrayLike) -> NDArray[np.float64]:
+    """Crop centre (..., 3) from BigHand keypoints (..., 21, 3): their mean, in their unit.
+
+    The one definition used for real and synthetic hands alike.
+    """
+    kp = np.asarray(keypoints, dtype=np.float64)
+    if kp.shape[-2:] != (21, 3):
+        raise ValueError(f"keypoints: expected (..., 21, 3), got {kp.shape}")
+    return kp.mean(-2)
+
+
+def crop_from_keypoints(
+    depth: ArrayLike, keypoints: ArrayLike, intr: Intrinsics, spec: CropSpec = DEFAULT_CROP
+) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64]]:
+    """Crop around :func:`keypoint_center` of (21, 3) camera-frame keypoints.
+
+    Returns the crop (depth units, 0 = background), the 2x3 image-to-crop
+    affine, and the centre (u, v, z) for :func:`normalize_depth`.
+    """
+    center = intr.project(keypoint_center(keypoints))
+    crop, affine = crop_depth(depth, center, intr, spec)
+    return crop, affine, center

@@ -181,7 +181,12 @@ def _neighbour_cov(n: int, sigma: float, rho: float) -> NDArray[np.float64]:
     return sigma**2 * rho ** np.abs(i[:, None] - i[None, :])
 
 
-_FINGER_COV = _neighbour_cov(4, 0.25, 0.65)
+_FINGER_CHOL = np.linalg.cholesky(_neighbour_cov(4, 0.25, 0.65))
+
+
+def _correlated(rng: np.random.Generator, n: int) -> NDArray[np.float64]:
+    """(n, 4) per-finger deviations, neighbours correlated (rho 0.65, sigma 0.25)."""
+    return rng.standard_normal((n, 4)) @ _FINGER_CHOL.T
 
 
 def random_poses(
@@ -200,7 +205,7 @@ def random_poses(
     names = list(named)
     u = rng.standard_normal
     g = rng.uniform(0.0, 1.0, (n, 1))
-    flex = np.clip(g + rng.multivariate_normal(np.zeros(4), _FINGER_COV, n), 0.0, 1.0)
+    flex = np.clip(g + _correlated(rng, n), 0.0, 1.0)
     p = np.zeros((n, len(ARTICULATION_JOINTS)))
     p[:, _MCP] = flex * FINGER_RANGES["mcp"][1] * rng.uniform(0.6, 1.0, (n, 4))
     p[:, _PIP] = flex * FINGER_RANGES["pip"][1] * rng.uniform(0.6, 1.0, (n, 4))
@@ -219,7 +224,7 @@ def random_poses(
     k = int(pick.sum())
     if k:
         base = np.stack([named[names[i]] for i in rng.integers(0, len(names), k)])
-        jitter = rng.multivariate_normal(np.zeros(4), _FINGER_COV, k) * 0.3
+        jitter = _correlated(rng, k) * 0.3
         base[:, _MCP] += jitter
         base[:, _PIP] += jitter * 1.2
         base[:, _DIP] += jitter * 0.8

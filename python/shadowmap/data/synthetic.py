@@ -1,0 +1,278 @@
+"""Synthetic human hands in BigHand2.2M format: subjects x poses x viewpoints x sensor noise.
+
+Frame ``i`` of a generator depends only on ``(seed, i)``, so chunks can be
+made in any order, on any worker, and match. Each subject's hand is rendered
+from one camera at its URDF root: the floating base puts the hand in front
+of it, so a whole chunk is one batched renderer call per subject.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .bighand import BigHandWriter
+from .camera import BIGHAND_INTRINSICS, Intrinsics
+from .crop import DEFAULT_CROP, CropSpec, keypoint_center
+from .human_hand import HandParams, HumanHand, base_from_pose
+from .noise import DepthNoise, composite, plane_depth
+from .poses import library, random_poses
+
+_STRUCTURED_LIGHT = DepthNoise.structured_light()
+_BLOCK = 256  # frames drawn together; part of the seed -> frame mapping
+
+
+@dataclass(frozen=True)
+class Viewpoints:
+    """Where hands appear, like BigHand: 300-800 mm away, any palm orientation, off-centre.
+
+    ``depth_mm``: range of the hand centre's depth; ``spread``: fraction of
+    the image (about its centre) the hand centre may land in;
+    ``max_toward_camera``: the forearm may point at most this much (cosine)
+    toward the camera (the subject stands behind their hand).
+    """
+
+    depth_mm: tuple[float, float] = (300.0, 800.0)
+    spread: float = 0.7
+    max_toward_camera: float = 0.1
+
+    def __post_init__(self) -> None:
+        lo, hi = self.depth_mm
+        if not (50.0 <= lo <= hi <= 3000.0 and 0.0 <= self.spread <= 1.0):
+            raise ValueError(f"Viewpoints: bad depth range {self.depth_mm} or spread {self.spread}")
+        if not -1.0 < self.max_toward_camera <= 1.0:
+            raise ValueError("Viewpoints.max_toward_camera must be in (-1, 1]")
+
+
+@dataclass
+class SyntheticFrames:
+    """A batch in BigHand form plus the generator's ground truth."""
+
+    index: NDArray[np.int64]  # (N,) frame numbers
+    subject: NDArray[np.int64]  # (N,)
+    keypoints: NDArray[np.float64]  # (N, 21, 3) mm, camera frame
+    depth: NDArray  # (N, 480, 640) uint16 mm, or (N, S, S) float32 mm crops
+    pose: NDArray[np.float64]  # (N, 22) articulation (rad)
+    q: NDArray[np.float64]  # (N, 28) full joint vectors of the subject's HumanHand
+    center: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))  # (N, 3) uvz
+
+
+def random_rotations(rng: np.random.Generator, n: int) -> NDArray[np.float64]:
+    """Uniform rotations (n, 3, 3) from normalised Gaussian quaternions."""
+    q = rng.standard_normal((n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    ).transpose(2, 0, 1)
+
+
+class SyntheticHands:
+    """A deterministic stream of synthetic BigHand frames.
+
+    ``subjects``: how many random adults (subject 0 is the average hand);
+    ``noise``: a :class:`DepthNoise` or None for clean depth; ``clutter``:
+    probability of a body plane behind the hand and a table below it.
+    """
+
+    def __init__(
+        self,
+        seed: int = 0,
+        subjects: int = 8,
+        intrinsics: Intrinsics = BIGHAND_INTRINSICS,
+        noise: DepthNoise | None = _STRUCTURED_LIGHT,
+        clutter: float = 0.0,
+        views: Viewpoints = Viewpoints(),
+    ) -> None:
+        if subjects < 1:
+            raise ValueError(f"subjects must be >= 1, got {subjects}")
+        if not 0.0 <= clutter <= 1.0:
+            raise ValueError(f"clutter must be a probability, got {clutter}")
+        self.seed = int(seed)
+        self.intrinsics = intrinsics
+        self.noise = noise
+        self.clutter = clutter
+        self.views = views
+        rng = np.random.default_rng([self.seed, 1 << 20])
+        params = [HandParams()] + [HandParams.sample(rng) for _ in range(subjects - 1)]
+        self.hands = [HumanHand(p) for p in params]
+        self.libraries = [library(h) for h in self.hands]
+        self._camera = None
+        self._blocks: dict[int, tuple] = {}
+
+    # -- sampling ---------------------------------------------------------------
+    def _rng(self, i: int, stream: int) -> np.random.Generator:
+        return np.random.default_rng([self.seed, int(i), stream])
+
+    def _block(self, b: int) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Subject, pose (22,), forearm rotation, centre target (u, v, z mm) of block b's frames.
+
+        Drawn a block at a time (vectorised) and cached, so any chunking of the
+        frame range gives the same frames.
+        """
+        if b in self._blocks:
+            return self._blocks[b]
+        n, rng = _BLOCK, self._rng(b, 0)
+        subject = rng.integers(len(self.hands), size=n)
+        poses = np.empty((n, 22))
+        for s in range(len(self.hands)):
+            m = subject == s
+            poses[m] = random_poses(self._rng(b, 10 + s), int(m.sum()), self.libraries[s])
+        # Forearm z points from the elbow to the wrist: z[2] > 0 points it at the camera.
+        rots = np.empty((0, 3, 3))
+        while len(rots) < n:
+            cand = random_rotations(rng, 2 * n)
+            rots = np.concatenate([rots, cand[cand[:, 2, 2] <= self.views.max_toward_camera]])
+        intr, v = self.intrinsics, self.views
+        size = np.array([intr.width, intr.height])
+        uv = size / 2 + rng.uniform(-0.5, 0.5, (n, 2)) * v.spread * size
+        targets = np.column_stack([uv, rng.uniform(*v.depth_mm, n)])
+        if len(self._blocks) >= 4:
+            self._blocks.pop(next(iter(self._blocks)))
+        self._blocks[b] = (subject, poses, rots[:n], targets)
+        return self._blocks[b]
+
+    def _place(self, s: int, poses: NDArray, rots: NDArray, targets: NDArray):
+        """Joint vectors and keypoints (mm) putting each keypoint centre at its target."""
+        hand = self.hands[s]
+        q = hand.q(poses, base_from_pose(rots, np.zeros((len(poses), 3))))
+        kp0 = hand.keypoints(q)
+        shift = self.intrinsics.backproject(targets) - keypoint_center(kp0)
+        q[:, hand._base[:3]] = shift / 1000.0
+        return q, kp0 + shift[:, None, :]
+
+    def _plan(self, indices: NDArray[np.int64]):
+        n = len(indices)
+        if n == 0 or indices[0] < 0:
+            raise ValueError(
+                f"frames: need count >= 1 and start >= 0, got {len(indices)} from {indices[:1]}"
+            )
+        subject = np.empty(n, np.int64)
+        poses, rots, targets = np.empty((n, 22)), np.empty((n, 3, 3)), np.empty((n, 3))
+        for b in np.unique(indices // _BLOCK):
+            m = indices // _BLOCK == b
+            blk = self._block(int(b))
+            k = indices[m] % _BLOCK
+            subject[m], poses[m], rots[m], targets[m] = (a[k] for a in blk)
+        q = np.empty((n, self.hands[0].dof))
+        kp = np.empty((n, 21, 3))
+        for s in np.unique(subject):
+            m = subject == s
+            q[m], kp[m] = self._place(int(s), poses[m], rots[m], targets[m])
+        return subject, poses, q, kp
+
+    # -- rendering ----------------------------------------------------------------
+    def camera(self):
+        """The renderer camera at the hand's root (the BigHand sensor)."""
+        if self._camera is None:
+            from .. import _core
+
+            if not hasattr(_core, "Camera"):
+                raise RuntimeError("this build of shadowmap has no renderer (shadowmap.Camera)")
+            i = self.intrinsics
+            self._camera = _core.Camera(
+                i.fx, i.fy, i.cx, i.cy, i.width, i.height, near=0.05, far=3.0
+            )
+        return self._camera
+
+    def _render(self, subject, q, centers_m=None, spec: CropSpec = DEFAULT_CROP):
+        """Clean depth (N, H, W) float32 mm, one batched call per subject."""
+        size = (
+            (self.intrinsics.height, self.intrinsics.width)
+            if centers_m is None
+            else (spec.size,) * 2
+        )
+        out = np.zeros((len(q),) + size, np.float32)
+        cam = self.camera()
+        for s in np.unique(subject):
+            m = np.flatnonzero(subject == s)
+            model = self.hands[int(s)].model
+            if centers_m is None:
+                d = model.render_depth(q[m], [cam])
+            else:
+                cube = spec.in_metres().cube[0]
+                d = model.render_depth(q[m], [cam], crop=(centers_m[m], cube, spec.size))
+            out[m] = np.asarray(d, np.float32).reshape((len(m),) + size) * 1000.0
+        return out
+
+    def _clutter(self, i: int, depth: NDArray[np.float32], kp: NDArray) -> NDArray[np.float32]:
+        rng = self._rng(i, 2)
+        if rng.random() >= self.clutter:
+            return depth
+        c = keypoint_center(kp)
+        tilt = rng.normal(0, 0.15, 2)
+        body = plane_depth(
+            self.intrinsics, (tilt[0], tilt[1], -1.0), -(c[2] + rng.uniform(150, 500))
+        )
+        a = rng.uniform(-0.5, 0.5)  # table pitch (rad)
+        normal = (0.0, -np.cos(a), np.sin(a))
+        below = c + [0.0, rng.uniform(100, 250), 0.0]
+        table = plane_depth(self.intrinsics, normal, float(np.dot(normal, below)))
+        return composite(depth, composite(table, body))
+
+    def ground_truth(self, start: int, count: int) -> SyntheticFrames:
+        """Frames ``start .. start+count-1`` without rendering (``depth`` is empty)."""
+        idx = np.arange(start, start + count, dtype=np.int64)
+        subject, poses, q, kp = self._plan(idx)
+        center = self.intrinsics.project(keypoint_center(kp))
+        return SyntheticFrames(idx, subject, kp, np.zeros((0,), np.uint16), poses, q, center)
+
+    def frames(self, start: int, count: int) -> SyntheticFrames:
+        """Frames ``start .. start+count-1``: BigHand keypoints and 640x480 uint16 depth (mm)."""
+        idx = np.arange(start, start + count, dtype=np.int64)
+        subject, poses, q, kp = self._plan(idx)
+        clean = self._render(subject, q)
+        depth = np.empty(clean.shape, np.uint16)
+        for j, i in enumerate(idx):
+            d = self._clutter(int(i), clean[j], kp[j]) if self.clutter else clean[j]
+            if self.noise is not None:
+                d = _noisy_roi(self.noise, d, self._rng(int(i), 1), self.intrinsics.fx)
+            depth[j] = np.clip(np.rint(d), 0, 65535).astype(np.uint16)
+        center = self.intrinsics.project(keypoint_center(kp))
+        return SyntheticFrames(idx, subject, kp, depth, poses, q, center)
+
+    def crops(self, start: int, count: int, spec: CropSpec = DEFAULT_CROP) -> SyntheticFrames:
+        """The fast path: only the (size, size) crop around each hand, float32 mm (0 = none).
+
+        The crop is the one :func:`shadowmap.data.crop.crop_from_keypoints`
+        would cut from the full frame (same centre, cube and size).
+        """
+        idx = np.arange(start, start + count, dtype=np.int64)
+        subject, poses, q, kp = self._plan(idx)
+        centers = keypoint_center(kp)
+        clean = self._render(subject, q, centers / 1000.0, spec)
+        if self.noise is not None:
+            f = self.intrinsics.fx
+            scale = spec.size / (spec.cube[0] * f / centers[:, 2])  # crop px per sensor px
+            for j, i in enumerate(idx):
+                clean[j] = self.noise.apply(clean[j], self._rng(int(i), 1), f, float(scale[j]))
+        return SyntheticFrames(idx, subject, kp, clean, poses, q, self.intrinsics.project(centers))
+
+    def write(self, root: str | os.PathLike[str], count: int, layout: str = "subjects",
+              chunk: int = 64) -> None:  # fmt: skip
+        """Writes ``count`` frames as a BigHand folder (see :class:`BigHandWriter`)."""
+        with BigHandWriter(root, layout, self.intrinsics) as w:
+            for start in range(0, count, chunk):
+                fr = self.frames(start, min(chunk, count - start))
+                for k, d, s in zip(fr.keypoints, fr.depth, fr.subject, strict=True):
+                    w.add(k, d, int(s))
+
+
+def _noisy_roi(noise: DepthNoise, d: NDArray[np.float32], rng, focal: float) -> NDArray[np.float32]:
+    """Noise on the bounding box of the data only (a hand covers a fraction of the image)."""
+    rows, cols = np.flatnonzero(d.any(1)), np.flatnonzero(d.any(0))
+    if rows.size == 0:
+        return d
+    m = 4  # lateral jitter and edge dilation reach a few pixels out
+    v0, v1 = max(rows[0] - m, 0), min(rows[-1] + m + 1, d.shape[0])
+    u0, u1 = max(cols[0] - m, 0), min(cols[-1] + m + 1, d.shape[1])
+    out = d.copy()
+    out[v0:v1, u0:u1] = noise.apply(d[v0:v1, u0:u1], rng, focal)
+    return out

@@ -1,0 +1,169 @@
+"""The synthetic BigHand generator: viewpoints, determinism, rendering, format, retargeting."""
+
+import numpy as np
+import pytest
+
+import shadowmap
+from shadowmap import _core
+from shadowmap.data import poses
+from shadowmap.data.bighand import BIGHAND_JOINTS, BigHandReader
+from shadowmap.data.crop import DEFAULT_CROP, crop_from_keypoints
+from shadowmap.data.synthetic import SyntheticHands, Viewpoints
+
+needs_renderer = pytest.mark.skipif(
+    not hasattr(_core, "Camera"), reason="renderer (shadowmap.Camera/render_depth) not merged yet"
+)
+K = {n: i for i, n in enumerate(BIGHAND_JOINTS)}
+
+
+@pytest.fixture(scope="module")
+def gen():
+    return SyntheticHands(seed=11, subjects=3)
+
+
+def _link_poses(gen, gt, link):
+    out = np.empty((len(gt.q), 4, 4))
+    for s in np.unique(gt.subject):
+        m = gt.subject == s
+        out[m] = gen.hands[s].model.link_poses(gt.q[m], link)[:, 0]
+    return out
+
+
+def test_viewpoints_like_bighand(gen):
+    gt = gen.ground_truth(0, 600)
+    intr = gen.intrinsics
+    z = gt.keypoints.mean(1)[:, 2]
+    assert z.min() >= 300 - 1e-6 and z.max() <= 800 + 1e-6
+    assert np.ptp(z) > 400
+    u, v = gt.center[:, 0], gt.center[:, 1]
+    assert u.min() >= intr.width * 0.15 - 1e-6 and u.max() <= intr.width * 0.85 + 1e-6
+    assert np.ptp(u) > 0.5 * intr.width and np.ptp(v) > 0.5 * intr.height  # not always centred
+    assert (gt.keypoints[..., 2] > 50).all()
+    # Palm orientations: the palm normal (-y of the palm frame) points every way.
+    T = _link_poses(gen, gt, "Wrist")
+    normal = -T[:, :3, 1]
+    assert normal[:, 2].min() < -0.9 and normal[:, 2].max() > 0.9  # palm and back to the camera
+    assert np.abs(normal[:, 0]).max() > 0.9 and np.abs(normal[:, 1]).max() > 0.9
+    # The forearm never points at the camera by more than the limit.
+    fore = _link_poses(gen, gt, "forearm")
+    assert (fore[:, 2, 2] <= gen.views.max_toward_camera + 1e-9).all()
+    assert set(gt.subject) == {0, 1, 2}
+    assert poses.is_valid(gt.pose).all()
+
+
+def test_deterministic_per_seed_and_chunking(gen):
+    a = gen.ground_truth(250, 20)
+    b = SyntheticHands(seed=11, subjects=3).ground_truth(240, 40)
+    np.testing.assert_array_equal(a.keypoints, b.keypoints[10:30])
+    np.testing.assert_array_equal(a.subject, b.subject[10:30])
+    c = SyntheticHands(seed=12, subjects=3).ground_truth(250, 20)
+    assert not np.allclose(a.keypoints, c.keypoints)
+
+
+def test_bad_arguments(gen):
+    with pytest.raises(ValueError, match="count"):
+        gen.ground_truth(0, 0)
+    with pytest.raises(ValueError, match="Viewpoints"):
+        Viewpoints(depth_mm=(800, 300))
+    with pytest.raises(ValueError, match="clutter"):
+        SyntheticHands(clutter=2.0)
+
+
+@needs_renderer
+def test_frames_are_bighand_format_and_keypoints_land_on_the_hand():
+    gen = SyntheticHands(seed=3, subjects=2, noise=None)
+    fr = gen.frames(0, 24)
+    assert fr.depth.shape == (24, 480, 640) and fr.depth.dtype == np.uint16
+    assert fr.keypoints.shape == (24, 21, 3)
+    uvz = gen.intrinsics.project(fr.keypoints)
+    hits = 0
+    for d, p in zip(fr.depth.astype(np.float64), uvz, strict=True):
+        for u, v, z in p:
+            iu, iv = int(round(u)), int(round(v))
+            if not (1 <= iu < 639 and 1 <= iv < 479):
+                continue
+            win = d[iv - 1 : iv + 2, iu - 1 : iu + 2]
+            # On the hand, and the surface is not behind the joint centre.
+            hits += bool((win > 0).any() and win[win > 0].min() <= z + 2.0)
+    inside = (
+        (uvz[..., 0] >= 1) & (uvz[..., 0] < 639) & (uvz[..., 1] >= 1) & (uvz[..., 1] < 479)
+    ).sum()
+    assert hits >= 0.98 * inside
+    # Hand pixels lie at hand depths.
+    hand = fr.depth[fr.depth > 0]
+    assert hand.min() > 150 and np.median(hand) < 900
+
+
+@needs_renderer
+def test_noise_changes_depth_by_the_model_and_keeps_ground_truth():
+    clean = SyntheticHands(seed=5, subjects=1, noise=None).frames(0, 4)
+    noisy = SyntheticHands(seed=5, subjects=1).frames(0, 4)
+    np.testing.assert_array_equal(clean.keypoints, noisy.keypoints)
+    both = (clean.depth > 0) & (noisy.depth > 0)
+    diff = noisy.depth[both].astype(float) - clean.depth[both]
+    inner = np.abs(diff) < 20  # away from jittered silhouettes
+    assert inner.mean() > 0.9
+    assert 0.8 < np.std(diff[inner]) < 4.0  # ~1.2-1.8 mm axial + quantisation + mm rounding
+    assert ((clean.depth > 0) & (noisy.depth == 0)).any()  # edge dropouts
+
+
+@needs_renderer
+def test_crop_fast_path_matches_cropping_the_full_frame():
+    gen = SyntheticHands(seed=8, subjects=2, noise=None)
+    full = gen.frames(0, 6)
+    crops = gen.crops(0, 6)
+    assert crops.depth.shape == (6, DEFAULT_CROP.size, DEFAULT_CROP.size)
+    np.testing.assert_allclose(crops.center, full.center)
+    for d, kp, c in zip(full.depth, full.keypoints, crops.depth, strict=True):
+        ref, _, _ = crop_from_keypoints(d.astype(np.float32), kp, gen.intrinsics)
+        a, b = ref > 0, c > 0
+        iou = (a & b).sum() / max((a | b).sum(), 1)
+        assert iou > 0.85
+        assert np.median(np.abs(ref[a & b] - c[a & b])) < 2.0
+
+
+@needs_renderer
+def test_written_folder_reads_back(tmp_path):
+    gen = SyntheticHands(seed=2, subjects=2)
+    gen.write(tmp_path, 5, chunk=2)
+    frames = list(BigHandReader(tmp_path).iter_with_depth())
+    assert len(frames) == 5
+    ref = gen.frames(0, 5)
+    for fr, d in frames:
+        j = int(np.argmin(np.abs(ref.keypoints - fr.keypoints).max(axis=(1, 2))))
+        np.testing.assert_allclose(fr.keypoints, ref.keypoints[j], atol=1e-4)
+        np.testing.assert_array_equal(d, ref.depth[j])
+        assert fr.subject == ref.subject[j]
+
+
+def _frontal(gen, names):
+    hand = gen.hands[0]
+    lib = gen.libraries[0]
+    rot = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # palm facing the camera
+    from shadowmap.data.human_hand import base_from_pose
+
+    base = base_from_pose(rot, [0.0, 0.08, 0.5])
+    return hand.keypoints(hand.q(np.stack([lib[n] for n in names]), base))
+
+
+@pytest.mark.skipif(
+    not hasattr(shadowmap, "retarget"), reason="shadowmap.retarget not merged yet (issue 5 test)"
+)
+def test_asl_digits_retarget_to_distinct_robot_poses_with_flexion_order(gen):
+    names = list(poses.ASL_DIGITS)
+    kp = _frontal(gen, names)
+    q = np.asarray(shadowmap.retarget(kp))
+    assert q.shape == (10, 24) and np.isfinite(q).all()
+    diff = np.abs(q[:, None] - q[None]).max(-1)
+    assert diff[~np.eye(10, dtype=bool)].min() > 0.15
+    art = np.stack([gen.libraries[0][n] for n in names])
+    from shadowmap.data.human_hand import ARTICULATION_JOINTS as AJ
+
+    for human, robot in zip("IMRP", ("FF", "MF", "RF", "LF"), strict=True):
+        h = art[:, AJ.index(f"{human}_mcp")] + art[:, AJ.index(f"{human}_pip")]
+        r = (
+            q[:, shadowmap.JOINT_NAMES.index(f"{robot}J3")]
+            + q[:, shadowmap.JOINT_NAMES.index(f"{robot}J2")]
+        )
+        rank = lambda x: np.argsort(np.argsort(x))  # noqa: E731
+        assert np.corrcoef(rank(h), rank(r))[0, 1] > 0.7, robot
