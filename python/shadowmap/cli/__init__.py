@@ -12,6 +12,7 @@ VERBS = (
     "demo",
     "info",
     "render",
+    "synth",
     "build_dataset",
     "train",
     "evaluate",

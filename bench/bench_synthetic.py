@@ -1,0 +1,69 @@
+"""Synthetic human hand throughput: `python bench/bench_synthetic.py [--frames N]`.
+
+Full frames (pose, keypoints, 640x480 uint16 depth with structured-light
+noise), the same with clutter, and the 100x100 crop fast path; plus the
+time split (sampling+FK, rendering, noise) of the full path.
+"""
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from shadowmap.data.synthetic import SyntheticHands
+
+
+def rate(fn, n_items: int, repeats: int = 3) -> float:
+    fn()  # warm-up (subject libraries, first blocks, thread pool)
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return n_items / best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=512)
+    ap.add_argument("--chunk", type=int, default=128)
+    args = ap.parse_args()
+    cores = os.cpu_count()
+    gen = SyntheticHands(seed=0, subjects=8)
+    n, c = args.frames, args.chunk
+
+    def full(g=gen):
+        for s in range(0, n, c):
+            g.frames(s, c)
+
+    clutter = SyntheticHands(seed=0, subjects=8, clutter=1.0)
+    crops = 4 * n
+
+    def crop():
+        for s in range(0, crops, 4 * c):
+            gen.crops(s, 4 * c)
+
+    print(f"{cores} cores, {n} frames in chunks of {c}")
+    print(f"full frames 640x480 + noise: {rate(full, n):8.1f} frames/s")
+    print(f"  with clutter (body+table):  {rate(lambda: full(clutter), n):8.1f} frames/s")
+    print(f"100x100 crops + noise:       {rate(crop, crops):8.1f} crops/s")
+    # Where the time goes (one pass, full path).
+    t0 = time.perf_counter()
+    sub, _, q, kp = gen._plan(np.arange(n))
+    t1 = time.perf_counter()
+    clean = gen._render(sub, q)
+    t2 = time.perf_counter()
+    for j in range(n):
+        from shadowmap.data.synthetic import _noisy_roi
+
+        _noisy_roi(gen.noise, clean[j], gen._rng(j, 1), gen.intrinsics.fx)
+    t3 = time.perf_counter()
+    print(
+        f"split per frame: sampling+FK {1e3 * (t1 - t0) / n:.3f} ms, "
+        f"render {1e3 * (t2 - t1) / n:.3f} ms, noise {1e3 * (t3 - t2) / n:.3f} ms"
+    )
+
+
+if __name__ == "__main__":
+    main()
