@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -81,32 +82,29 @@ class DepthNoise:
 
     def axial_sigma(
         self, z_mm: ArrayLike, focal_px: float, theta: ArrayLike | float = 0.0
-    ) -> NDArray[np.float64]:
+    ) -> NDArray[np.float32]:
         """Axial noise sigma (mm) at depth ``z_mm`` and incidence angle ``theta`` (rad)."""
-        z = np.asarray(z_mm, dtype=np.float64)
+        z = np.asarray(z_mm, dtype=np.float32)
         if self.kind == "active_stereo":
-            return z * z * self.stereo_subpixel / (focal_px * self.baseline_mm)
-        a, b, z0 = self.axial_mm
-        s = a + b * (z / 1000.0 - z0) ** 2
-        th = np.minimum(np.asarray(theta, dtype=np.float64), np.deg2rad(80.0))
+            return z * z * np.float32(self.stereo_subpixel / (focal_px * self.baseline_mm))
+        a, b, z0 = (np.float32(v) for v in self.axial_mm)
+        dz = z * np.float32(1e-3) - z0
+        s = a + b * dz * dz
         if self.grazing_mm:
-            s = (
-                s
-                + self.grazing_mm
-                / np.sqrt(np.maximum(z, 1.0) / 1000.0)
-                * th**2
-                / (np.pi / 2 - th) ** 2
-            )
+            th = np.minimum(np.asarray(theta, dtype=np.float32), np.float32(np.deg2rad(80.0)))
+            g = th / (np.float32(np.pi / 2) - th)
+            s = s + np.float32(self.grazing_mm) / np.sqrt(np.maximum(z, 1.0) * 1e-3) * g * g
         return s
 
-    def quantise(self, z_mm: NDArray[np.float32], focal_px: float) -> NDArray[np.float32]:
+    def quantise(self, z_mm: ArrayLike, focal_px: float) -> NDArray[np.float32]:
         """Depth rounded to the nearest disparity level ``f * b / z`` (step ``disparity_step``)."""
+        z = np.asarray(z_mm, dtype=np.float32)
         if not self.disparity_step:
-            return z_mm
-        fb = focal_px * self.baseline_mm
-        valid = z_mm > 0
-        disp = np.where(valid, fb / np.where(valid, z_mm, 1.0), 0.0)
-        level = np.maximum(np.round(disp / self.disparity_step), 1.0) * self.disparity_step
+            return z
+        fb = np.float32(focal_px * self.baseline_mm)
+        step = np.float32(self.disparity_step)
+        valid = z > 0
+        level = np.maximum(np.rint(fb / np.where(valid, z, 1.0) / step), 1.0) * step
         return np.where(valid, fb / level, 0.0).astype(np.float32)
 
     def apply(
@@ -121,7 +119,7 @@ class DepthNoise:
         ``focal_px``: the sensor's focal length (disparity and noise live in
         sensor pixels); ``pixel_scale``: image pixels per sensor pixel (a
         crop rendered at another resolution), so lateral jitter and edge
-        widths keep their physical size.
+        holes keep their physical size.
         """
         d = np.array(depth_mm, dtype=np.float32, copy=True)
         if d.ndim < 2:
@@ -129,93 +127,70 @@ class DepthNoise:
         if not (np.isfinite(focal_px) and focal_px > 0 and pixel_scale > 0):
             raise ValueError(f"bad focal {focal_px} or pixel scale {pixel_scale}")
         d[~np.isfinite(d) | (d < 0)] = 0.0
-        shape = d.shape
-        d = d.reshape((-1,) + shape[-2:])
+        flat = d.reshape((-1,) + d.shape[-2:])
+        for k in range(len(flat)):
+            flat[k] = self._apply2d(flat[k], rng, focal_px, pixel_scale)
+        return d
+
+    def _apply2d(self, d: NDArray[np.float32], rng, focal: float, scale: float) -> NDArray:
         edges = _edges(d, self.edge_threshold_mm)
         if self.lateral_px > 0:
-            d = _jitter(d, _dilate(edges, 2), rng, self.lateral_px * pixel_scale)
+            band = np.flatnonzero(cv2.dilate(edges.view(np.uint8), _CROSS, iterations=2))
+            _jitter(d, band, rng, self.lateral_px * scale)
             edges = _edges(d, self.edge_threshold_mm)
-        valid = d > 0
-        theta = _incidence(d, valid, focal_px * pixel_scale, self.edge_threshold_mm)
-        z = d[valid]
-        sigma = self.axial_sigma(z, focal_px, theta[valid])
-        d[valid] = np.maximum(z + rng.standard_normal(z.shape, np.float32) * sigma, 1.0)
-        d = self.quantise(d, focal_px)
+        idx = np.flatnonzero(d > 0)
+        z = d.reshape(-1)[idx]
+        theta = 0.0
+        if self.kind == "structured_light" and self.grazing_mm:
+            theta = _incidence(d, idx, z, focal * scale, self.edge_threshold_mm)
+        sigma = self.axial_sigma(z, focal, theta)
+        z = np.maximum(z + rng.standard_normal(z.size, np.float32) * sigma, np.float32(1.0))
+        d.reshape(-1)[idx] = self.quantise(z, focal)
         if self.edge_dropout > 0:
-            width = max(1, int(round(self.edge_width_px * pixel_scale)))
-            near = _dilate(edges, width - 1) if width > 1 else edges
-            idx = np.flatnonzero(near)
-            drop = idx[rng.random(idx.size) < self.edge_dropout]
-            d.reshape(-1)[drop] = 0.0
+            # Holes keep their physical width; below one pixel, fewer of them.
+            width = self.edge_width_px * scale
+            grow = max(int(round(width)) - 1, 0)
+            holes = cv2.dilate(edges.view(np.uint8), _CROSS, iterations=grow) if grow else edges
+            cand = np.flatnonzero(holes)
+            p = self.edge_dropout * min(width, 1.0)
+            d.reshape(-1)[cand[rng.random(cand.size, np.float32) < p]] = 0.0
         if self.missing_rate > 0:
-            d[rng.random(d.shape) < self.missing_rate] = 0.0
-        return d.reshape(shape)
+            d[rng.random(d.shape, np.float32) < self.missing_rate] = 0.0
+        return d
 
 
-def _shifted(d: NDArray, dv: int, du: int) -> NDArray:
-    """d shifted by (dv, du) with edge replication (no wrap-around)."""
-    out = np.empty_like(d)
-    h, w = d.shape[-2:]
-    sv, tv = (slice(dv, h), slice(0, h - dv)) if dv >= 0 else (slice(0, h + dv), slice(-dv, h))
-    su, tu = (slice(du, w), slice(0, w - du)) if du >= 0 else (slice(0, w + du), slice(-du, w))
-    out[..., tv, tu] = d[..., sv, su]
-    if dv > 0:
-        out[..., h - dv :, :] = out[..., h - dv - 1 : h - dv, :]
-    elif dv < 0:
-        out[..., :-dv, :] = out[..., -dv : -dv + 1, :]
-    if du > 0:
-        out[..., :, w - du :] = out[..., :, w - du - 1 : w - du]
-    elif du < 0:
-        out[..., :, :-du] = out[..., :, -du : -du + 1]
-    return out
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+_BIG = np.float32(1e9)
 
 
 def _edges(d: NDArray[np.float32], threshold: float) -> NDArray[np.bool_]:
     """Pixels with data next to a jump larger than ``threshold`` (or next to no data)."""
-    valid = d > 0
-    far = np.where(valid, d, np.float32(1e9))
-    e = np.zeros(d.shape, bool)
-    for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-        e |= np.abs(_shifted(far, dv, du) - far) > threshold
-    return e & valid
+    far = np.where(d > 0, d, _BIG)
+    jump = (cv2.dilate(far, _CROSS) - far > threshold) | (far - cv2.erode(far, _CROSS) > threshold)
+    return jump & (d > 0)
 
 
-def _dilate(m: NDArray[np.bool_], r: int) -> NDArray[np.bool_]:
-    out = m.copy()
-    for _ in range(r):
-        grown = out.copy()
-        for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-            grown |= _shifted(out, dv, du)
-        out = grown
-    return out
+def _jitter(d: NDArray[np.float32], idx: NDArray[np.int64], rng, sigma: float) -> None:
+    """Each pixel ``idx`` takes the value of a neighbour displaced by N(0, sigma) px, in place."""
+    h, w = d.shape
+    v, u = np.divmod(idx, w)
+    dv = np.rint(rng.standard_normal(idx.size, np.float32) * sigma).astype(np.int64)
+    du = np.rint(rng.standard_normal(idx.size, np.float32) * sigma).astype(np.int64)
+    src = np.clip(v + dv, 0, h - 1) * w + np.clip(u + du, 0, w - 1)
+    d.reshape(-1)[idx] = d.reshape(-1)[src]
 
 
-def _jitter(
-    d: NDArray[np.float32], where: NDArray[np.bool_], rng: np.random.Generator, sigma: float
-) -> NDArray[np.float32]:
-    """Each selected pixel takes the value of a neighbour displaced by N(0, sigma) px."""
-    n, h, w = d.shape
-    b, v, u = np.nonzero(where)
-    dv = np.rint(rng.standard_normal(v.size) * sigma).astype(np.int64)
-    du = np.rint(rng.standard_normal(u.size) * sigma).astype(np.int64)
-    out = d.copy()
-    out[b, v, u] = d[b, np.clip(v + dv, 0, h - 1), np.clip(u + du, 0, w - 1)]
-    return out
+_KX = np.array([[-0.5, 0.0, 0.5]], np.float32)
 
 
-def _incidence(
-    d: NDArray[np.float32], valid: NDArray[np.bool_], focal_px: float, threshold: float
-) -> NDArray[np.float32]:
-    """Angle between view ray and surface normal from central differences (0 at jumps)."""
-    dz = []
-    for a, b in (((0, 1), (0, -1)), ((1, 0), (-1, 0))):
-        diff = (_shifted(d, *a) - _shifted(d, *b)) / 2
-        diff[np.abs(diff) > threshold] = 0.0
-        dz.append(diff)
+def _incidence(d, idx, z, focal_px: float, threshold: float) -> NDArray[np.float32]:
+    """Angle between the view ray and the surface normal at pixels ``idx`` (0 across jumps)."""
+    gx = cv2.filter2D(d, -1, _KX, borderType=cv2.BORDER_REPLICATE).reshape(-1)[idx]
+    gy = cv2.filter2D(d, -1, _KX.T, borderType=cv2.BORDER_REPLICATE).reshape(-1)[idx]
+    gx[np.abs(gx) > threshold] = 0.0
+    gy[np.abs(gy) > threshold] = 0.0
     # Metric slope: depth change per pixel over the pixel's footprint z / f.
-    z = np.where(valid, d, 1.0)
-    slope = np.sqrt(dz[0] ** 2 + dz[1] ** 2) * focal_px / z
-    return np.where(valid, np.arctan(slope), 0.0).astype(np.float32)
+    return np.arctan(np.sqrt(gx * gx + gy * gy) * np.float32(focal_px) / z)
 
 
 def _rays(intr: Intrinsics) -> NDArray[np.float64]:
