@@ -167,3 +167,13 @@ def test_asl_digits_retarget_to_distinct_robot_poses_with_flexion_order(gen):
         )
         rank = lambda x: np.argsort(np.argsort(x))  # noqa: E731
         assert np.corrcoef(rank(h), rank(r))[0, 1] > 0.7, robot
+
+
+@needs_renderer
+def test_sequence_is_smooth_and_rendered():
+    gen = SyntheticHands(seed=4, subjects=2)
+    clip = gen.sequence(2.0, 30.0, subject=1)
+    assert clip.depth.shape == (60, 480, 640) and (clip.subject == 1).all()
+    step = np.linalg.norm(np.diff(clip.keypoints, axis=0), axis=-1).max()
+    assert step < 40.0  # mm per frame at 30 Hz: a quick hand, not a jump
+    assert (clip.depth > 0).sum(axis=(1, 2)).min() > 1000

@@ -19,7 +19,7 @@ from .camera import BIGHAND_INTRINSICS, Intrinsics
 from .crop import DEFAULT_CROP, CropSpec, keypoint_center
 from .human_hand import HandParams, HumanHand, base_from_pose
 from .noise import DepthNoise, composite, plane_depth
-from .poses import library, random_poses
+from .poses import library, pose_sequence, random_poses
 
 _STRUCTURED_LIGHT = DepthNoise.structured_light()
 _BLOCK = 256  # frames drawn together; part of the seed -> frame mapping
@@ -255,6 +255,48 @@ class SyntheticHands:
                 clean[j] = self.noise.apply(clean[j], self._rng(int(i), 1), f, float(scale[j]))
         return SyntheticFrames(idx, subject, kp, clean, poses, q, self.intrinsics.project(centers))
 
+    def sequence(
+        self, duration_s: float, rate_hz: float = 30.0, subject: int = 0, seed: int = 0
+    ) -> SyntheticFrames:
+        """A smooth clip for the teleop demo: pose keyframes blended at ``rate_hz``.
+
+        The hand faces the camera, drifts and turns slowly (sinusoids of a few
+        cm and ~15 degrees); each frame is rendered and noised as in :meth:`frames`.
+        """
+        if not 0 <= subject < len(self.hands):
+            raise ValueError(f"subject must be in 0..{len(self.hands) - 1}, got {subject}")
+        rng = np.random.default_rng([self.seed, seed, 3])
+        art = pose_sequence(rng, duration_s, rate_hz, self.libraries[subject])
+        n = len(art)
+        t = np.arange(n) / rate_hz
+        ph = rng.uniform(0, 2 * np.pi, 6)
+        wob = np.deg2rad(15) * np.sin(
+            2 * np.pi * np.array([0.11, 0.07, 0.05])[:, None] * t + ph[:3, None]
+        )
+        rots = np.stack([_facing_camera(*w) for w in wob.T])
+        intr = self.intrinsics
+        drift = np.sin(2 * np.pi * 0.09 * t[:, None] + ph[None, 3:])
+        targets = np.column_stack(
+            [
+                intr.width / 2 + 60 * drift[:, 0],
+                intr.height / 2 + 40 * drift[:, 1],
+                float(np.mean(self.views.depth_mm)) + 80 * drift[:, 2],
+            ]
+        )
+        q, kp = self._place(subject, art, rots, targets)
+        sub = np.full(n, subject, np.int64)
+        clean = self._render(sub, q)
+        depth = np.empty(clean.shape, np.uint16)
+        for j in range(n):
+            d = clean[j]
+            if self.noise is not None:
+                d = _noisy_roi(
+                    self.noise, d, np.random.default_rng([self.seed, seed, 4, j]), intr.fx
+                )
+            depth[j] = np.clip(np.rint(d), 0, 65535).astype(np.uint16)
+        center = intr.project(keypoint_center(kp))
+        return SyntheticFrames(np.arange(n, dtype=np.int64), sub, kp, depth, art, q, center)
+
     def write(self, root: str | os.PathLike[str], count: int, layout: str = "subjects",
               chunk: int = 64) -> None:  # fmt: skip
         """Writes ``count`` frames as a BigHand folder (see :class:`BigHandWriter`)."""
@@ -263,6 +305,23 @@ class SyntheticHands:
                 fr = self.frames(start, min(chunk, count - start))
                 for k, d, s in zip(fr.keypoints, fr.depth, fr.subject, strict=True):
                     w.add(k, d, int(s))
+
+
+def _facing_camera(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
+    """Forearm rotation with the palm toward the camera, fingers up, turned by small angles."""
+    base = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx @ base
 
 
 def _noisy_roi(noise: DepthNoise, d: NDArray[np.float32], rng, focal: float) -> NDArray[np.float32]:
