@@ -164,17 +164,31 @@ class BigHandReader:
         self.problems: list[str] = []  # the first max_reported skip reasons
         self._index: list[tuple[NDArray[np.int64], NDArray[np.int64]]] | None = None
         self._cum: NDArray[np.int64] | None = None
+        self._base_hit: dict[int, int] = {}
+        self._base_dirs: dict[int, list[str]] = {}
 
     # -- parsing ------------------------------------------------------------
-    def _resolve(self, ann: Path, name: str) -> Path:
-        bases = (
-            [self.image_dir] if self.image_dir is not None else [ann.parent, ann.parent / "images"]
-        )
-        for b in bases:
-            p = b / name
-            if p.is_file():
-                return p
-        return bases[0] / name
+    def _bases(self, k: int) -> list[str]:
+        if k not in self._base_dirs:
+            ann = self.files[k]
+            dirs = (
+                [ann.parent, ann.parent / "images"] if self.image_dir is None else [self.image_dir]
+            )
+            self._base_dirs[k] = [str(d) for d in dirs]
+        return self._base_dirs[k]
+
+    def _resolve(self, k: int, name: str) -> Path:
+        bases = self._bases(k)
+        if not self.check_images:
+            return Path(os.path.join(bases[0], name))
+        # The folder that held the previous image first: one stat per frame.
+        hit = self._base_hit.get(k, 0)
+        for i in [hit] + [j for j in range(len(bases)) if j != hit]:
+            p = os.path.join(bases[i], name)
+            if os.path.isfile(p):
+                self._base_hit[k] = i
+                return Path(p)
+        return Path(os.path.join(bases[0], name))
 
     def _parse(self, k: int, lineno: int, text: str) -> BigHandFrame:
         ann = self.files[k]
@@ -185,7 +199,7 @@ class BigHandReader:
                 f"{where}: expected {_TOKENS} tokens (image name + 63 floats), got {len(tok)}"
             )
         try:
-            vals = np.array([float(t) for t in tok[1:]], dtype=np.float64)
+            vals = np.array(tok[1:], dtype=np.float64)
         except ValueError:
             bad = next(t for t in tok[1:] if not _is_float(t))
             raise BigHandFormatError(f"{where}: non-numeric value {bad!r}") from None
@@ -195,10 +209,10 @@ class BigHandReader:
         if (kp[:, 2] <= 0).any():
             j = BIGHAND_JOINTS[int(np.argmax(kp[:, 2] <= 0))]
             raise BigHandFormatError(f"{where}: joint {j} has non-positive depth (mm expected)")
-        img = self._resolve(ann, tok[0])
+        img = self._resolve(k, tok[0])
         if self.check_images and not img.is_file():
             raise BigHandFormatError(f"{where}: missing depth image {img}")
-        subject = subject_of(Path(tok[0]).parent)
+        subject = subject_of(Path(tok[0]).parent) if "/" in tok[0] else None
         if subject is None:
             subject = self.file_subjects[k]
         return BigHandFrame(tok[0], kp, img, subject, (str(ann), lineno), self.intrinsics)
