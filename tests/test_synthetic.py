@@ -70,8 +70,9 @@ def test_bad_arguments(gen):
 
 
 @needs_renderer
-def test_frames_are_bighand_format_and_keypoints_land_on_the_hand():
-    gen = SyntheticHands(seed=3, subjects=2, noise=None)
+@pytest.mark.parametrize("clutter", [0.0, 1.0])
+def test_frames_are_bighand_format_and_keypoints_land_on_the_hand(clutter):
+    gen = SyntheticHands(seed=3, subjects=2, noise=None, clutter=clutter)
     fr = gen.frames(0, 24)
     assert fr.depth.shape == (24, 480, 640) and fr.depth.dtype == np.uint16
     assert fr.keypoints.shape == (24, 21, 3)
@@ -89,9 +90,15 @@ def test_frames_are_bighand_format_and_keypoints_land_on_the_hand():
         (uvz[..., 0] >= 1) & (uvz[..., 0] < 639) & (uvz[..., 1] >= 1) & (uvz[..., 1] < 479)
     ).sum()
     assert hits >= 0.98 * inside
-    # Hand pixels lie at hand depths.
+    # Nothing lies between the camera and the hand: hand pixels at hand depths.
     hand = fr.depth[fr.depth > 0]
-    assert hand.min() > 150 and np.median(hand) < 900
+    assert hand.min() > 150
+    if clutter:
+        assert (fr.depth > 0).mean() > 0.5  # body and table fill the background
+        bare = SyntheticHands(seed=3, subjects=2, noise=None).frames(0, 24).depth
+        # Never in front of the hand (the forearm may reach into the body plane).
+        hand_px = (bare > 0) & (bare <= fr.keypoints[..., 2].max(1)[:, None, None] + 30)
+        np.testing.assert_array_equal(fr.depth[hand_px], bare[hand_px])
 
 
 @needs_renderer

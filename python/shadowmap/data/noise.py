@@ -200,9 +200,8 @@ def _rays(intr: Intrinsics) -> NDArray[np.float64]:
 
 
 def plane_depth(intr: Intrinsics, normal: ArrayLike, offset_mm: float) -> NDArray[np.float32]:
-    """Depth (H, W) mm of the plane ``n . x = offset`` (camera frame), 0 where not in front."""
+    """Depth (H, W) mm of the plane ``n . x = offset`` (camera frame, any ``n``), 0 behind."""
     n = np.asarray(normal, dtype=np.float64)
-    n = n / np.linalg.norm(n)
     denom = _rays(intr) @ n
     with np.errstate(divide="ignore", invalid="ignore"):
         z = offset_mm / denom

@@ -198,7 +198,7 @@ class SyntheticHands:
                 d = model.render_depth(q[m], [cam])
             else:
                 cube = spec.in_metres().cube[0]
-                d = model.render_depth(q[m], [cam], crop=(centers_m[m], cube, spec.size))
+                d = model.render_depth(q[m], [cam], crop=centers_m[m], cube=cube, size=spec.size)
             out[m] = np.asarray(d, np.float32).reshape((len(m),) + size) * 1000.0
         return out
 
@@ -206,15 +206,17 @@ class SyntheticHands:
         rng = self._rng(i, 2)
         if rng.random() >= self.clutter:
             return depth
-        c = keypoint_center(kp)
+        # Body: a plane 100-450 mm behind the farthest keypoint, slightly turned
+        # (the forearm may reach into it, as arms do).
         tilt = rng.normal(0, 0.15, 2)
-        body = plane_depth(
-            self.intrinsics, (tilt[0], tilt[1], -1.0), -(c[2] + rng.uniform(150, 500))
-        )
-        a = rng.uniform(-0.5, 0.5)  # table pitch (rad)
-        normal = (0.0, -np.cos(a), np.sin(a))
-        below = c + [0.0, rng.uniform(100, 250), 0.0]
-        table = plane_depth(self.intrinsics, normal, float(np.dot(normal, below)))
+        n_body = np.array([tilt[0], tilt[1], -1.0])
+        off_body = float((kp @ n_body).min()) - rng.uniform(100, 450)
+        body = plane_depth(self.intrinsics, n_body, off_body)
+        # Table: below camera and hand (never between them), pitched +-0.5 rad.
+        a = rng.uniform(-0.5, 0.5)
+        n = np.array([0.0, -np.cos(a), np.sin(a)])  # "up" (-y), tilted
+        offset = min(0.0, float((kp @ n).min()) - 40.0) - rng.uniform(60, 250)
+        table = plane_depth(self.intrinsics, n, offset)
         return composite(depth, composite(table, body))
 
     def ground_truth(self, start: int, count: int) -> SyntheticFrames:
