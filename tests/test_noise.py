@@ -118,3 +118,21 @@ def test_bad_parameters():
         DepthNoise(kind="tof")
     with pytest.raises(ValueError, match="focal"):
         DepthNoise().apply(_flat(500.0), np.random.default_rng(0), -1.0)
+
+
+def test_batch_equals_one_by_one_with_per_image_generators():
+    rng = np.random.default_rng(9)
+    d = np.zeros((3, 120, 100), np.float32)
+    for k in range(3):
+        d[k, 20 + 10 * k : 90, 10 : 70 + 5 * k] = 400.0 + 100 * k
+        d[k, 40:60, 30:50] -= 30.0
+    d[2, :5] = 700.0  # touches the border: images must not leak into each other
+    model = DepthNoise.structured_light(missing_rate=0.01)
+    scale = np.array([1.0, 0.4, 2.5])
+    batch = model.apply(d, [np.random.default_rng(k) for k in range(3)], F, scale)
+    for k in range(3):
+        one = model.apply(d[k], np.random.default_rng(k), F, scale[k])
+        np.testing.assert_array_equal(batch[k], one)
+    assert not np.array_equal(batch[0], d[0])
+    with pytest.raises(ValueError, match="generator"):
+        model.apply(d, [rng, rng], F)

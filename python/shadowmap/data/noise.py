@@ -17,6 +17,7 @@ random pixels (missing_rate).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -110,26 +111,35 @@ class DepthNoise:
     def apply(
         self,
         depth_mm: ArrayLike,
-        rng: np.random.Generator,
+        rng: np.random.Generator | Sequence[np.random.Generator],
         focal_px: float,
-        pixel_scale: float = 1.0,
+        pixel_scale: ArrayLike = 1.0,
     ) -> NDArray[np.float32]:
         """Noisy copy of clean depth (..., H, W) in mm.
 
+        ``rng``: one generator shared by all images, or one per image (image
+        ``k`` then depends only on its own generator, whatever the batch).
         ``focal_px``: the sensor's focal length (disparity and noise live in
-        sensor pixels); ``pixel_scale``: image pixels per sensor pixel (a
-        crop rendered at another resolution), so lateral jitter and edge
-        holes keep their physical size.
+        sensor pixels); ``pixel_scale`` (scalar or per image): image pixels per
+        sensor pixel (a crop rendered at another resolution), so lateral
+        jitter and edge holes keep their physical size.
         """
         d = np.array(depth_mm, dtype=np.float32, copy=True)
         if d.ndim < 2:
             raise ValueError(f"depth: expected (..., H, W), got shape {d.shape}")
-        if not (np.isfinite(focal_px) and focal_px > 0 and pixel_scale > 0):
+        flat = d.reshape((-1,) + d.shape[-2:])
+        n = len(flat)
+        rngs = [rng] * n if isinstance(rng, np.random.Generator) else list(rng)
+        if len(rngs) != n:
+            raise ValueError(f"rng: expected one generator or {n}, got {len(rngs)}")
+        scale = np.broadcast_to(np.asarray(pixel_scale, dtype=np.float64), (n,))
+        if not (np.isfinite(focal_px) and focal_px > 0 and (scale > 0).all()):
             raise ValueError(f"bad focal {focal_px} or pixel scale {pixel_scale}")
         d[~np.isfinite(d) | (d < 0)] = 0.0
-        flat = d.reshape((-1,) + d.shape[-2:])
-        for k in range(len(flat)):
-            flat[k] = self._apply2d(flat[k], rng, focal_px, pixel_scale)
+        # One image at a time: measured faster than stacking them for OpenCV
+        # (the work is per pixel; small images stay in cache).
+        for k in range(n):
+            flat[k] = self._apply2d(flat[k], rngs[k], focal_px, float(scale[k]))
         return d
 
     def _apply2d(self, d: NDArray[np.float32], rng, focal: float, scale: float) -> NDArray:

@@ -253,8 +253,8 @@ class SyntheticHands:
         if self.noise is not None:
             f = self.intrinsics.fx
             scale = spec.size / (spec.cube[0] * f / centers[:, 2])  # crop px per sensor px
-            for j, i in enumerate(idx):
-                clean[j] = self.noise.apply(clean[j], self._rng(int(i), 1), f, float(scale[j]))
+            rngs = [self._rng(int(i), 1) for i in idx]
+            clean = self.noise.apply(clean, rngs, f, scale)
         return SyntheticFrames(idx, subject, kp, clean, poses, q, self.intrinsics.project(centers))
 
     def sequence(
