@@ -48,16 +48,17 @@ def main() -> None:
     print(f"full frames 640x480 + noise: {rate(full, n):8.1f} frames/s")
     print(f"  with clutter (body+table):  {rate(lambda: full(clutter), n):8.1f} frames/s")
     print(f"100x100 crops + noise:       {rate(crop, crops):8.1f} crops/s")
-    # Where the time goes (one pass, full path).
+    # Where the time goes (one pass over fresh frames, full path).
+    from shadowmap.data.synthetic import _noisy_roi
+
+    fresh = SyntheticHands(seed=1, subjects=8)
     t0 = time.perf_counter()
-    sub, _, q, kp = gen._plan(np.arange(n))
+    sub, _, q, kp = fresh._plan(np.arange(n))
     t1 = time.perf_counter()
-    clean = gen._render(sub, q)
+    clean = fresh._render(sub, q)
     t2 = time.perf_counter()
     for j in range(n):
-        from shadowmap.data.synthetic import _noisy_roi
-
-        _noisy_roi(gen.noise, clean[j], gen._rng(j, 1), gen.intrinsics.fx)
+        _noisy_roi(fresh.noise, clean[j], fresh._rng(j, 1), fresh.intrinsics.fx)
     t3 = time.perf_counter()
     print(
         f"split per frame: sampling+FK {1e3 * (t1 - t0) / n:.3f} ms, "
