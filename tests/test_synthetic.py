@@ -172,8 +172,10 @@ def test_asl_digits_retarget_to_distinct_robot_poses_with_flexion_order(gen):
             q[:, shadowmap.JOINT_NAMES.index(f"{robot}J3")]
             + q[:, shadowmap.JOINT_NAMES.index(f"{robot}J2")]
         )
-        rank = lambda x: np.argsort(np.argsort(x))  # noqa: E731
-        assert np.corrcoef(rank(h), rank(r))[0, 1] > 0.7, robot
+        # Wherever one digit folds a finger clearly more than another, so does the robot.
+        clear = h[:, None] - h[None] > 0.5
+        assert ((r[:, None] - r[None])[clear] > 0.3).all(), robot
+        assert np.corrcoef(h, r)[0, 1] > 0.9, robot
 
 
 @needs_renderer
