@@ -49,16 +49,15 @@ def main() -> None:
     print(f"  with clutter (body+table):  {rate(lambda: full(clutter), n):8.1f} frames/s")
     print(f"100x100 crops + noise:       {rate(crop, crops):8.1f} crops/s")
     # Where the time goes (one pass over fresh frames, full path).
-    from shadowmap.data.synthetic import _noisy_roi
-
     fresh = SyntheticHands(seed=1, subjects=8)
+    fresh.frames(10 * n, c)  # warm: output pages, thread pool
     t0 = time.perf_counter()
     sub, _, q, kp = fresh._plan(np.arange(n))
     t1 = time.perf_counter()
-    clean = fresh._render(sub, q)
+    clean = [fresh._render(sub[s : s + c], q[s : s + c]) for s in range(0, n, c)]
     t2 = time.perf_counter()
     for j in range(n):
-        _noisy_roi(fresh.noise, clean[j], fresh._rng(j, 1), fresh.intrinsics.fx)
+        fresh.noise.apply(clean[j // c][j % c], fresh._rng(j, 1), fresh.intrinsics.fx)
     t3 = time.perf_counter()
     print(
         f"split per frame: sampling+FK {1e3 * (t1 - t0) / n:.3f} ms, "

@@ -136,10 +136,20 @@ class DepthNoise:
         if not (np.isfinite(focal_px) and focal_px > 0 and (scale > 0).all()):
             raise ValueError(f"bad focal {focal_px} or pixel scale {pixel_scale}")
         d[~np.isfinite(d) | (d < 0)] = 0.0
-        # One image at a time: measured faster than stacking them for OpenCV
-        # (the work is per pixel; small images stay in cache).
+        # One image at a time (measured faster than stacking them for OpenCV),
+        # and only the bounding box of its data plus a margin wider than any
+        # neighbourhood used: outside it there is nothing to change.
         for k in range(n):
-            flat[k] = self._apply2d(flat[k], rngs[k], focal_px, float(scale[k]))
+            img = flat[k]
+            rows, cols = np.flatnonzero(img.any(1)), np.flatnonzero(img.any(0))
+            if rows.size == 0:
+                continue
+            m = 4
+            box = (
+                slice(max(rows[0] - m, 0), min(rows[-1] + m + 1, img.shape[0])),
+                slice(max(cols[0] - m, 0), min(cols[-1] + m + 1, img.shape[1])),
+            )
+            img[box] = self._apply2d(img[box].copy(), rngs[k], focal_px, float(scale[k]))
         return d
 
     def _apply2d(self, d: NDArray[np.float32], rng, focal: float, scale: float) -> NDArray:

@@ -189,7 +189,7 @@ class SyntheticHands:
             if centers_m is None
             else (spec.size,) * 2
         )
-        out = np.zeros((len(q),) + size, np.float32)
+        out = np.empty((len(q),) + size, np.float32)
         cam = self.camera()
         for s in np.unique(subject):
             m = np.flatnonzero(subject == s)
@@ -199,7 +199,8 @@ class SyntheticHands:
             else:
                 cube = spec.in_metres().cube[0]
                 d = model.render_depth(q[m], [cam], crop=centers_m[m], cube=cube, size=spec.size)
-            out[m] = np.asarray(d, np.float32).reshape((len(m),) + size) * 1000.0
+            out[m] = np.asarray(d, np.float32).reshape((len(m),) + size)
+        out *= np.float32(1000.0)  # m -> mm, in place
         return out
 
     def _clutter(self, i: int, depth: NDArray[np.float32], kp: NDArray) -> NDArray[np.float32]:
@@ -235,8 +236,8 @@ class SyntheticHands:
         for j, i in enumerate(idx):
             d = self._clutter(int(i), clean[j], kp[j]) if self.clutter else clean[j]
             if self.noise is not None:
-                d = _noisy_roi(self.noise, d, self._rng(int(i), 1), self.intrinsics.fx)
-            depth[j] = np.clip(np.rint(d), 0, 65535).astype(np.uint16)
+                d = self.noise.apply(d, self._rng(int(i), 1), self.intrinsics.fx)
+            depth[j] = np.rint(d)  # within 1..3000 mm (the far plane): fits uint16
         center = self.intrinsics.project(keypoint_center(kp))
         return SyntheticFrames(idx, subject, kp, depth, poses, q, center)
 
@@ -292,10 +293,8 @@ class SyntheticHands:
         for j in range(n):
             d = clean[j]
             if self.noise is not None:
-                d = _noisy_roi(
-                    self.noise, d, np.random.default_rng([self.seed, seed, 4, j]), intr.fx
-                )
-            depth[j] = np.clip(np.rint(d), 0, 65535).astype(np.uint16)
+                d = self.noise.apply(d, np.random.default_rng([self.seed, seed, 4, j]), intr.fx)
+            depth[j] = np.rint(d)  # within 1..3000 mm (the far plane): fits uint16
         center = intr.project(keypoint_center(kp))
         return SyntheticFrames(np.arange(n, dtype=np.int64), sub, kp, depth, art, q, center)
 
@@ -324,16 +323,3 @@ def _facing_camera(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
     return rz @ ry @ rx @ base
-
-
-def _noisy_roi(noise: DepthNoise, d: NDArray[np.float32], rng, focal: float) -> NDArray[np.float32]:
-    """Noise on the bounding box of the data only (a hand covers a fraction of the image)."""
-    rows, cols = np.flatnonzero(d.any(1)), np.flatnonzero(d.any(0))
-    if rows.size == 0:
-        return d
-    m = 4  # lateral jitter and edge dilation reach a few pixels out
-    v0, v1 = max(rows[0] - m, 0), min(rows[-1] + m + 1, d.shape[0])
-    u0, u1 = max(cols[0] - m, 0), min(cols[-1] + m + 1, d.shape[1])
-    out = d.copy()
-    out[v0:v1, u0:u1] = noise.apply(d[v0:v1, u0:u1], rng, focal)
-    return out
