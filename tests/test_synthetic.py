@@ -186,3 +186,13 @@ def test_sequence_is_smooth_and_rendered():
     step = np.linalg.norm(np.diff(clip.keypoints, axis=0), axis=-1).max()
     assert step < 40.0  # mm per frame at 30 Hz: a quick hand, not a jump
     assert (clip.depth > 0).sum(axis=(1, 2)).min() > 1000
+
+
+@needs_renderer
+def test_synth_cli_writes_a_bighand_folder(tmp_path, capsys):
+    from shadowmap.cli import main
+
+    assert main(["synth", "--out", str(tmp_path), "--frames", "3", "--subjects", "2"]) == 0
+    assert "wrote 3 frames" in capsys.readouterr().out
+    reader = BigHandReader(tmp_path)
+    assert len(reader) == 3 and {f.subject for f in reader} <= {0, 1}
