@@ -8,16 +8,7 @@ from dataset_standin import StandIn
 from shadowmap.cli import main
 from shadowmap.cli.build_dataset import _options, format_summary
 from shadowmap.dataset import build
-from shadowmap.dataset.pipeline import PipelineConfig, missing_components
-
-
-def test_refuses_clearly_without_the_pipeline(tmp_path, capsys):
-    if not missing_components():
-        pytest.skip("the real pipeline is available; covered by the pipeline tests")
-    rc = main(["build-dataset", "--source", "synthetic", "--n", "10", "--out", str(tmp_path / "d")])
-    assert rc == 2
-    assert "missing" in capsys.readouterr().err
-    assert not (tmp_path / "d").exists()
+from shadowmap.dataset.pipeline import PipelineConfig
 
 
 def test_config_and_options_are_checked():

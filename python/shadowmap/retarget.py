@@ -83,6 +83,21 @@ class RetargetOptions:
     restart_threshold: float = _D["restart_threshold"]
     smoothness: float = _D["smoothness"]
 
+    def joint_roles(self) -> tuple[list[str], dict[str, float]]:
+        """Joints this mapping solves (canonical order) and those it holds fixed.
+
+        The wrist is always held; ``distal="fixed"`` also holds every J1 (the
+        paper's 17 active joints). Coupled J1s count as active: they move.
+        """
+        from .hand import JOINT_NAMES
+
+        fixed = {"WRJ2": float(self.wrist[0]), "WRJ1": float(self.wrist[1])}
+        if self.distal == "fixed":
+            fixed.update(
+                {f"{f}J1": float(self.distal_angle) for f in ("FF", "MF", "RF", "LF", "TH")}
+            )
+        return [n for n in JOINT_NAMES if n not in fixed], fixed
+
     @classmethod
     def of(cls, options: RetargetOptions | None = None, **overrides: Any) -> RetargetOptions:
         """``options`` (or the defaults) with ``overrides``; unknown names raise."""

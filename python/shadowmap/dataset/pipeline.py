@@ -86,13 +86,6 @@ def missing_components() -> list[str]:
     return [name for name, ok in need.items() if not ok]
 
 
-def _describe(obj: Any) -> Any:
-    for attr in ("to_dict", "as_dict"):
-        if callable(getattr(obj, attr, None)):
-            return getattr(obj, attr)()
-    return repr(obj)
-
-
 class TeachNetPairs:
     """The dataset producer (see the module docstring)."""
 
@@ -155,14 +148,20 @@ class TeachNetPairs:
 
     def attrs(self) -> dict[str, Any]:
         import shadowmap
+        from shadowmap.render import cameras_to_dict
 
         s = self._get()
-        options = getattr(s["retargeter"], "options", self.config.retarget)
+        options = s["retargeter"].options
+        active, fixed = options.joint_roles()
         return {
             **self.spec(),
             "crop": {"cube": [self.config.cube_mm] * 3, "size": self.config.size, "unit": "mm"},
-            "cameras": [_describe(cam) for cam in s["cameras"]],
-            "retarget_options": _describe(options) if not isinstance(options, dict) else options,
+            "cameras": cameras_to_dict(s["cameras"]),
+            "retarget_options": {
+                **asdict(options),
+                "active_joints": active,
+                "fixed_joints": fixed,
+            },
             "joint_names": list(shadowmap.JOINT_NAMES),
             "keypoint_names": list(shadowmap.KEYPOINT_NAMES),
             "lower": s["hand"].lower.tolist(),
@@ -216,6 +215,9 @@ class TeachNetPairs:
         reason[(human < 1.0).sum((1, 2)) < c.min_hand_pixels] = REJECTS.index("empty_human_crop")
         ok = np.flatnonzero(reason < 0)
         kp = np.asarray(keypoints, np.float64)
+        # Cold start per batch: a warm start from another chunk's frames would
+        # make results depend on which worker built what.
+        state["retargeter"].reset()
         q, diag = state["retargeter"].retarget(kp[ok], return_diagnostics=True)
         q = np.asarray(q, np.float64)
         bad = ~np.asarray(_diag(diag, "collision_free"), bool)

@@ -1,0 +1,72 @@
+"""The real dataset pipeline: synthetic hands -> retarget -> nine robot views."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import zarr
+
+import shadowmap
+from shadowmap.cli import main
+
+FIELDS = ("human", "robot", "joints", "human_keypoints", "robot_keypoints", "subject")
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pipeline")
+    outs = {}
+    for workers in (1, 2):
+        out = root / f"w{workers}"
+        args = ["build-dataset", "--source", "synthetic", "--n", "48", "--chunk", "16"]
+        rc = main([*args, "--out", str(out), "--workers", str(workers), "--no-progress"])
+        assert rc == 0
+        outs[workers] = out
+    return outs
+
+
+def arrays(out):
+    g = zarr.open_group(str(out / "pairs.zarr"), mode="r")
+    return {name: np.asarray(g[name][:]) for name in FIELDS}, g.attrs.asdict()["shadowmap"]
+
+
+def test_pairs_are_valid_robot_commands(built):
+    a, attrs = arrays(built[1])
+    hand = shadowmap.ShadowHand()
+    q = a["joints"].astype(np.float64)
+    assert q.shape == (48, 24) and np.isfinite(q).all()
+    assert (q >= hand.lower - 1e-6).all() and (q <= hand.upper + 1e-6).all()
+    assert (hand.min_distance(q) > -0.0005).all()
+    # The paper's mapping: 17 active joints, wrist and every J1 held.
+    opts = attrs["retarget_options"]
+    assert len(opts["active_joints"]) == 17
+    for name, value in opts["fixed_joints"].items():
+        np.testing.assert_allclose(q[:, shadowmap.JOINT_NAMES.index(name)], value, atol=1e-6)
+    # Robot keypoints are FK of the joints, in the palm frame.
+    np.testing.assert_allclose(a["robot_keypoints"], hand.keypoints(q), atol=1e-5)
+
+
+def test_images_show_the_hand_in_every_view(built):
+    a, attrs = arrays(built[1])
+    human, robot = a["human"].astype(np.float32), a["robot"].astype(np.float32)
+    assert human.shape == (48, 100, 100) and robot.shape == (48, 9, 100, 100)
+    assert human.min() >= -1 and human.max() <= 1 and robot.min() >= -1 and robot.max() <= 1
+    assert ((human < 1).sum((1, 2)) > 100).all()
+    assert ((robot < 1).sum((2, 3)) > 25).all()
+    assert len(attrs["cameras"]["views"]) == 9
+
+
+def test_bit_identical_whatever_the_worker_count(built):
+    one, _ = arrays(built[1])
+    two, _ = arrays(built[2])
+    for name in FIELDS:
+        np.testing.assert_array_equal(one[name], two[name], err_msg=name)
+
+
+def test_dataset_item_for_training(built):
+    from shadowmap.dataset.torch_dataset import PairDataset
+
+    ds = PairDataset(built[1], split="train", view="random", augment=True)
+    item = ds[0]
+    assert item["human"].shape == (1, 100, 100) and item["robot"].shape == (1, 100, 100)
+    assert item["joints"].shape == (24,)
