@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 
 from dataset_standin import StandIn
-from shadowmap.cli import main
 from shadowmap.cli.build_dataset import _options, format_summary
 from shadowmap.dataset import build
 from shadowmap.dataset.pipeline import PipelineConfig
