@@ -1,4 +1,10 @@
-"""``shadowmap demo``: the main job on the bundled defaults."""
+"""``shadowmap demo``: the whole pipeline on the bundled defaults.
+
+A small synthetic dataset, the light Teach Hard-Late model trained on it,
+its evaluation (table and figures), the exported human branch, and the
+teleop loop on a synthetic sequence with a preview, all under one folder.
+Every step resumes or skips what an earlier run of the demo finished.
+"""
 
 from __future__ import annotations
 
@@ -6,32 +12,80 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the pipeline on the bundled defaults")
+    p = sub.add_parser("demo", help="run the whole pipeline on the bundled defaults")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    p.add_argument("--pairs", type=int, default=6000, help="synthetic dataset size")
+    p.add_argument("--minutes", type=float, default=6.0, help="training time budget")
+    p.add_argument("--frames", type=int, default=600, help="teleop frames (30 Hz sequence)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads for training")
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from shadowmap import ShadowHand
-    from shadowmap.cli.info import describe
+def _step(title: str) -> float:
+    print(f"\n=== {title}", flush=True)
+    return time.perf_counter()
 
-    args.out.mkdir(parents=True, exist_ok=True)
-    hand = ShadowHand()
-    print(describe(hand))
-    rng = np.random.default_rng(0)
-    q = rng.uniform(hand.lower, hand.upper, size=(200_000, hand.dof))
-    hand.keypoints(q[:10])
-    t = time.perf_counter()
-    kp = hand.keypoints(q)
-    dt = time.perf_counter() - t
-    print(
-        f"\nbatch FK: {len(q)} configurations x 20 keypoints in {dt * 1e3:.1f} ms "
-        f"({len(q) / dt:,.0f} configurations/s)"
-    )
-    np.save(args.out / "keypoints_sample.npy", kp[:100])
-    print(f"wrote {args.out / 'keypoints_sample.npy'}")
+
+def run(args: argparse.Namespace) -> int:
+    from shadowmap.cli import main
+    from shadowmap.learning.runs import DONE_FILE, LAST
+
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    data, run_dir = out / "dataset", out / "run-hard-late"
+    evaluation, export, teleop = out / "eval", out / "export", out / "teleop"
+    started = time.perf_counter()
+
+    t = _step(f"1/5 dataset: {args.pairs} synthetic pairs -> {data}")
+    rc = main(["build-dataset", "--source", "synthetic", "--n", str(args.pairs),
+               "--out", str(data), "--chunk", "500"])  # fmt: skip
+    if rc:
+        return rc
+    print(f"    {time.perf_counter() - t:.0f} s")
+
+    t = _step(f"2/5 train: light Teach Hard-Late, {args.minutes:g} min -> {run_dir}")
+    if (run_dir / DONE_FILE).is_file():
+        print("    already trained, kept")
+    else:
+        resume = ["--resume"] if (run_dir / LAST).is_file() else []
+        rc = main(["train", "--data", str(data), "--out", str(run_dir), "--variant", "hard-late",
+                   "--model", "light", "--epochs", "40", "--max-minutes", str(args.minutes),
+                   "--threads", str(args.threads), *resume])  # fmt: skip
+        if rc:
+            return rc
+    print(f"    {time.perf_counter() - t:.0f} s")
+
+    t = _step(f"3/5 evaluate on the held-out subject -> {evaluation}")
+    rc = main(["evaluate", str(run_dir), "--data", str(data), "--out", str(evaluation)])
+    if rc:
+        return rc
+    print(f"    {time.perf_counter() - t:.0f} s")
+
+    t = _step(f"4/5 export the human branch (ONNX, TorchScript) -> {export}")
+    rc = main(["export", str(run_dir), "--out", str(export)])
+    if rc:
+        return rc
+
+    t = _step(f"5/5 teleop: synthetic depth sequence -> safe commands, preview -> {teleop}")
+    teleop.mkdir(exist_ok=True)
+    rc = main(["teleop", "--source", "synthetic:0", "--model", str(export),
+               "--frames", str(args.frames), "--no-display",
+               "--sink", f"jsonl:{teleop / 'commands.jsonl'}",
+               "--sink", f"video:{teleop}",
+               "--summary", str(teleop / "summary.json")])  # fmt: skip
+    if rc:
+        return rc
+    print(f"    {time.perf_counter() - t:.0f} s")
+
+    print(f"\nDone in {(time.perf_counter() - started) / 60:.1f} min. Look at:")
+    for path, what in [
+        (data / "contact_sheet.png", "human crops beside their nine robot views"),
+        (data / "joint_histograms.png", "the retargeted joint distribution"),
+        (evaluation / "table.md", "the paper's high-precision table"),
+        (evaluation, "accuracy curves and per-joint errors (PNG)"),
+        (teleop, "teleop preview video, commands.jsonl, summary.json"),
+    ]:
+        print(f"  {path}  ({what})")
     return 0
