@@ -1,0 +1,65 @@
+"""Teleoperation: depth frames in, safe Shadow hand commands out.
+
+``TeleopLoop(source, predictor, guard, sinks).run()`` is the whole loop; see
+``shadowmap teleop --help`` for the command line.
+"""
+
+from .filters import JointLimits, OneEuroFilter, VelocityLimiter, coupled_pairs
+from .loop import LoopOptions, TeleopLoop
+from .predictor import (
+    ConstantPredictor,
+    FunctionPredictor,
+    OnnxPredictor,
+    Predictor,
+    SequencePredictor,
+    TorchPredictor,
+    load_predictor,
+)
+from .record import Recorder, Session, load_session
+from .safety import CollisionChecker, CoreCollision, SafetyGuard, Verdict, command_violations, make_guard
+from .sinks import Command, JsonLinesSink, Ros2Sink, Sink, UdpSink, joint_state, open_sink, trajectory_goals
+from .sources import ArraySource, Frame, PngFolderSource, RealSenseSource, Source, file_source, open_source, save_frames
+from .stats import JointErrors, Summary
+
+__all__ = [
+    "ArraySource",
+    "CollisionChecker",
+    "Command",
+    "ConstantPredictor",
+    "CoreCollision",
+    "Frame",
+    "FunctionPredictor",
+    "JointErrors",
+    "JointLimits",
+    "JsonLinesSink",
+    "LoopOptions",
+    "OneEuroFilter",
+    "OnnxPredictor",
+    "PngFolderSource",
+    "Predictor",
+    "RealSenseSource",
+    "Recorder",
+    "Ros2Sink",
+    "SafetyGuard",
+    "SequencePredictor",
+    "Session",
+    "Sink",
+    "Source",
+    "Summary",
+    "TeleopLoop",
+    "TorchPredictor",
+    "UdpSink",
+    "Verdict",
+    "VelocityLimiter",
+    "command_violations",
+    "coupled_pairs",
+    "file_source",
+    "joint_state",
+    "load_predictor",
+    "load_session",
+    "make_guard",
+    "open_sink",
+    "open_source",
+    "save_frames",
+    "trajectory_goals",
+]

@@ -1,0 +1,193 @@
+"""The network behind one small interface: crop in, 24 joints out.
+
+``Predictor.predict(crop)`` takes a (H, W) float32 normalised crop
+(``shadowmap.data.crop.normalize_depth``) and returns (24,) float64 joint
+angles in the canonical order. Adapters wrap a torch module (a checkpoint's
+human branch, or an exported TorchScript file) and an ONNX model
+(onnxruntime); :func:`load_predictor` times the ones it can build and keeps
+the faster.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+
+class Predictor(Protocol):
+    name: str
+
+    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]: ...
+
+
+class ConstantPredictor:
+    """Always the same joints (tests, and a dry run without a network)."""
+
+    def __init__(self, q: ArrayLike, name: str = "constant") -> None:
+        self.q = np.array(q, dtype=np.float64)
+        self.name = name
+
+    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:
+        return self.q.copy()
+
+
+class SequencePredictor:
+    """Replays a (T, 24) sequence, one row per call, cycling (ground truth, adversarial outputs)."""
+
+    def __init__(self, qs: ArrayLike, name: str = "sequence") -> None:
+        self.qs = np.asarray(qs, dtype=np.float64)
+        if self.qs.ndim != 2 or len(self.qs) == 0:
+            raise ValueError(f"SequencePredictor: expected a (T, dof) array, got shape {self.qs.shape}")
+        self.name = name
+        self.i = 0
+
+    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:
+        q = self.qs[self.i % len(self.qs)].copy()
+        self.i += 1
+        return q
+
+
+class FunctionPredictor:
+    """Any ``crop -> joints`` callable."""
+
+    def __init__(self, fn: Callable[[NDArray[np.float32]], ArrayLike], name: str = "function") -> None:
+        self.fn, self.name = fn, name
+
+    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:
+        return np.asarray(self.fn(crop), dtype=np.float64).reshape(-1)
+
+
+class TorchPredictor:
+    """A torch module mapping (N, 1, H, W) crops to (N, 24) joints (e.g. ``JointPolicy``)."""
+
+    def __init__(self, module, name: str = "torch") -> None:
+        import torch
+
+        self.torch = torch
+        self.module = module.eval() if hasattr(module, "eval") else module
+        self.name = name
+        self._x = None
+
+    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:
+        torch = self.torch
+        if self._x is None or self._x.shape[2:] != crop.shape:
+            self._x = torch.empty((1, 1, *crop.shape), dtype=torch.float32)
+        self._x[0, 0].copy_(torch.from_numpy(np.ascontiguousarray(crop, dtype=np.float32)))
+        with torch.inference_mode():
+            y = self.module(self._x)
+        return y.detach().numpy().astype(np.float64).reshape(-1)
+
+
+class OnnxPredictor:
+    """An ONNX model (input (N, 1, H, W) float32, output (N, 24)) through onnxruntime."""
+
+    def __init__(self, path: str | Path, threads: int | None = None, name: str = "onnx") -> None:
+        try:
+            import onnxruntime as ort
+        except ImportError as e:
+            raise RuntimeError("ONNX models need onnxruntime (pip install onnxruntime)") from e
+        opts = ort.SessionOptions()
+        if threads:
+            opts.intra_op_num_threads = threads
+        self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        self.input = self.session.get_inputs()[0].name
+        self.name = name
+        self._x: NDArray[np.float32] | None = None
+
+    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:
+        if self._x is None or self._x.shape[2:] != crop.shape:
+            self._x = np.empty((1, 1, *crop.shape), dtype=np.float32)
+        self._x[0, 0] = crop
+        y = self.session.run(None, {self.input: self._x})[0]
+        return np.asarray(y, dtype=np.float64).reshape(-1)
+
+
+def time_predictor(p: Predictor, size: int = 100, warmup: int = 5, n: int = 30) -> float:
+    """Median seconds per call on a random crop."""
+    crop = np.random.default_rng(0).uniform(-1, 1, (size, size)).astype(np.float32)
+    for _ in range(warmup):
+        p.predict(crop)
+    ts = []
+    for _ in range(n):
+        t = time.perf_counter()
+        p.predict(crop)
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def fastest(candidates: Sequence[Predictor], size: int = 100) -> tuple[Predictor, dict[str, float]]:
+    """The candidate with the smallest median latency, and every candidate's time (s)."""
+    if not candidates:
+        raise ValueError("no predictor to choose from")
+    times = {p.name: time_predictor(p, size) for p in candidates}
+    best = min(candidates, key=lambda p: times[p.name])
+    return best, times
+
+
+def load_predictor(spec: str | Path, backend: str = "auto") -> tuple[Predictor, dict[str, float]]:
+    """A predictor from a path, and the timings that chose it.
+
+    ``spec``: an ``.onnx`` file; a TorchScript file (``shadowmap export``'s
+    ``policy.pt``); an export folder holding either; or a training run
+    (folder or checkpoint) whose human branch is used directly and also
+    exported to ONNX for comparison. ``backend``: auto | torch | onnx.
+    """
+    if backend not in ("auto", "torch", "onnx"):
+        raise ValueError(f"backend must be auto, torch or onnx, got {backend!r}")
+    path = Path(spec)
+    if not path.exists():
+        raise FileNotFoundError(f"no model at {path}")
+    cands: list[Predictor] = []
+    want_torch, want_onnx = backend in ("auto", "torch"), backend in ("auto", "onnx")
+    if path.is_file() and path.suffix == ".onnx":
+        cands.append(OnnxPredictor(path))
+    elif path.is_dir() and ((path / "policy.onnx").is_file() or (path / "policy.pt").is_file()):
+        if want_onnx and (path / "policy.onnx").is_file():
+            cands.append(OnnxPredictor(path / "policy.onnx"))
+        if want_torch and (path / "policy.pt").is_file():
+            cands.append(_torchscript(path / "policy.pt"))
+    else:
+        ts = _torchscript(path) if path.is_file() else None
+        if ts is not None:
+            cands.append(ts)
+        else:
+            policy = _run_policy(path)
+            if want_torch:
+                cands.append(TorchPredictor(policy, name="torch"))
+            if want_onnx:
+                cands.append(_onnx_of(policy))
+    if not cands:
+        raise ValueError(f"{path}: no {backend} model found")
+    return fastest(cands)
+
+
+def _torchscript(path: Path) -> TorchPredictor | None:
+    import torch
+
+    try:
+        return TorchPredictor(torch.jit.load(str(path), map_location="cpu"), name="torchscript")
+    except RuntimeError:
+        return None  # not TorchScript (e.g. a training checkpoint)
+
+
+def _run_policy(path: Path):
+    try:
+        from shadowmap.learning.runs import load_run
+    except ImportError as e:
+        raise RuntimeError(f"{path}: loading a training run needs shadowmap.learning ({e})") from e
+    run = load_run(path)
+    return run.model.policy("human").eval()
+
+
+def _onnx_of(policy) -> OnnxPredictor:
+    from shadowmap.learning.export import export_onnx
+
+    out = Path(tempfile.mkdtemp(prefix="shadowmap-teleop-")) / "policy.onnx"
+    export_onnx(policy, out)
+    return OnnxPredictor(out)

@@ -1,0 +1,229 @@
+"""Depth frame sources behind one small interface.
+
+A :class:`Source` yields :class:`Frame` objects (depth in millimetres, 0 = no
+data) until it returns None at the end of the stream. Implement ``read`` (and
+``close`` if it holds a device) to plug in any camera.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from shadowmap.data.camera import BIGHAND_INTRINSICS, Intrinsics
+
+
+@dataclass
+class Frame:
+    depth: NDArray  # (H, W) depth in mm, uint16 or float; 0 = no data
+    index: int
+    t: float = 0.0  # time.perf_counter() when captured (the loop stamps it if 0)
+    keypoints: NDArray[np.float64] | None = None  # (21, 3) mm ground truth, when known
+    joints: NDArray[np.float64] | None = None  # (24,) rad ground truth, when known
+
+
+class Source:
+    """One camera or recording. ``read`` blocks until the next frame."""
+
+    name = "source"
+    intrinsics: Intrinsics = BIGHAND_INTRINSICS
+
+    def read(self) -> Frame | None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> Source:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class _Paced(Source):
+    """Optionally paces frames at ``fps`` (replaying a recording in real time)."""
+
+    def __init__(self, fps: float | None) -> None:
+        if fps is not None and not (np.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be positive, got {fps}")
+        self.period = None if fps is None else 1.0 / fps
+        self._next = 0.0
+
+    def _pace(self) -> None:
+        if self.period is None:
+            return
+        now = time.perf_counter()
+        if self._next > now:
+            time.sleep(self._next - now)
+            now = self._next
+        self._next = now + self.period
+
+
+class ArraySource(_Paced):
+    """Frames from an in-memory (N, H, W) array (or memory map), optionally looping."""
+
+    def __init__(
+        self,
+        frames: ArrayLike,
+        intrinsics: Intrinsics = BIGHAND_INTRINSICS,
+        fps: float | None = None,
+        loop: bool = False,
+        keypoints: ArrayLike | None = None,
+        joints: ArrayLike | None = None,
+        name: str = "array",
+    ) -> None:
+        super().__init__(fps)
+        self.frames = frames if isinstance(frames, np.ndarray) else np.asarray(frames)
+        if self.frames.ndim != 3 or len(self.frames) == 0:
+            raise ValueError(f"{name}: expected a non-empty (N, H, W) depth array, got shape {self.frames.shape}")
+        self.keypoints = None if keypoints is None else np.asarray(keypoints, dtype=np.float64)
+        self.joints = None if joints is None else np.asarray(joints, dtype=np.float64)
+        self.intrinsics, self.loop, self.name = intrinsics, loop, name
+        self.i = 0
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def read(self) -> Frame | None:
+        if self.i >= len(self.frames):
+            if not self.loop:
+                return None
+            self.i = 0
+        k = self.i
+        self.i += 1
+        self._pace()
+        return Frame(
+            np.asarray(self.frames[k]),
+            k,
+            time.perf_counter(),
+            None if self.keypoints is None else self.keypoints[k],
+            None if self.joints is None else self.joints[k],
+        )
+
+
+class PngFolderSource(_Paced):
+    """A folder of 16-bit depth PNGs (BigHand layout: ``image_D%08d.png``), in name order."""
+
+    def __init__(self, folder: str | Path, intrinsics: Intrinsics = BIGHAND_INTRINSICS, fps: float | None = None) -> None:
+        super().__init__(fps)
+        self.folder = Path(folder)
+        self.files = sorted(self.folder.glob("*.png"))
+        if not self.files:
+            raise FileNotFoundError(f"no .png depth images in {self.folder}")
+        self.intrinsics, self.name, self.i = intrinsics, f"file:{folder}", 0
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def read(self) -> Frame | None:
+        import cv2
+
+        if self.i >= len(self.files):
+            return None
+        path = self.files[self.i]
+        self.i += 1
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise OSError(f"{path}: not a readable image")
+        self._pace()
+        # wrong bit depth or size is the loop's to report per frame, not fatal here
+        return Frame(img, self.i - 1, time.perf_counter())
+
+
+def file_source(path: str | Path, intrinsics: Intrinsics = BIGHAND_INTRINSICS, fps: float | None = None, loop: bool = False) -> Source:
+    """``file:PATH``: a folder of 16-bit PNGs, an ``.npy`` (N, H, W) array or an ``.npz``.
+
+    An ``.npz`` holds ``depth`` (N, H, W) and optionally ``keypoints`` (N, 21, 3)
+    and ``joints`` (N, 24) ground truth (what :func:`save_frames` writes).
+    """
+    path = Path(path)
+    if path.is_dir():
+        return PngFolderSource(path, intrinsics, fps)
+    if not path.is_file():
+        raise FileNotFoundError(f"file source: {path} does not exist")
+    if path.suffix == ".npy":
+        return ArraySource(np.load(path, mmap_mode="r"), intrinsics, fps, loop, name=f"file:{path}")
+    if path.suffix == ".npz":
+        z = np.load(path)
+        if "depth" not in z.files:
+            raise ValueError(f"{path}: an .npz source needs a 'depth' array (has {z.files})")
+        kp, jt = (z[k] if k in z.files else None for k in ("keypoints", "joints"))
+        return ArraySource(z["depth"], intrinsics, fps, loop, kp, jt, name=f"file:{path}")
+    raise ValueError(f"file source: {path} is neither a folder of PNGs nor an .npy/.npz array file")
+
+
+def save_frames(path: str | Path, depth: ArrayLike, keypoints: ArrayLike | None = None, joints: ArrayLike | None = None) -> Path:
+    """Writes an ``.npz`` that :func:`file_source` reads back."""
+    arrays = {"depth": np.asarray(depth)}
+    if keypoints is not None:
+        arrays["keypoints"] = np.asarray(keypoints)
+    if joints is not None:
+        arrays["joints"] = np.asarray(joints)
+    path = Path(path)
+    np.savez(path, **arrays)
+    return path
+
+
+class RealSenseSource(Source):
+    """An Intel RealSense depth camera through pyrealsense2 (an optional extra)."""
+
+    def __init__(self, width: int = 640, height: int = 480, fps: int = 60, timeout_ms: int = 1000) -> None:
+        try:
+            import pyrealsense2 as rs
+        except ImportError as e:
+            raise RuntimeError(
+                "the realsense source needs pyrealsense2 (pip install pyrealsense2) and a connected camera"
+            ) from e
+        self.rs, self.timeout_ms, self.name = rs, timeout_ms, "realsense"
+        self.pipeline = rs.pipeline()
+        cfg = rs.config()
+        cfg.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
+        profile = self.pipeline.start(cfg)
+        sensor = profile.get_device().first_depth_sensor()
+        self.to_mm = sensor.get_depth_scale() * 1000.0  # device units to mm
+        intr = profile.get_stream(rs.stream.depth).as_video_stream_profile().get_intrinsics()
+        self.intrinsics = Intrinsics(intr.fx, intr.fy, intr.ppx, intr.ppy, intr.width, intr.height)
+        self.i = 0
+
+    def read(self) -> Frame | None:
+        frames = self.pipeline.wait_for_frames(self.timeout_ms)
+        depth = np.asanyarray(frames.get_depth_frame().get_data())
+        if abs(self.to_mm - 1.0) > 1e-6:
+            depth = np.round(depth * self.to_mm).clip(0, 65535).astype(np.uint16)
+        self.i += 1
+        return Frame(depth, self.i - 1, time.perf_counter())
+
+    def close(self) -> None:
+        self.pipeline.stop()
+
+
+def synthetic_source(seed: int = 0, fps: float | None = None, frames: int | None = None) -> Source:
+    """The embedded default: the synthetic human generator's gesture sequences as noisy depth."""
+    try:
+        from shadowmap.data import synthetic  # noqa: F401
+    except ImportError as e:
+        raise RuntimeError(f"the synthetic source needs shadowmap.data.synthetic, not in this build ({e})") from e
+    raise RuntimeError("the synthetic source is not wired to the generator yet")
+
+
+def open_source(spec: str, fps: float | None = None, intrinsics: Intrinsics = BIGHAND_INTRINSICS, loop: bool = False) -> Source:
+    """``synthetic[:SEED]``, ``file:PATH`` or ``realsense``."""
+    kind, _, arg = spec.partition(":")
+    if kind == "synthetic":
+        try:
+            seed = int(arg or 0)
+        except ValueError:
+            raise ValueError(f"source {spec!r}: expected synthetic or synthetic:SEED") from None
+        return synthetic_source(seed, fps)
+    if kind == "file":
+        if not arg:
+            raise ValueError("source file: needs a path, e.g. file:recordings/depth.npy")
+        return file_source(arg, intrinsics, fps, loop)
+    if kind == "realsense":
+        return RealSenseSource()
+    raise ValueError(f"unknown source {spec!r}; choose synthetic[:SEED], file:PATH or realsense")

@@ -1,0 +1,157 @@
+"""Threads around the user's code: frame capture and one worker per sink.
+
+A source that stalls or a sink that blocks or raises only ever holds up its
+own thread; the loop watches them and says so.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+
+import numpy as np
+
+from .sinks import Command, Sink
+from .sources import Frame, Source
+from .stats import Ring
+
+END = object()  # the source's stream ended
+
+
+class SourceError:
+    def __init__(self, error: BaseException) -> None:
+        self.error = error
+
+
+class Capture(threading.Thread):
+    """Reads the source into a small queue. ``live`` sources drop the oldest frame when
+    the loop is behind (lowest latency); recordings are read with back-pressure (every frame)."""
+
+    def __init__(self, source: Source, live: bool, depth: int = 2) -> None:
+        super().__init__(name="teleop-capture", daemon=True)
+        self.source, self.live = source, live
+        self.q: queue.Queue = queue.Queue(maxsize=depth)
+        self.stop_event = threading.Event()
+        self.read_time = Ring()
+        self.dropped = 0
+
+    def run(self) -> None:
+        while not self.stop_event.is_set():
+            t = time.perf_counter()
+            try:
+                frame = self.source.read()
+            except Exception as e:  # noqa: BLE001 (a user's source: report, don't crash)
+                self._put(SourceError(e))
+                return
+            if frame is None:
+                self._put(END)
+                return
+            if isinstance(frame, Frame):
+                if not frame.t:
+                    frame.t = time.perf_counter()
+                self.read_time.add(time.perf_counter() - t)
+            self._put(frame)
+
+    def _put(self, item) -> None:
+        while not self.stop_event.is_set():
+            try:
+                self.q.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                if self.live and item is not END and not isinstance(item, SourceError):
+                    try:
+                        self.q.get_nowait()
+                        self.dropped += 1
+                    except queue.Empty:
+                        pass
+
+    def get(self, timeout: float):
+        """The next item, or None after ``timeout`` s without one."""
+        try:
+            return self.q.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def stop(self) -> None:
+        self.stop_event.set()
+
+
+class SinkWorker(threading.Thread):
+    """Sends the newest pending command to one sink; older unsent ones are dropped."""
+
+    def __init__(self, sink: Sink, max_errors: int = 50) -> None:
+        super().__init__(name=f"teleop-sink-{getattr(sink, 'name', 'sink')}", daemon=True)
+        self.sink, self.max_errors = sink, max_errors
+        self.name_ = getattr(sink, "name", type(sink).__name__)
+        self.cond = threading.Condition()
+        self.pending: Command | None = None
+        self.closing = False
+        self.busy_since: float | None = None
+        self.sent = self.dropped = self.errors = self.consecutive = 0
+        self.failed = False
+        self.last_error = ""
+        self.send_time, self.latency = Ring(), Ring()
+
+    def submit(self, cmd: Command) -> None:
+        with self.cond:
+            if self.pending is not None:
+                self.dropped += 1
+            self.pending = cmd
+            self.cond.notify()
+
+    def run(self) -> None:
+        while True:
+            with self.cond:
+                while self.pending is None and not self.closing:
+                    self.cond.wait()
+                if self.pending is None:
+                    break
+                cmd, self.pending = self.pending, None
+            t = time.perf_counter()
+            self.busy_since = t
+            try:
+                self.sink.send(cmd)
+            except Exception as e:  # noqa: BLE001 (a user's sink: count and report)
+                self.errors += 1
+                self.consecutive += 1
+                self.last_error = f"{type(e).__name__}: {e}"
+                if self.consecutive >= self.max_errors:
+                    self.failed = True
+                    break
+                continue
+            finally:
+                self.busy_since = None
+            done = time.perf_counter()
+            self.sent += 1
+            self.consecutive = 0
+            self.send_time.add(done - t)
+            if np.isfinite(cmd.t_capture):
+                self.latency.add(done - cmd.t_capture)
+        try:
+            self.sink.close()
+        except Exception as e:  # noqa: BLE001
+            self.last_error = f"close: {type(e).__name__}: {e}"
+
+    def blocked_for(self) -> float:
+        b = self.busy_since
+        return 0.0 if b is None else time.perf_counter() - b
+
+    def close(self, timeout: float = 2.0) -> bool:
+        """Stops after the pending command; False when the sink is still blocked after ``timeout``."""
+        with self.cond:
+            self.closing = True
+            self.cond.notify()
+        self.join(timeout)
+        return not self.is_alive()
+
+    def stats(self) -> dict:
+        return {
+            "sent": self.sent,
+            "dropped": self.dropped,
+            "errors": self.errors,
+            "failed": self.failed,
+            "last_error": self.last_error,
+            "send_s": self.send_time.stats(),
+            "latency_s": self.latency.stats(),
+        }
