@@ -86,6 +86,8 @@ def blob_sequence(n: int, seed: int = 0) -> np.ndarray:
 
 
 class ListSink(Sink):
+    queue = 1 << 20
+
     def __init__(self, name: str = "list") -> None:
         self.name, self.cmds = name, []
 

@@ -46,6 +46,7 @@ class Command:
 
 class Sink:
     name = "sink"
+    queue = 1  # commands kept while the sink is busy; 1 = only the newest (a robot wants no backlog)
 
     def send(self, cmd: Command) -> None:
         raise NotImplementedError
@@ -56,6 +57,8 @@ class Sink:
 
 class JsonLinesSink(Sink):
     """One JSON object per command per line, to stdout (``-``) or a file."""
+
+    queue = 4096  # a log: keep every command unless the writer falls far behind
 
     def __init__(self, target: str | Path | IO[str] = "-") -> None:
         self._own = False

@@ -9,6 +9,7 @@ from __future__ import annotations
 import queue
 import threading
 import time
+from collections import deque
 
 import numpy as np
 
@@ -31,7 +32,7 @@ class Capture(threading.Thread):
     def __init__(self, source: Source, live: bool, depth: int = 2) -> None:
         super().__init__(name="teleop-capture", daemon=True)
         self.source, self.live = source, live
-        self.q: queue.Queue = queue.Queue(maxsize=depth)
+        self.q: queue.Queue = queue.Queue(maxsize=1 if live else depth)
         self.stop_event = threading.Event()
         self.read_time = Ring()
         self.dropped = 0
@@ -54,17 +55,24 @@ class Capture(threading.Thread):
             self._put(frame)
 
     def _put(self, item) -> None:
+        droppable = self.live and isinstance(item, Frame)
         while not self.stop_event.is_set():
-            try:
-                self.q.put(item, timeout=0.1)
-                return
-            except queue.Full:
-                if self.live and item is not END and not isinstance(item, SourceError):
+            if droppable:
+                try:
+                    self.q.put_nowait(item)
+                    return
+                except queue.Full:
                     try:
                         self.q.get_nowait()
                         self.dropped += 1
                     except queue.Empty:
                         pass
+            else:
+                try:
+                    self.q.put(item, timeout=0.1)
+                    return
+                except queue.Full:
+                    pass
 
     def get(self, timeout: float):
         """The next item, or None after ``timeout`` s without one."""
@@ -78,14 +86,15 @@ class Capture(threading.Thread):
 
 
 class SinkWorker(threading.Thread):
-    """Sends the newest pending command to one sink; older unsent ones are dropped."""
+    """Sends pending commands to one sink, oldest first; beyond the sink's ``queue``
+    length the oldest unsent ones are dropped (1: only the newest matters, as for a robot)."""
 
     def __init__(self, sink: Sink, max_errors: int = 50) -> None:
         super().__init__(name=f"teleop-sink-{getattr(sink, 'name', 'sink')}", daemon=True)
         self.sink, self.max_errors = sink, max_errors
         self.name_ = getattr(sink, "name", type(sink).__name__)
         self.cond = threading.Condition()
-        self.pending: Command | None = None
+        self.pending: deque[Command] = deque(maxlen=max(1, int(getattr(sink, "queue", 1))))
         self.closing = False
         self.busy_since: float | None = None
         self.sent = self.dropped = self.errors = self.consecutive = 0
@@ -95,19 +104,19 @@ class SinkWorker(threading.Thread):
 
     def submit(self, cmd: Command) -> None:
         with self.cond:
-            if self.pending is not None:
+            if len(self.pending) == self.pending.maxlen:
                 self.dropped += 1
-            self.pending = cmd
+            self.pending.append(cmd)
             self.cond.notify()
 
     def run(self) -> None:
         while True:
             with self.cond:
-                while self.pending is None and not self.closing:
+                while not self.pending and not self.closing:
                     self.cond.wait()
-                if self.pending is None:
+                if not self.pending:
                     break
-                cmd, self.pending = self.pending, None
+                cmd = self.pending.popleft()
             t = time.perf_counter()
             self.busy_since = t
             try:
