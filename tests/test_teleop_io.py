@@ -1,0 +1,223 @@
+"""Sources, sinks, the preview, predictors, record and replay, the CLI."""
+
+import io
+import json
+import socket
+import sys
+import types
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from teleop_helpers import BallCollision, ListSink, assert_all_safe, blob_sequence, colliding_pose, guard, limits
+
+import shadowmap
+from shadowmap.teleop import (
+    ArraySource,
+    Command,
+    ConstantPredictor,
+    JsonLinesSink,
+    LoopOptions,
+    OnnxPredictor,
+    Recorder,
+    Ros2Sink,
+    TeleopLoop,
+    TorchPredictor,
+    UdpSink,
+    file_source,
+    load_predictor,
+    load_session,
+    open_sink,
+    open_source,
+    save_frames,
+    trajectory_goals,
+)
+from shadowmap.teleop.preview import PreviewSink, skeleton_renderer
+
+
+def cmd(q=None, seq=3):
+    q = np.linspace(0, 0.3, 24) if q is None else q
+    return Command(seq, 1.0, 1700000000.25, q, shadowmap.JOINT_NAMES, "ok", crop=np.zeros((100, 100), np.float32))
+
+
+def test_file_sources_png_folder_npy_npz(tmp_path):
+    frames = blob_sequence(3)
+    for i, f in enumerate(frames):
+        cv2.imwrite(str(tmp_path / f"image_D{i:08d}.png"), f)
+    src = file_source(tmp_path)
+    got = [src.read() for _ in range(4)]
+    assert got[3] is None
+    assert all(g.depth.dtype == np.uint16 for g in got[:3])
+    np.testing.assert_array_equal(got[1].depth, frames[1])
+    np.save(tmp_path / "d.npy", frames)
+    assert open_source(f"file:{tmp_path / 'd.npy'}").read().depth.shape == (480, 640)
+    joints = np.zeros((3, 24))
+    save_frames(tmp_path / "d.npz", frames, joints=joints)
+    f = open_source(f"file:{tmp_path / 'd.npz'}").read()
+    assert f.joints.shape == (24,)
+
+
+def test_bad_source_specs_say_what_is_wrong(tmp_path, monkeypatch):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        open_source(f"file:{tmp_path / 'nope.npy'}")
+    with pytest.raises(FileNotFoundError, match="no .png"):
+        open_source(f"file:{tmp_path}")
+    with pytest.raises(ValueError, match="unknown source"):
+        open_source("kinect")
+    (tmp_path / "x.txt").write_text("hi")
+    with pytest.raises(ValueError, match="neither"):
+        open_source(f"file:{tmp_path / 'x.txt'}")
+    monkeypatch.setitem(sys.modules, "pyrealsense2", None)  # not installed
+    with pytest.raises(RuntimeError, match="pyrealsense2"):
+        open_source("realsense")
+
+
+def test_jsonl_and_udp_sinks():
+    buf = io.StringIO()
+    JsonLinesSink(buf).send(cmd())
+    rec = json.loads(buf.getvalue())
+    assert rec["name"] == list(shadowmap.JOINT_NAMES) and len(rec["position"]) == 24 and rec["seq"] == 3
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(2.0)
+    sink = open_sink(f"udp:127.0.0.1:{rx.getsockname()[1]}")
+    sink.send(cmd())
+    msg = json.loads(rx.recv(65536))
+    assert msg["name"][2] == "FFJ4" and msg["position"][-1] == pytest.approx(0.3)
+    assert msg["header"]["stamp"] == {"sec": 1700000000, "nanosec": 250000000}
+    sink.close()
+    rx.close()
+    UdpSink("127.0.0.1", 9).send(cmd())  # nobody listening: not an error for UDP
+    with pytest.raises(ValueError, match="port"):
+        open_sink("udp:127.0.0.1:99999")
+
+
+def test_ros2_goals_and_sink_with_a_stand_in_rclpy(monkeypatch):
+    g = trajectory_goals(cmd())
+    hand = g["/rh_trajectory_controller/command"]
+    assert hand["joint_names"][0] == "rh_FFJ4" and len(hand["joint_names"]) == 22
+    assert g["/rh_wr_trajectory_controller/command"]["joint_names"] == ["rh_WRJ2", "rh_WRJ1"]
+    assert hand["time_from_start"] == (0, 50000000)
+    monkeypatch.setitem(sys.modules, "rclpy", None)
+    with pytest.raises(RuntimeError, match="ROS 2"):
+        Ros2Sink()
+    published = []
+
+    class Msg:
+        def __init__(self, **kw):
+            self.__dict__.update(kw)
+
+    node = types.SimpleNamespace(
+        create_publisher=lambda typ, topic, depth: types.SimpleNamespace(publish=lambda m, t=topic: published.append((t, m))),
+        destroy_node=lambda: None,
+    )
+    fake = {
+        "rclpy": types.SimpleNamespace(ok=lambda: True, init=lambda: None, create_node=lambda name: node),
+        "builtin_interfaces": types.ModuleType("builtin_interfaces"),
+        "builtin_interfaces.msg": types.SimpleNamespace(Duration=Msg),
+        "trajectory_msgs": types.ModuleType("trajectory_msgs"),
+        "trajectory_msgs.msg": types.SimpleNamespace(JointTrajectory=Msg, JointTrajectoryPoint=Msg),
+    }
+    for k, v in fake.items():
+        monkeypatch.setitem(sys.modules, k, v)
+    s = Ros2Sink()
+    s.send(cmd())
+    topics = {t: m for t, m in published}
+    m = topics["/rh_trajectory_controller/command"]
+    assert m.joint_names[4] == "rh_MFJ4" and m.points[0].positions[0] == pytest.approx(cmd().q[2])
+    assert m.points[0].time_from_start.nanosec == 50000000
+
+
+def test_preview_png_and_video(tmp_path, hand):
+    render = skeleton_renderer(hand, 120)
+    img = render(np.zeros(24))
+    assert img.shape == (120, 120, 3) and img.any()
+    bent = np.zeros(24)
+    bent[shadowmap.JOINT_NAMES.index("FFJ3")] = 1.4
+    assert (render(bent) != img).any()  # the drawing follows the command
+    p = PreviewSink(tmp_path / "png", hand, size=120)
+    p.send(cmd())
+    out = cv2.imread(str(tmp_path / "png" / "preview_000003.png"))
+    assert out.shape == (120, 240, 3)
+    v = PreviewSink(tmp_path / "vid", hand, mode="video", size=120)
+    for i in range(5):
+        v.send(cmd(seq=i))
+    v.close()
+    assert (tmp_path / "vid" / "preview.mp4").stat().st_size > 0
+
+
+class Tiny(torch.nn.Module):
+    """(N, 1, 100, 100) -> (N, 24): a stand-in policy with real weights."""
+
+    def __init__(self):
+        super().__init__()
+        self.conv = torch.nn.Conv2d(1, 4, 5, stride=4)
+        self.fc = torch.nn.Linear(4 * 24 * 24, 24)
+
+    def forward(self, x):
+        return torch.sigmoid(self.fc(torch.relu(self.conv(x)).flatten(1)))
+
+
+def test_torch_and_onnx_predictors_agree_and_the_faster_is_picked(tmp_path):
+    torch.manual_seed(0)
+    m = Tiny().eval()
+    x = torch.zeros(2, 1, 100, 100)
+    torch.onnx.export(m, (x,), str(tmp_path / "policy.onnx"), input_names=["crop"], output_names=["joints"], dynamic_axes={"crop": {0: "b"}}, dynamo=False)
+    torch.jit.trace(m, (x,)).save(str(tmp_path / "policy.pt"))
+    crop = np.random.default_rng(0).uniform(-1, 1, (100, 100)).astype(np.float32)
+    a = TorchPredictor(m).predict(crop)
+    b = OnnxPredictor(tmp_path / "policy.onnx").predict(crop)
+    assert a.shape == b.shape == (24,) and a.dtype == np.float64
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    p, times = load_predictor(tmp_path)
+    assert set(times) == {"onnx", "torchscript"} and p.name == min(times, key=times.get)
+    np.testing.assert_allclose(p.predict(crop), a, atol=1e-5)
+    with pytest.raises(FileNotFoundError):
+        load_predictor(tmp_path / "missing.onnx")
+
+
+def test_record_and_replay(tmp_path):
+    lim = limits()
+    frames = blob_sequence(15)
+    rng = np.random.default_rng(3)
+    outs = iter([lim.project(rng.uniform(lim.lower, lim.upper)) if i % 5 else np.full(24, np.nan) for i in range(15)])
+    from shadowmap.teleop import FunctionPredictor
+
+    intr = shadowmap.data.camera.BIGHAND_INTRINSICS
+    meta = {"intrinsics": {k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")}}
+    rec = Recorder(tmp_path / "s", meta, 100, (480, 640))
+    sink = ListSink()
+    g = guard(lim, BallCollision(colliding_pose(lim)))
+    TeleopLoop(ArraySource(frames), FunctionPredictor(lambda c: next(outs)), g, [sink], LoopOptions(display=False), rec, log=io.StringIO()).run()
+    s = load_session(tmp_path / "s")
+    assert len(s.records) == 16 and s.q.shape == (16, 24) and len(s.crops) == 15 and len(s.frames) == 15
+    np.testing.assert_array_equal(s.frames[4], frames[4])
+    np.testing.assert_allclose(s.q, np.array([c.q for c in sink.cmds]))
+    assert np.isnan(s.raw(1)).all() and s.records[1]["status"] == "hold"
+    assert set(s.records[2]["times"]) >= {"crop", "inference", "filter", "send"}
+    # offline: the same raw outputs at the same times through a fresh guard give the same commands
+    g2 = guard(lim, BallCollision(colliding_pose(lim)))
+    g2.reset(s.t[0])
+    replayed = [g2.step(s.raw(i), s.t[i]).q for i in range(1, 16)]
+    np.testing.assert_allclose(np.array(replayed), s.q[1:], atol=1e-12)
+    # the recorded frames run again through the loop
+    sink2 = ListSink()
+    TeleopLoop(s.source(), ConstantPredictor(lim.project(np.full(24, 0.2))), g2, [sink2], LoopOptions(display=False), log=io.StringIO()).run()
+    assert len(sink2.cmds) == 16
+    assert_all_safe(sink2.cmds, g2)
+
+
+def test_cli_dry_run(tmp_path, hand):
+    if not hasattr(hand, "min_distance"):
+        pytest.skip("this build has no ShadowHand.min_distance (retarget branch not merged)")
+    from shadowmap.cli import main
+
+    save_frames(tmp_path / "f.npz", blob_sequence(10))
+    out = tmp_path / "cmds.jsonl"
+    rc = main(["teleop", "--source", f"file:{tmp_path / 'f.npz'}", "--model", "home", "--sink", f"jsonl:{out}", "--no-display", "--summary", str(tmp_path / "s.json"), "--record", str(tmp_path / "rec")])
+    assert rc == 0
+    lines = [json.loads(x) for x in out.read_text().splitlines()]
+    assert len(lines) == 11
+    assert json.loads((tmp_path / "s.json").read_text())["frames"] == 10
+    assert len(load_session(tmp_path / "rec").records) == 11
