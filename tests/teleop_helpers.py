@@ -64,7 +64,13 @@ def assert_all_safe(cmds: list[Command], g: SafetyGuard) -> None:
     prev = None
     for c in cmds:
         bad = command_violations(
-            c.q, None if prev is None else prev.q, 0.0 if prev is None else c.t - prev.t, g.limits, g.velocity.vmax, g.collision, 0.0
+            c.q,
+            None if prev is None else prev.q,
+            0.0 if prev is None else c.t - prev.t,
+            g.limits,
+            g.velocity.vmax,
+            g.collision,
+            0.0,
         )
         assert not bad, f"command {c.seq} ({c.status}): {bad}"
         prev = c
@@ -82,7 +88,12 @@ def blob_frame(u: float = 320, v: float = 240, z: float = 500.0, r: float = 60.0
 
 def blob_sequence(n: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    return np.stack([blob_frame(320 + 30 * np.sin(i / 9), 240 + rng.normal(0, 2), 500 + 40 * np.cos(i / 13)) for i in range(n)])
+    return np.stack(
+        [
+            blob_frame(320 + 30 * np.sin(i / 9), 240 + rng.normal(0, 2), 500 + 40 * np.cos(i / 13))
+            for i in range(n)
+        ]
+    )
 
 
 class ListSink(Sink):

@@ -10,7 +10,6 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from teleop_helpers import BallCollision, ListSink, assert_all_safe, blob_sequence, colliding_pose, guard, limits
 
 import shadowmap
 from shadowmap.teleop import (
@@ -34,11 +33,28 @@ from shadowmap.teleop import (
     trajectory_goals,
 )
 from shadowmap.teleop.preview import PreviewSink, skeleton_renderer
+from teleop_helpers import (
+    BallCollision,
+    ListSink,
+    assert_all_safe,
+    blob_sequence,
+    colliding_pose,
+    guard,
+    limits,
+)
 
 
 def cmd(q=None, seq=3):
     q = np.linspace(0, 0.3, 24) if q is None else q
-    return Command(seq, 1.0, 1700000000.25, q, shadowmap.JOINT_NAMES, "ok", crop=np.zeros((100, 100), np.float32))
+    return Command(
+        seq,
+        1.0,
+        1700000000.25,
+        q,
+        shadowmap.JOINT_NAMES,
+        "ok",
+        crop=np.zeros((100, 100), np.float32),
+    )
 
 
 def test_file_sources_png_folder_npy_npz(tmp_path):
@@ -77,7 +93,11 @@ def test_jsonl_and_udp_sinks():
     buf = io.StringIO()
     JsonLinesSink(buf).send(cmd())
     rec = json.loads(buf.getvalue())
-    assert rec["name"] == list(shadowmap.JOINT_NAMES) and len(rec["position"]) == 24 and rec["seq"] == 3
+    assert (
+        rec["name"] == list(shadowmap.JOINT_NAMES)
+        and len(rec["position"]) == 24
+        and rec["seq"] == 3
+    )
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.bind(("127.0.0.1", 0))
     rx.settimeout(2.0)
@@ -109,11 +129,15 @@ def test_ros2_goals_and_sink_with_a_stand_in_rclpy(monkeypatch):
             self.__dict__.update(kw)
 
     node = types.SimpleNamespace(
-        create_publisher=lambda typ, topic, depth: types.SimpleNamespace(publish=lambda m, t=topic: published.append((t, m))),
+        create_publisher=lambda typ, topic, depth: types.SimpleNamespace(
+            publish=lambda m, t=topic: published.append((t, m))
+        ),
         destroy_node=lambda: None,
     )
     fake = {
-        "rclpy": types.SimpleNamespace(ok=lambda: True, init=lambda: None, create_node=lambda name: node),
+        "rclpy": types.SimpleNamespace(
+            ok=lambda: True, init=lambda: None, create_node=lambda name: node
+        ),
         "builtin_interfaces": types.ModuleType("builtin_interfaces"),
         "builtin_interfaces.msg": types.SimpleNamespace(Duration=Msg),
         "trajectory_msgs": types.ModuleType("trajectory_msgs"),
@@ -163,7 +187,15 @@ def test_torch_and_onnx_predictors_agree_and_the_faster_is_picked(tmp_path):
     torch.manual_seed(0)
     m = Tiny().eval()
     x = torch.zeros(2, 1, 100, 100)
-    torch.onnx.export(m, (x,), str(tmp_path / "policy.onnx"), input_names=["crop"], output_names=["joints"], dynamic_axes={"crop": {0: "b"}}, dynamo=False)
+    torch.onnx.export(
+        m,
+        (x,),
+        str(tmp_path / "policy.onnx"),
+        input_names=["crop"],
+        output_names=["joints"],
+        dynamic_axes={"crop": {0: "b"}},
+        dynamo=False,
+    )
     torch.jit.trace(m, (x,)).save(str(tmp_path / "policy.pt"))
     crop = np.random.default_rng(0).uniform(-1, 1, (100, 100)).astype(np.float32)
     a = TorchPredictor(m).predict(crop)
@@ -181,17 +213,37 @@ def test_record_and_replay(tmp_path):
     lim = limits()
     frames = blob_sequence(15)
     rng = np.random.default_rng(3)
-    outs = iter([lim.project(rng.uniform(lim.lower, lim.upper)) if i % 5 else np.full(24, np.nan) for i in range(15)])
+    outs = iter(
+        [
+            lim.project(rng.uniform(lim.lower, lim.upper)) if i % 5 else np.full(24, np.nan)
+            for i in range(15)
+        ]
+    )
     from shadowmap.teleop import FunctionPredictor
 
     intr = shadowmap.data.camera.BIGHAND_INTRINSICS
-    meta = {"intrinsics": {k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")}}
+    meta = {
+        "intrinsics": {k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")}
+    }
     rec = Recorder(tmp_path / "s", meta, 100, (480, 640))
     sink = ListSink()
     g = guard(lim, BallCollision(colliding_pose(lim)))
-    TeleopLoop(ArraySource(frames), FunctionPredictor(lambda c: next(outs)), g, [sink], LoopOptions(display=False), rec, log=io.StringIO()).run()
+    TeleopLoop(
+        ArraySource(frames),
+        FunctionPredictor(lambda c: next(outs)),
+        g,
+        [sink],
+        LoopOptions(display=False),
+        rec,
+        log=io.StringIO(),
+    ).run()
     s = load_session(tmp_path / "s")
-    assert len(s.records) == 16 and s.q.shape == (16, 24) and len(s.crops) == 15 and len(s.frames) == 15
+    assert (
+        len(s.records) == 16
+        and s.q.shape == (16, 24)
+        and len(s.crops) == 15
+        and len(s.frames) == 15
+    )
     np.testing.assert_array_equal(s.frames[4], frames[4])
     np.testing.assert_allclose(s.q, np.array([c.q for c in sink.cmds]))
     assert np.isnan(s.raw(1)).all() and s.records[1]["status"] == "hold"
@@ -203,7 +255,14 @@ def test_record_and_replay(tmp_path):
     np.testing.assert_allclose(np.array(replayed), s.q[1:], atol=1e-12)
     # the recorded frames run again through the loop
     sink2 = ListSink()
-    TeleopLoop(s.source(), ConstantPredictor(lim.project(np.full(24, 0.2))), g2, [sink2], LoopOptions(display=False), log=io.StringIO()).run()
+    TeleopLoop(
+        s.source(),
+        ConstantPredictor(lim.project(np.full(24, 0.2))),
+        g2,
+        [sink2],
+        LoopOptions(display=False),
+        log=io.StringIO(),
+    ).run()
     assert len(sink2.cmds) == 16
     assert_all_safe(sink2.cmds, g2)
 
@@ -215,7 +274,22 @@ def test_cli_dry_run(tmp_path, hand):
 
     save_frames(tmp_path / "f.npz", blob_sequence(10))
     out = tmp_path / "cmds.jsonl"
-    rc = main(["teleop", "--source", f"file:{tmp_path / 'f.npz'}", "--model", "home", "--sink", f"jsonl:{out}", "--no-display", "--summary", str(tmp_path / "s.json"), "--record", str(tmp_path / "rec")])
+    rc = main(
+        [
+            "teleop",
+            "--source",
+            f"file:{tmp_path / 'f.npz'}",
+            "--model",
+            "home",
+            "--sink",
+            f"jsonl:{out}",
+            "--no-display",
+            "--summary",
+            str(tmp_path / "s.json"),
+            "--record",
+            str(tmp_path / "rec"),
+        ]
+    )
     assert rc == 0
     lines = [json.loads(x) for x in out.read_text().splitlines()]
     assert len(lines) == 11

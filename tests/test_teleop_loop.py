@@ -5,17 +5,6 @@ import time
 
 import numpy as np
 import pytest
-from teleop_helpers import (
-    BallCollision,
-    BlockingSink,
-    FailingSink,
-    ListSink,
-    assert_all_safe,
-    blob_sequence,
-    colliding_pose,
-    guard,
-    limits,
-)
 
 from shadowmap.data.camera import BIGHAND_INTRINSICS
 from shadowmap.teleop import (
@@ -26,6 +15,17 @@ from shadowmap.teleop import (
     LoopOptions,
     Source,
     TeleopLoop,
+)
+from teleop_helpers import (
+    BallCollision,
+    BlockingSink,
+    FailingSink,
+    ListSink,
+    assert_all_safe,
+    blob_sequence,
+    colliding_pose,
+    guard,
+    limits,
 )
 
 
@@ -66,11 +66,20 @@ def test_every_frame_gives_a_safe_command(frames):
 def test_adversarial_network_through_the_whole_loop(frames, rng):
     lim = limits()
     bad = colliding_pose(lim)
-    outs = [np.full(24, np.nan), rng.normal(0, 1e9, 24), bad, rng.uniform(-5, 5, 24), np.ones(3), bad]
+    outs = [
+        np.full(24, np.nan),
+        rng.normal(0, 1e9, 24),
+        bad,
+        rng.uniform(-5, 5, 24),
+        np.ones(3),
+        bad,
+    ]
     seq = [bad] * 30 + outs * 10
     sink = ListSink()
     it = iter(seq * 2)
-    loop, g, _ = make_loop(ArraySource(np.concatenate([frames] * 3)), FunctionPredictor(lambda crop: next(it)), [sink])
+    loop, g, _ = make_loop(
+        ArraySource(np.concatenate([frames] * 3)), FunctionPredictor(lambda crop: next(it)), [sink]
+    )
     s = loop.run()
     assert s.ok
     assert_all_safe(sink.cmds, g)
@@ -86,7 +95,9 @@ def test_lost_hand_and_empty_frames_hold_then_resume(frames):
     s = loop.run()
     assert s.ok
     by_frame = {c.frame: c for c in sink.cmds}
-    assert all(by_frame[i].status == "hold" and "hand lost" in by_frame[i].reason for i in range(10, 20))
+    assert all(
+        by_frame[i].status == "hold" and "hand lost" in by_frame[i].reason for i in range(10, 20)
+    )
     np.testing.assert_array_equal(by_frame[10].q, by_frame[19].q)  # held still
     assert by_frame[20].status != "hold"
     assert "hand lost" in log.getvalue() and "resuming" in log.getvalue()
@@ -142,7 +153,12 @@ class StallingSource(ArraySource):
 
 def test_stalled_source_holds_and_resumes(frames):
     sink = ListSink()
-    loop, g, log = make_loop(StallingSource(frames[:12], 5, 0.5), ConstantPredictor(mid_pose()), [sink], stall_timeout=0.1)
+    loop, g, log = make_loop(
+        StallingSource(frames[:12], 5, 0.5),
+        ConstantPredictor(mid_pose()),
+        [sink],
+        stall_timeout=0.1,
+    )
     s = loop.run()
     assert s.ok and s.frames == 12
     stalls = [c for c in sink.cmds if c.frame == -1 and "stalled" in c.reason]
@@ -152,7 +168,13 @@ def test_stalled_source_holds_and_resumes(frames):
 
 
 def test_dead_source_stops_cleanly(frames):
-    loop, _, log = make_loop(StallingSource(frames[:4], 2, 30.0), ConstantPredictor(mid_pose()), [ListSink()], stall_timeout=0.05, give_up_after=0.4)
+    loop, _, log = make_loop(
+        StallingSource(frames[:4], 2, 30.0),
+        ConstantPredictor(mid_pose()),
+        [ListSink()],
+        stall_timeout=0.05,
+        give_up_after=0.4,
+    )
     t = time.perf_counter()
     s = loop.run()
     assert time.perf_counter() - t < 5
@@ -174,7 +196,9 @@ def test_failing_source_stops_with_its_message(frames):
 
 def test_failing_sink_does_not_stop_the_others(frames):
     good, bad = ListSink(), FailingSink()
-    loop, g, log = make_loop(ArraySource(frames), ConstantPredictor(mid_pose()), [bad, good], max_sink_errors=5)
+    loop, g, log = make_loop(
+        ArraySource(frames), ConstantPredictor(mid_pose()), [bad, good], max_sink_errors=5
+    )
     s = loop.run()
     assert s.ok and len(good.cmds) == len(frames) + 1
     assert s.sinks["failing"]["failed"] and "unreachable" in s.sinks["failing"]["last_error"]
@@ -182,14 +206,24 @@ def test_failing_sink_does_not_stop_the_others(frames):
 
 
 def test_only_failing_sinks_stop_the_session(frames):
-    loop, _, _ = make_loop(ArraySource(frames, loop=True), ConstantPredictor(mid_pose()), [FailingSink()], max_sink_errors=5)
+    loop, _, _ = make_loop(
+        ArraySource(frames, loop=True),
+        ConstantPredictor(mid_pose()),
+        [FailingSink()],
+        max_sink_errors=5,
+    )
     s = loop.run(duration=10)
     assert not s.ok and s.stop == "every sink failed"
 
 
 def test_blocking_sink_does_not_stall_the_loop(frames):
     good, blocking = ListSink(), BlockingSink()
-    loop, g, log = make_loop(ArraySource(frames, fps=100), ConstantPredictor(mid_pose()), [blocking, good], sink_block_warn=0.1)
+    loop, g, log = make_loop(
+        ArraySource(frames, fps=100),
+        ConstantPredictor(mid_pose()),
+        [blocking, good],
+        sink_block_warn=0.1,
+    )
     t = time.perf_counter()
     s = loop.run()
     blocking.release.set()
@@ -205,7 +239,9 @@ def test_failing_network_holds_then_stops(frames):
         raise RuntimeError("CUDA out of memory")
 
     sink = ListSink()
-    loop, _, log = make_loop(ArraySource(frames, loop=True), FunctionPredictor(boom), [sink], max_predictor_errors=20)
+    loop, _, log = make_loop(
+        ArraySource(frames, loop=True), FunctionPredictor(boom), [sink], max_predictor_errors=20
+    )
     s = loop.run(duration=10)
     assert not s.ok and "network failed" in s.stop
     assert all(c.status == "hold" for c in sink.cmds) and "CUDA out of memory" in log.getvalue()

@@ -2,9 +2,16 @@
 
 import numpy as np
 import pytest
-from teleop_helpers import BallCollision, colliding_pose, guard, limits, real_collision
 
-from shadowmap.teleop import Command, JointLimits, OneEuroFilter, SafetyGuard, VelocityLimiter, command_violations
+from shadowmap.teleop import (
+    Command,
+    JointLimits,
+    OneEuroFilter,
+    SafetyGuard,
+    VelocityLimiter,
+    command_violations,
+)
+from teleop_helpers import BallCollision, colliding_pose, guard, limits, real_collision
 
 
 def run_guard(g: SafetyGuard, outputs, rng, dt=1 / 60):
@@ -20,7 +27,9 @@ def run_guard(g: SafetyGuard, outputs, rng, dt=1 / 60):
 
 def check(cmds, g, margin=0.0):
     for a, b in zip(cmds, cmds[1:], strict=False):
-        bad = command_violations(b.q, a.q, b.t - a.t, g.limits, g.velocity.vmax, g.collision, margin)
+        bad = command_violations(
+            b.q, a.q, b.t - a.t, g.limits, g.velocity.vmax, g.collision, margin
+        )
         assert not bad, f"command {b.seq} ({b.status} {b.reason}): {bad}"
 
 

@@ -9,30 +9,55 @@ from pathlib import Path
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("teleop", help="run the teleoperation loop (source -> network -> safety -> sinks)")
-    p.add_argument("--source", default="synthetic", help="synthetic[:SEED], file:PATH (PNG folder, .npy, .npz) or realsense")
+    p = sub.add_parser(
+        "teleop", help="run the teleoperation loop (source -> network -> safety -> sinks)"
+    )
+    p.add_argument(
+        "--source",
+        default="synthetic",
+        help="synthetic[:SEED], file:PATH (PNG folder, .npy, .npz) or realsense",
+    )
     p.add_argument(
         "--model",
         required=True,
-        help="exported model (.onnx, policy.pt, export folder) or training run; 'home' holds the home pose (dry run)",
+        help="exported model (.onnx, policy.pt, export folder) or training run; "
+        "'home' holds the home pose (a dry run)",
     )
-    p.add_argument("--backend", choices=("auto", "torch", "onnx"), default="auto", help="auto picks the faster")
+    p.add_argument(
+        "--backend", choices=("auto", "torch", "onnx"), default="auto", help="auto picks the faster"
+    )
     p.add_argument(
         "--sink",
         action="append",
         default=[],
-        help="jsonl[:PATH|-], udp[:HOST:PORT], ros2, preview:DIR, video:DIR (repeatable; default jsonl:-)",
+        help="jsonl[:PATH|-], udp[:HOST:PORT], ros2, preview:DIR, video:DIR "
+        "(repeatable; default jsonl:-)",
     )
-    p.add_argument("--record", type=Path, help="record the session (inputs and commands) into this folder")
+    p.add_argument(
+        "--record", type=Path, help="record the session (inputs and commands) into this folder"
+    )
     p.add_argument("--record-frames", action="store_true", help="also record the raw depth frames")
     p.add_argument("--frames", type=int, help="stop after this many frames")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
-    p.add_argument("--fps", type=float, help="pace file/synthetic sources at this rate (default: as fast as possible)")
+    p.add_argument(
+        "--fps",
+        type=float,
+        help="pace file/synthetic sources at this rate (default: as fast as possible)",
+    )
     p.add_argument("--vmax", type=float, default=3.0, help="velocity limit per joint, rad/s")
-    p.add_argument("--min-cutoff", type=float, default=1.5, help="One Euro filter minimum cutoff, Hz (less jitter)")
-    p.add_argument("--beta", type=float, default=0.5, help="One Euro filter speed coefficient (less lag)")
+    p.add_argument(
+        "--min-cutoff",
+        type=float,
+        default=1.5,
+        help="One Euro filter minimum cutoff, Hz (less jitter)",
+    )
+    p.add_argument(
+        "--beta", type=float, default=0.5, help="One Euro filter speed coefficient (less lag)"
+    )
     p.add_argument("--no-smoothing", action="store_true", help="turn the One Euro filter off")
-    p.add_argument("--margin", type=float, default=0.001, help="minimum link distance of a command, m")
+    p.add_argument(
+        "--margin", type=float, default=0.001, help="minimum link distance of a command, m"
+    )
     p.add_argument("--no-display", action="store_true", help="no live rate line on stderr")
     p.add_argument("--summary", type=Path, help="write the summary as JSON here")
     p.set_defaults(func=run)
@@ -54,7 +79,9 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         hand = ShadowHand()
-        guard = make_guard(hand, args.vmax, args.min_cutoff, args.beta, args.margin, not args.no_smoothing)
+        guard = make_guard(
+            hand, args.vmax, args.min_cutoff, args.beta, args.margin, not args.no_smoothing
+        )
         if args.model == "home":
             predictor = ConstantPredictor(guard.home, name="home")
         else:
@@ -72,7 +99,9 @@ def run(args: argparse.Namespace) -> int:
         meta = {
             "source": getattr(source, "name", args.source),
             "model": args.model,
-            "intrinsics": {k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")},
+            "intrinsics": {
+                k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")
+            },
             "joint_names": list(guard.limits.names),
             "vmax": args.vmax,
             "min_cutoff": args.min_cutoff,

@@ -16,9 +16,34 @@ from .predictor import (
     load_predictor,
 )
 from .record import Recorder, Session, load_session
-from .safety import CollisionChecker, CoreCollision, SafetyGuard, Verdict, command_violations, make_guard
-from .sinks import Command, JsonLinesSink, Ros2Sink, Sink, UdpSink, joint_state, open_sink, trajectory_goals
-from .sources import ArraySource, Frame, PngFolderSource, RealSenseSource, Source, file_source, open_source, save_frames
+from .safety import (
+    CollisionChecker,
+    CoreCollision,
+    SafetyGuard,
+    Verdict,
+    command_violations,
+    make_guard,
+)
+from .sinks import (
+    Command,
+    JsonLinesSink,
+    Ros2Sink,
+    Sink,
+    UdpSink,
+    joint_state,
+    open_sink,
+    trajectory_goals,
+)
+from .sources import (
+    ArraySource,
+    Frame,
+    PngFolderSource,
+    RealSenseSource,
+    Source,
+    file_source,
+    open_source,
+    save_frames,
+)
 from .stats import JointErrors, Summary
 
 __all__ = [

@@ -13,7 +13,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 
-def coupled_pairs(names: Sequence[str], fingers: Sequence[str] | None = None) -> list[tuple[int, int]]:
+def coupled_pairs(
+    names: Sequence[str], fingers: Sequence[str] | None = None
+) -> list[tuple[int, int]]:
     """(J1, J2) index pairs of the tendon-coupled fingers: FF, MF, RF, LF (not the thumb)."""
     if fingers is None:
         from shadowmap.hand import FINGERS
@@ -41,7 +43,9 @@ class JointLimits:
         self.upper = np.array(upper, dtype=np.float64)
         n = len(self.names)
         if self.lower.shape != (n,) or self.upper.shape != (n,):
-            raise ValueError(f"JointLimits: {n} names but limits of shape {self.lower.shape}/{self.upper.shape}")
+            raise ValueError(
+                f"JointLimits: {n} names but limits of shape {self.lower.shape}/{self.upper.shape}"
+            )
         if not (np.isfinite(self.lower).all() and np.isfinite(self.upper).all()):
             raise ValueError("JointLimits: limits must be finite")
         if (self.lower > self.upper).any():
@@ -59,7 +63,9 @@ class JointLimits:
     def dof(self) -> int:
         return len(self.names)
 
-    def project(self, q: NDArray[np.float64], out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    def project(
+        self, q: NDArray[np.float64], out: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         """Nearest in-limit, coupling-respecting vector; ``q`` must be finite."""
         out = np.clip(q, self.lower, self.upper, out=out)
         if self.j1.size:
@@ -98,7 +104,9 @@ class VelocityLimiter:
     true through the step (the step is monotone in both arguments).
     """
 
-    def __init__(self, limits: JointLimits, vmax: float | ArrayLike = 3.0, max_dt: float = 0.1) -> None:
+    def __init__(
+        self, limits: JointLimits, vmax: float | ArrayLike = 3.0, max_dt: float = 0.1
+    ) -> None:
         v = np.broadcast_to(np.asarray(vmax, dtype=np.float64), (limits.dof,)).copy()
         if not (np.isfinite(v).all() and (v > 0).all()):
             raise ValueError(f"velocity limit must be positive and finite, got {vmax}")
@@ -111,7 +119,11 @@ class VelocityLimiter:
         self._step = np.empty_like(v)
 
     def apply(
-        self, prev: NDArray[np.float64], target: NDArray[np.float64], dt: float, out: NDArray[np.float64]
+        self,
+        prev: NDArray[np.float64],
+        target: NDArray[np.float64],
+        dt: float,
+        out: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """``prev`` moved toward ``target`` by at most ``vmax * min(dt, max_dt)``."""
         dt = min(max(float(dt), 0.0), self.max_dt)
@@ -152,7 +164,10 @@ class OneEuroFilter:
         if self._x is None or t <= self._t:
             # first sample, or a clock that did not advance: nothing to smooth over
             if self._x is None:
-                self._x, self._dx = x.astype(np.float64, copy=True), np.zeros_like(x, dtype=np.float64)
+                self._x, self._dx = (
+                    x.astype(np.float64, copy=True),
+                    np.zeros_like(x, dtype=np.float64),
+                )
                 self._t = t
             return self._x.copy()
         dt = t - self._t

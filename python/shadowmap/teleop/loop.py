@@ -86,7 +86,9 @@ class TeleopLoop:
     # -- one command --------------------------------------------------------
     def _emit(self, v: Verdict, t: float, frame: Frame | None, crop, raw, times: dict) -> None:
         prev = self._prev
-        bad = self.guard.violations(v.q, None if prev is None else prev.q, 0.0 if prev is None else t - prev.t)
+        bad = self.guard.violations(
+            v.q, None if prev is None else prev.q, 0.0 if prev is None else t - prev.t
+        )
         if bad:  # the guard let something through: never send it, re-send the last sent pose
             self.say(f"BUG: unsafe command blocked ({'; '.join(bad[:3])}); holding")
             q = prev.q.copy() if prev is not None else self.guard.home.copy()
@@ -118,7 +120,12 @@ class TeleopLoop:
         if self.recorder is not None:
             rec = self.recorder.frame(np.asarray(frame.depth)) if frame is not None else -1
             self.recorder.command(cmd, raw, times, rec)
-        if frame is not None and self.errors is not None and self.truth is not None and v.status != "hold":
+        if (
+            frame is not None
+            and self.errors is not None
+            and self.truth is not None
+            and v.status != "hold"
+        ):
             gt = self.truth(frame)
             if gt is not None:
                 self.errors.add(v.q, gt)
@@ -132,7 +139,9 @@ class TeleopLoop:
             reason = depth
         else:
             try:
-                c = locate_hand(depth, self.source.intrinsics, self.opt.crop, self.opt.near, self.opt.far)
+                c = locate_hand(
+                    depth, self.source.intrinsics, self.opt.crop, self.opt.near, self.opt.far
+                )
                 if c is None:
                     reason = "hand lost (no hand-sized object in range)"
                 else:
@@ -182,7 +191,11 @@ class TeleopLoop:
     # -- the session ----------------------------------------------------------
     def run(self, max_frames: int | None = None, duration: float | None = None) -> Summary:
         """Runs until the source ends, ``max_frames``/``duration`` is reached, or a clean stop."""
-        live = self.opt.live if self.opt.live is not None else bool(getattr(self.source, "live", False))
+        live = (
+            self.opt.live
+            if self.opt.live is not None
+            else bool(getattr(self.source, "live", False))
+        )
         self.capture = Capture(self.source, live)
         self.workers = [SinkWorker(s, self.opt.max_sink_errors) for s in self.sinks]
         self._pred_errors = 0
@@ -224,10 +237,15 @@ class TeleopLoop:
                 for w in self.workers:
                     if w.failed and w.name_ not in blocked_said:
                         blocked_said.add(w.name_)
-                        self.say(f"sink {w.name_} failed {w.errors} times ({w.last_error}); dropped")
+                        self.say(
+                            f"sink {w.name_} failed {w.errors} times ({w.last_error}); dropped"
+                        )
                     elif w.blocked_for() > self.opt.sink_block_warn and w.name_ not in blocked_said:
                         blocked_said.add(w.name_)
-                        self.say(f"sink {w.name_} blocked for {w.blocked_for():.1f} s; newer commands replace unsent ones")
+                        self.say(
+                            f"sink {w.name_} blocked for {w.blocked_for():.1f} s; "
+                            "newer commands replace unsent ones"
+                        )
                     elif w.busy_since is None and w.name_ in blocked_said and not w.failed:
                         blocked_said.discard(w.name_)
                         self.say(f"sink {w.name_} responding again")
@@ -251,7 +269,8 @@ class TeleopLoop:
         lat = self.workers[0].latency.recent(200) if self.workers else np.zeros(0)
         lat_s = f" | latency p99 {np.percentile(lat, 99) * 1e3:.1f} ms" if lat.size else ""
         print(
-            f"\r[teleop] {s.frames / max(elapsed, 1e-9):6.1f} fps | {parts} ms{lat_s} | holds {s.statuses['hold']}   ",
+            f"\r[teleop] {s.frames / max(elapsed, 1e-9):6.1f} fps | {parts} ms{lat_s} "
+            f"| holds {s.statuses['hold']}   ",
             end="",
             file=self.log,
             flush=True,

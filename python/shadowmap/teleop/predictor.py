@@ -43,7 +43,9 @@ class SequencePredictor:
     def __init__(self, qs: ArrayLike, name: str = "sequence") -> None:
         self.qs = np.asarray(qs, dtype=np.float64)
         if self.qs.ndim != 2 or len(self.qs) == 0:
-            raise ValueError(f"SequencePredictor: expected a (T, dof) array, got shape {self.qs.shape}")
+            raise ValueError(
+                f"SequencePredictor: expected a (T, dof) array, got shape {self.qs.shape}"
+            )
         self.name = name
         self.i = 0
 
@@ -56,7 +58,9 @@ class SequencePredictor:
 class FunctionPredictor:
     """Any ``crop -> joints`` callable."""
 
-    def __init__(self, fn: Callable[[NDArray[np.float32]], ArrayLike], name: str = "function") -> None:
+    def __init__(
+        self, fn: Callable[[NDArray[np.float32]], ArrayLike], name: str = "function"
+    ) -> None:
         self.fn, self.name = fn, name
 
     def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:

@@ -20,7 +20,7 @@ Renderer = Callable[[NDArray[np.float64]], NDArray[np.uint8]]  # q -> (S, S, 3) 
 
 
 def depth_renderer(hand, size: int = 200) -> Renderer | None:
-    """The commanded hand rendered as depth from the frontal TeachNet view, or None without a renderer."""
+    """The commanded hand as depth from the frontal TeachNet view; None without a renderer."""
     import shadowmap
 
     views = getattr(shadowmap, "teachnet_views", None)
@@ -51,7 +51,10 @@ def skeleton_renderer(hand, size: int = 200) -> Renderer:
     """Keypoint chains from FK, looking at the palm (palm frame x right, z up)."""
     import shadowmap
 
-    chains = [[f"{f}{k}" for k in ("knuckle", "proximal", "middle", "distal", "tip")] for f in shadowmap.FINGERS]
+    chains = [
+        [f"{f}{k}" for k in ("knuckle", "proximal", "middle", "distal", "tip")]
+        for f in shadowmap.FINGERS
+    ]
     chains = [[link for link in c if link in hand.link_names] for c in chains]
     links = ["palm"] + [link for c in chains for link in c]
     scale = size / 0.26
@@ -75,7 +78,15 @@ def skeleton_renderer(hand, size: int = 200) -> Renderer:
 class PreviewSink(Sink):
     """Writes ``out/preview_%06d.png`` (mode ``png``) or ``out/preview.mp4`` (mode ``video``)."""
 
-    def __init__(self, out: str | Path, hand=None, mode: str = "png", size: int = 200, fps: float = 30.0, render: Renderer | None = None) -> None:
+    def __init__(
+        self,
+        out: str | Path,
+        hand=None,
+        mode: str = "png",
+        size: int = 200,
+        fps: float = 30.0,
+        render: Renderer | None = None,
+    ) -> None:
         if mode not in ("png", "video"):
             raise ValueError(f"preview mode must be png or video, got {mode!r}")
         self.out, self.mode, self.size, self.fps = Path(out), mode, int(size), float(fps)
@@ -94,13 +105,17 @@ class PreviewSink(Sink):
         left = np.zeros((s, s, 3), np.uint8)
         if cmd.crop is not None:
             g = ((1.0 - np.clip(cmd.crop, -1, 1)) * 127.5).astype(np.uint8)  # near = bright
-            left = cv2.cvtColor(cv2.resize(g, (s, s), interpolation=cv2.INTER_NEAREST), cv2.COLOR_GRAY2BGR)
+            left = cv2.cvtColor(
+                cv2.resize(g, (s, s), interpolation=cv2.INTER_NEAREST), cv2.COLOR_GRAY2BGR
+            )
         right = np.ascontiguousarray(self.render(cmd.q))
         if right.shape != (s, s, 3):
             right = cv2.resize(right, (s, s))
         img = np.concatenate([left, right], axis=1)
         colour = (80, 220, 80) if cmd.status in ("ok", "clamped") else (60, 60, 255)
-        cv2.putText(img, f"{cmd.seq} {cmd.status}", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, 1)
+        cv2.putText(
+            img, f"{cmd.seq} {cmd.status}", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, 1
+        )
         return img
 
     def send(self, cmd: Command) -> None:
@@ -110,7 +125,9 @@ class PreviewSink(Sink):
         else:
             if self.writer is None:
                 path = str(self.out / "preview.mp4")
-                self.writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), self.fps, img.shape[1::-1])
+                self.writer = cv2.VideoWriter(
+                    path, cv2.VideoWriter_fourcc(*"mp4v"), self.fps, img.shape[1::-1]
+                )
                 if not self.writer.isOpened():
                     raise OSError(f"opencv cannot write video to {path}")
             self.writer.write(img)

@@ -128,7 +128,9 @@ class SafetyGuard:
         bad = ~np.isfinite(q)
         if bad.any():
             names = [self.limits.names[i] for i in np.flatnonzero(bad)]
-            return self.hold(t, f"non-finite prediction for {names[:4]}{'...' if len(names) > 4 else ''}")
+            return self.hold(
+                t, f"non-finite prediction for {names[:4]}{'...' if len(names) > 4 else ''}"
+            )
         target = self.limits.project(q)
         clamped = not np.allclose(target, q, rtol=0.0, atol=1e-9)
         if self.smoothing is not None:
@@ -146,7 +148,9 @@ class SafetyGuard:
         self.t_last = t
         return Verdict(self.last.copy(), status, "" if status == "ok" else status, d)
 
-    def _resolve(self, cand: NDArray[np.float64], dt: float) -> tuple[NDArray[np.float64] | None, str, float]:
+    def _resolve(
+        self, cand: NDArray[np.float64], dt: float
+    ) -> tuple[NDArray[np.float64] | None, str, float]:
         """A collision-free replacement for ``cand`` that still obeys limits and speed."""
         make_safe = getattr(self.collision, "make_safe", None)
         if make_safe is not None:
@@ -172,8 +176,12 @@ class SafetyGuard:
             return None, "hold", self.collision.min_distance(cand)
         return self.last + lo * step, "backed-off", d_lo
 
-    def violations(self, q: NDArray[np.float64], prev: NDArray[np.float64] | None, dt: float) -> list[str]:
-        return command_violations(q, prev, dt, self.limits, self.velocity.vmax, self.collision, self.margin)
+    def violations(
+        self, q: NDArray[np.float64], prev: NDArray[np.float64] | None, dt: float
+    ) -> list[str]:
+        return command_violations(
+            q, prev, dt, self.limits, self.velocity.vmax, self.collision, self.margin
+        )
 
 
 def command_violations(

@@ -46,7 +46,9 @@ class Command:
 
 class Sink:
     name = "sink"
-    queue = 1  # commands kept while the sink is busy; 1 = only the newest (a robot wants no backlog)
+    queue = (
+        1  # commands kept while the sink is busy; 1 = only the newest (a robot wants no backlog)
+    )
 
     def send(self, cmd: Command) -> None:
         raise NotImplementedError
@@ -84,7 +86,11 @@ def joint_state(cmd: Command) -> dict:
     """A sensor_msgs/JointState-like dict (header stamp, name, position)."""
     sec = int(cmd.stamp)
     return {
-        "header": {"seq": cmd.seq, "stamp": {"sec": sec, "nanosec": int((cmd.stamp - sec) * 1e9)}, "frame_id": ""},
+        "header": {
+            "seq": cmd.seq,
+            "stamp": {"sec": sec, "nanosec": int((cmd.stamp - sec) * 1e9)},
+            "frame_id": "",
+        },
         "name": list(cmd.names),
         "position": [float(x) for x in cmd.q],
         "velocity": [],
@@ -122,7 +128,10 @@ WRIST_TOPIC = "/rh_wr_trajectory_controller/command"
 def trajectory_goals(cmd: Command, prefix: str = "rh_", horizon: float = 0.05) -> dict[str, dict]:
     """Topic -> JointTrajectory fields (names, one point reached ``horizon`` s ahead)."""
     out: dict[str, dict] = {}
-    for topic, pick in ((HAND_TOPIC, lambda n: not n.startswith("WR")), (WRIST_TOPIC, lambda n: n.startswith("WR"))):
+    for topic, pick in (
+        (HAND_TOPIC, lambda n: not n.startswith("WR")),
+        (WRIST_TOPIC, lambda n: n.startswith("WR")),
+    ):
         idx = [i for i, n in enumerate(cmd.names) if pick(n)]
         if idx:
             out[topic] = {
@@ -136,13 +145,21 @@ def trajectory_goals(cmd: Command, prefix: str = "rh_", horizon: float = 0.05) -
 class Ros2Sink(Sink):
     """trajectory_msgs/JointTrajectory on the Shadow controllers' topics via rclpy."""
 
-    def __init__(self, prefix: str = "rh_", horizon: float = 0.05, wrist: bool = True, node_name: str = "shadowmap_teleop") -> None:
+    def __init__(
+        self,
+        prefix: str = "rh_",
+        horizon: float = 0.05,
+        wrist: bool = True,
+        node_name: str = "shadowmap_teleop",
+    ) -> None:
         try:
             import rclpy
             from builtin_interfaces.msg import Duration
             from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
         except ImportError as e:
-            raise RuntimeError("the ros2 sink needs a sourced ROS 2 environment (rclpy, trajectory_msgs)") from e
+            raise RuntimeError(
+                "the ros2 sink needs a sourced ROS 2 environment (rclpy, trajectory_msgs)"
+            ) from e
         self._types = (JointTrajectory, JointTrajectoryPoint, Duration)
         self._rclpy = rclpy
         if not rclpy.ok():
@@ -161,7 +178,9 @@ class Ros2Sink(Sink):
             msg.joint_names = g["joint_names"]
             pt = JointTrajectoryPoint()
             pt.positions = g["positions"]
-            pt.time_from_start = Duration(sec=g["time_from_start"][0], nanosec=g["time_from_start"][1])
+            pt.time_from_start = Duration(
+                sec=g["time_from_start"][0], nanosec=g["time_from_start"][1]
+            )
             msg.points = [pt]
             self.pubs[topic].publish(msg)
 
@@ -185,5 +204,10 @@ def open_sink(spec: str, hand=None) -> Sink:
     if kind in ("preview", "video"):
         from .preview import PreviewSink
 
-        return PreviewSink(arg or "preview", hand=hand, mode="png" if kind == "preview" else "video")
-    raise ValueError(f"unknown sink {spec!r}; choose jsonl[:PATH], udp[:HOST:PORT], ros2, preview:DIR or video:DIR")
+        return PreviewSink(
+            arg or "preview", hand=hand, mode="png" if kind == "preview" else "video"
+        )
+    raise ValueError(
+        f"unknown sink {spec!r}; "
+        "choose jsonl[:PATH], udp[:HOST:PORT], ros2, preview:DIR or video:DIR"
+    )

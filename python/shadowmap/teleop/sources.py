@@ -80,7 +80,9 @@ class ArraySource(_Paced):
         super().__init__(fps)
         self.frames = frames if isinstance(frames, np.ndarray) else np.asarray(frames)
         if self.frames.ndim != 3 or len(self.frames) == 0:
-            raise ValueError(f"{name}: expected a non-empty (N, H, W) depth array, got shape {self.frames.shape}")
+            raise ValueError(
+                f"{name}: expected a non-empty (N, H, W) depth array, got shape {self.frames.shape}"
+            )
         self.keypoints = None if keypoints is None else np.asarray(keypoints, dtype=np.float64)
         self.joints = None if joints is None else np.asarray(joints, dtype=np.float64)
         self.intrinsics, self.loop, self.name = intrinsics, loop, name
@@ -109,7 +111,12 @@ class ArraySource(_Paced):
 class PngFolderSource(_Paced):
     """A folder of 16-bit depth PNGs (BigHand layout: ``image_D%08d.png``), in name order."""
 
-    def __init__(self, folder: str | Path, intrinsics: Intrinsics = BIGHAND_INTRINSICS, fps: float | None = None) -> None:
+    def __init__(
+        self,
+        folder: str | Path,
+        intrinsics: Intrinsics = BIGHAND_INTRINSICS,
+        fps: float | None = None,
+    ) -> None:
         super().__init__(fps)
         self.folder = Path(folder)
         self.files = sorted(self.folder.glob("*.png"))
@@ -135,7 +142,12 @@ class PngFolderSource(_Paced):
         return Frame(img, self.i - 1, time.perf_counter())
 
 
-def file_source(path: str | Path, intrinsics: Intrinsics = BIGHAND_INTRINSICS, fps: float | None = None, loop: bool = False) -> Source:
+def file_source(
+    path: str | Path,
+    intrinsics: Intrinsics = BIGHAND_INTRINSICS,
+    fps: float | None = None,
+    loop: bool = False,
+) -> Source:
     """``file:PATH``: a folder of 16-bit PNGs, an ``.npy`` (N, H, W) array or an ``.npz``.
 
     An ``.npz`` holds ``depth`` (N, H, W) and optionally ``keypoints`` (N, 21, 3)
@@ -157,7 +169,12 @@ def file_source(path: str | Path, intrinsics: Intrinsics = BIGHAND_INTRINSICS, f
     raise ValueError(f"file source: {path} is neither a folder of PNGs nor an .npy/.npz array file")
 
 
-def save_frames(path: str | Path, depth: ArrayLike, keypoints: ArrayLike | None = None, joints: ArrayLike | None = None) -> Path:
+def save_frames(
+    path: str | Path,
+    depth: ArrayLike,
+    keypoints: ArrayLike | None = None,
+    joints: ArrayLike | None = None,
+) -> Path:
     """Writes an ``.npz`` that :func:`file_source` reads back."""
     arrays = {"depth": np.asarray(depth)}
     if keypoints is not None:
@@ -172,12 +189,15 @@ def save_frames(path: str | Path, depth: ArrayLike, keypoints: ArrayLike | None 
 class RealSenseSource(Source):
     """An Intel RealSense depth camera through pyrealsense2 (an optional extra)."""
 
-    def __init__(self, width: int = 640, height: int = 480, fps: int = 60, timeout_ms: int = 1000) -> None:
+    def __init__(
+        self, width: int = 640, height: int = 480, fps: int = 60, timeout_ms: int = 1000
+    ) -> None:
         try:
             import pyrealsense2 as rs
         except ImportError as e:
             raise RuntimeError(
-                "the realsense source needs pyrealsense2 (pip install pyrealsense2) and a connected camera"
+                "the realsense source needs pyrealsense2 (pip install pyrealsense2) "
+                "and a connected camera"
             ) from e
         self.rs, self.timeout_ms, self.name = rs, timeout_ms, "realsense"
         self.pipeline = rs.pipeline()
@@ -207,11 +227,18 @@ def synthetic_source(seed: int = 0, fps: float | None = None, frames: int | None
     try:
         from shadowmap.data import synthetic  # noqa: F401
     except ImportError as e:
-        raise RuntimeError(f"the synthetic source needs shadowmap.data.synthetic, not in this build ({e})") from e
+        raise RuntimeError(
+            f"the synthetic source needs shadowmap.data.synthetic, not in this build ({e})"
+        ) from e
     raise RuntimeError("the synthetic source is not wired to the generator yet")
 
 
-def open_source(spec: str, fps: float | None = None, intrinsics: Intrinsics = BIGHAND_INTRINSICS, loop: bool = False) -> Source:
+def open_source(
+    spec: str,
+    fps: float | None = None,
+    intrinsics: Intrinsics = BIGHAND_INTRINSICS,
+    loop: bool = False,
+) -> Source:
     """``synthetic[:SEED]``, ``file:PATH`` or ``realsense``."""
     kind, _, arg = spec.partition(":")
     if kind == "synthetic":

@@ -41,7 +41,9 @@ class Ring:
 class JointErrors:
     """Commanded joints against ground truth: per-joint mean |error|, fraction under a max error."""
 
-    def __init__(self, names: tuple[str, ...], threshold: float = 0.2, active: ArrayLike | None = None) -> None:
+    def __init__(
+        self, names: tuple[str, ...], threshold: float = 0.2, active: ArrayLike | None = None
+    ) -> None:
         self.names = names
         self.active = np.arange(len(names)) if active is None else np.asarray(active, dtype=np.intp)
         self.threshold = threshold
@@ -62,7 +64,8 @@ class JointErrors:
         return {
             "frames": self.n,
             "mean_abs_rad": float(per[self.active].mean()),
-            f"fraction_max_under_{self.threshold}": self.under / self.n,
+            "threshold_rad": self.threshold,
+            "fraction_max_under_threshold": self.under / self.n,
             "per_joint_rad": {self.names[i]: float(per[i]) for i in self.active},
         }
 
@@ -102,7 +105,9 @@ class Summary:
         }
 
     def format(self) -> str:
-        ms = lambda s: f"{s.get('mean', float('nan')) * 1e3:7.2f} {s.get('p50', float('nan')) * 1e3:7.2f} {s.get('p99', float('nan')) * 1e3:7.2f}"  # noqa: E731
+        def ms(s: dict) -> str:
+            return " ".join(f"{s.get(k, float('nan')) * 1e3:7.2f}" for k in ("mean", "p50", "p99"))
+
         lines = [
             f"teleop: {self.frames} frames, {self.commands} commands in {self.seconds:.1f} s "
             f"({self.fps:.1f} frames/s); stopped: {self.stop}",
@@ -114,9 +119,14 @@ class Summary:
         if self.holds:
             lines.append("holds: " + "; ".join(f"{k} x{v}" for k, v in self.holds.most_common(6)))
         for name, s in self.sinks.items():
-            lines.append(f"sink {name}: sent {s['sent']}, dropped {s['dropped']}, errors {s['errors']}{' (FAILED)' if s['failed'] else ''}")
+            failed = " (FAILED)" if s["failed"] else ""
+            counts = f"sent {s['sent']}, dropped {s['dropped']}, errors {s['errors']}"
+            lines.append(f"sink {name}: {counts}{failed}")
         if self.errors.get("frames"):
             e = self.errors
-            frac = next(v for k, v in e.items() if k.startswith("fraction"))
-            lines.append(f"joint error vs truth: mean {e['mean_abs_rad']:.3f} rad, {frac:.1%} of frames max < 0.2 rad")
+            lines.append(
+                f"joint error vs truth: mean {e['mean_abs_rad']:.3f} rad, "
+                f"{e['fraction_max_under_threshold']:.1%} of frames with max < "
+                f"{e['threshold_rad']} rad"
+            )
         return "\n".join(lines)

@@ -147,7 +147,7 @@ class SinkWorker(threading.Thread):
         return 0.0 if b is None else time.perf_counter() - b
 
     def close(self, timeout: float = 2.0) -> bool:
-        """Stops after the pending command; False when the sink is still blocked after ``timeout``."""
+        """Stops after the pending commands; False if the sink still blocks after ``timeout``."""
         with self.cond:
             self.closing = True
             self.cond.notify()
