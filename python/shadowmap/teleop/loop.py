@@ -39,6 +39,7 @@ class LoopOptions:
     max_predictor_errors: int = 100  # consecutive failures before stopping
     max_sink_errors: int = 50
     sink_block_warn: float = 0.5  # s inside one send before saying the sink blocks
+    track_scale: float = 1.5  # search the hand within this many cubes of the last centre; 0: off
     live: bool | None = None  # drop old frames when behind; default: the source's ``live``
     display: bool = True
     display_period: float = 1.0
@@ -67,6 +68,7 @@ class TeleopLoop:
         self.summary = Summary()
         self._said = ""
         self._prev: Command | None = None
+        self._centre: NDArray[np.float64] | None = None
 
     # -- messages ---------------------------------------------------------
     def say(self, msg: str) -> None:
@@ -139,9 +141,7 @@ class TeleopLoop:
             reason = depth
         else:
             try:
-                c = locate_hand(
-                    depth, self.source.intrinsics, self.opt.crop, self.opt.near, self.opt.far
-                )
+                c = self._locate(depth)
                 if c is None:
                     reason = "hand lost (no hand-sized object in range)"
                 else:
@@ -174,6 +174,25 @@ class TeleopLoop:
         self.stage["filter"].add(times["filter"])
         self._state(v.reason if v.status == "hold" else "", frame.index)
         self._emit(v, t, frame, crop, raw, times)
+
+    def _locate(self, depth: NDArray) -> NDArray[np.float64] | None:
+        """Hand centre; while tracking, searched first in a window around the last one."""
+        intr, spec, o = self.source.intrinsics, self.opt.crop, self.opt
+        c = None
+        if o.track_scale > 0 and self._centre is not None:
+            u, v, z = self._centre
+            hu = o.track_scale * spec.cube[0] / 2 * intr.fx / z
+            hv = o.track_scale * spec.cube[1] / 2 * intr.fy / z
+            u0, v0 = max(int(u - hu), 0), max(int(v - hv), 0)
+            u1, v1 = min(int(u + hu) + 1, depth.shape[1]), min(int(v + hv) + 1, depth.shape[0])
+            if u1 > u0 and v1 > v0:
+                c = locate_hand(depth[v0:v1, u0:u1], intr, spec, o.near, o.far)
+                if c is not None:
+                    c = c + np.array([u0, v0, 0.0])
+        if c is None:
+            c = locate_hand(depth, intr, spec, o.near, o.far)
+        self._centre = c
+        return c
 
     def _check(self, frame: Frame) -> NDArray | str:
         """The frame's depth, or why it is unusable."""
