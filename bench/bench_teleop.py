@@ -133,7 +133,8 @@ def main() -> int:
     s, loop = run(pred, guard, depth, a.seconds, fps=a.fps)
     lat = s.latency
     print(
-        f"\nlive camera at {a.fps:g} fps: processed {s.fps:.1f} frames/s, dropped {loop.capture.dropped}; "
+        f"\nlive camera at {a.fps:g} fps: processed {s.fps:.1f} frames/s, "
+        f"dropped {loop.capture.dropped}; "
         f"camera->command p50 {lat['p50'] * 1e3:.2f} ms, p99 {lat['p99'] * 1e3:.2f} ms"
     )
     print(s.format())
