@@ -26,6 +26,7 @@ import shadowmap
 from shadowmap.teleop import (
     ArraySource,
     ConstantPredictor,
+    JointErrors,
     LoopOptions,
     Sink,
     TeleopLoop,
@@ -57,18 +58,20 @@ def architecture(name: str):
     return fastest([TorchPredictor(policy), _onnx_of(policy)])
 
 
-def frames(n: int) -> tuple[np.ndarray, str]:
+def frames(n: int) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """(N, 480, 640) depth, the retargeted truth (N, 24) when available, and what they are."""
     try:
-        from shadowmap.teleop.sources import synthetic_source
+        from shadowmap.data.synthetic import SyntheticHands
 
-        src = synthetic_source(seed=0)
-        out = np.stack([src.read().depth for _ in range(n)])
-        return out, "synthetic hands"
+        fr = SyntheticHands(seed=0).sequence(n / 30.0, 30.0)
+        retarget = getattr(shadowmap, "retarget", None)
+        truth = None if retarget is None else np.asarray(retarget(fr.keypoints), np.float64)
+        return fr.depth, truth, "synthetic hand clip (30 Hz gestures)"
     except (RuntimeError, ImportError):
         sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
         from teleop_helpers import blob_sequence
 
-        return blob_sequence(n), "hand-sized discs (no synthetic generator in this build)"
+        return blob_sequence(n), None, "hand-sized discs (no renderer/generator in this build)"
 
 
 def rss_mb() -> float:
@@ -76,11 +79,23 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def run(predictor, guard, depth, seconds, fps=None, sampler=None):
-    src = ArraySource(depth, fps=fps, loop=True)
+def run(predictor, guard, depth, seconds, fps=None, sampler=None, truth=None):
+    src = ArraySource(depth, fps=fps, loop=truth is None, joints=truth)
     src.live = fps is not None
+    errors = None
+    if truth is not None:  # the paper's 17 active joints: no wrist, no J1
+        names = guard.limits.names
+        active = [i for i, n in enumerate(names) if not n.startswith("WR") and not n.endswith("J1")]
+        errors = JointErrors(names, 0.2, active)
     loop = TeleopLoop(
-        src, predictor, guard, [NullSink()], LoopOptions(display=False), log=io.StringIO()
+        src,
+        predictor,
+        guard,
+        [NullSink()],
+        LoopOptions(display=False),
+        log=io.StringIO(),
+        truth=lambda f: f.joints,
+        errors=errors,
     )
     if sampler:
         threading.Thread(target=sampler, args=(loop,), daemon=True).start()
@@ -122,7 +137,7 @@ def main() -> int:
         pred, times = architecture(a.model)
     else:
         pred, times = load_predictor(a.model)
-    depth, kind = frames(a.frames)
+    depth, truth, kind = frames(a.frames)
     print(f"model {a.model}: " + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in times.items()))
     print(f"using {pred.name}; frames: {kind}; guard: {collision}; cpus {os.cpu_count()}")
     out = {"model": a.model, "predictor": pred.name, "predictor_s": times, "frames": kind}
@@ -139,6 +154,17 @@ def main() -> int:
     )
     print(s.format())
     out["live"] = s.to_dict()
+    if truth is not None and a.model not in ("light", "faithful", "none"):
+        guard.reset()
+        s, _ = run(pred, guard, depth, None, truth=truth)
+        e = s.errors
+        print(f"\naccuracy on {e['frames']} tracked frames against the retargeted truth:")
+        print(", ".join(f"{k} {v:.3f}" for k, v in e["per_joint_rad"].items()))
+        print(
+            f"mean {e['mean_abs_rad']:.3f} rad; max error < 0.2 rad on "
+            f"{e['fraction_max_under_threshold']:.1%} of frames"
+        )
+        out["accuracy"] = e
     if a.soak:
         samples = []
 

@@ -41,6 +41,9 @@ class LoopOptions:
     sink_block_warn: float = 0.5  # s inside one send before saying the sink blocks
     track_scale: float = 1.5  # search the hand within this many cubes of the last centre; 0: off
     live: bool | None = None  # drop old frames when behind; default: the source's ``live``
+    # GIL hand-over interval while running (Python's default 5 ms adds up to that much
+    # delay at each thread hand-off: capture -> loop -> sink); None leaves it alone
+    switch_interval: float | None = 0.0005
     display: bool = True
     display_period: float = 1.0
 
@@ -218,6 +221,9 @@ class TeleopLoop:
         self.capture = Capture(self.source, live)
         self.workers = [SinkWorker(s, self.opt.max_sink_errors) for s in self.sinks]
         self._pred_errors = 0
+        old_switch = sys.getswitchinterval()
+        if self.opt.switch_interval:
+            sys.setswitchinterval(self.opt.switch_interval)
         for w in self.workers:
             w.start()
         t_start = time.perf_counter()
@@ -279,6 +285,7 @@ class TeleopLoop:
             s.seconds = time.perf_counter() - t_start
             s.stop = stop or "stopped"
             self._shutdown()
+            sys.setswitchinterval(old_switch)
         return s
 
     def _display(self, elapsed: float) -> None:

@@ -222,15 +222,76 @@ class RealSenseSource(Source):
         self.pipeline.stop()
 
 
-def synthetic_source(seed: int = 0, fps: float | None = None, frames: int | None = None) -> Source:
-    """The embedded default: the synthetic human generator's gesture sequences as noisy depth."""
-    try:
-        from shadowmap.data import synthetic  # noqa: F401
-    except ImportError as e:
-        raise RuntimeError(
-            f"the synthetic source needs shadowmap.data.synthetic, not in this build ({e})"
-        ) from e
-    raise RuntimeError("the synthetic source is not wired to the generator yet")
+class SyntheticSource(_Paced):
+    """The embedded default: smooth gesture clips of synthetic human hands as noisy depth.
+
+    Clip ``k`` is ``SyntheticHands(seed).sequence(clip_s, rate_hz, subject=k % subjects,
+    seed=k)``; the next clip is rendered in the background while this one plays.
+    Frames carry the keypoints and, when this build can retarget, the retargeted
+    joints as ground truth. Paced at ``fps`` (default ``rate_hz``), like a camera.
+    """
+
+    live = True
+
+    def __init__(
+        self,
+        seed: int = 0,
+        clip_s: float = 10.0,
+        rate_hz: float = 30.0,
+        fps: float | None = None,
+        clips: int | None = None,
+        subjects: int = 4,
+        truth: bool = True,
+    ) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        try:
+            from shadowmap.data.synthetic import SyntheticHands
+        except ImportError as e:
+            raise RuntimeError(f"the synthetic source needs shadowmap.data.synthetic ({e})") from e
+        super().__init__(rate_hz if fps is None else fps)
+        self.gen = SyntheticHands(seed=seed, subjects=subjects)
+        self.gen.camera()  # fails now, with its message, if this build cannot render
+        self.intrinsics, self.name = self.gen.intrinsics, f"synthetic:{seed}"
+        self.clip_s, self.rate_hz, self.clips, self.truth = clip_s, rate_hz, clips, truth
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="teleop-synthetic")
+        self._k, self._j, self._n = 0, 0, 0
+        self._cur = self._clip(0)
+        self._next = self._pool.submit(self._clip, 1)
+
+    def _clip(self, k: int):
+        fr = self.gen.sequence(self.clip_s, self.rate_hz, subject=k % len(self.gen.hands), seed=k)
+        joints = None
+        if self.truth:
+            import shadowmap
+
+            retarget = getattr(shadowmap, "retarget", None)
+            if retarget is not None:
+                joints = np.asarray(retarget(fr.keypoints), dtype=np.float64)
+        return fr.depth, fr.keypoints, joints
+
+    def read(self) -> Frame | None:
+        depth, kp, joints = self._cur
+        if self._j >= len(depth):
+            self._k += 1
+            if self.clips is not None and self._k >= self.clips:
+                return None
+            self._cur, self._j = self._next.result(), 0
+            self._next = self._pool.submit(self._clip, self._k + 1)
+            depth, kp, joints = self._cur
+        j = self._j
+        self._j += 1
+        self._n += 1
+        self._pace()
+        gt = None if joints is None else joints[j]
+        return Frame(depth[j], self._n - 1, time.perf_counter(), kp[j], gt)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+def synthetic_source(seed: int = 0, fps: float | None = None, clips: int | None = None) -> Source:
+    return SyntheticSource(seed, fps=fps, clips=clips)
 
 
 def open_source(
