@@ -295,3 +295,34 @@ def test_cli_dry_run(tmp_path, hand):
     assert len(lines) == 11
     assert json.loads((tmp_path / "s.json").read_text())["frames"] == 10
     assert len(load_session(tmp_path / "rec").records) == 11
+
+
+def test_a_killed_session_loads_up_to_its_last_whole_record(tmp_path):
+    intr = shadowmap.data.camera.BIGHAND_INTRINSICS
+    meta = {
+        "intrinsics": {k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")}
+    }
+    rec = Recorder(tmp_path / "s", meta, 100)
+    for i in range(3):
+        rec.command(cmd(seq=i), np.zeros(24), {"crop": 0.001})
+    rec.close()
+    with open(tmp_path / "s" / "commands.jsonl", "a") as f:
+        f.write('{"seq": 3, "stamp": 17')  # killed mid-write
+    s = load_session(tmp_path / "s")
+    assert len(s.records) == 3 and len(s.crops) == 3 and s.frames is None
+    with pytest.raises(ValueError, match="without frames"):
+        s.source()
+    with pytest.raises(FileNotFoundError, match="not a recorded"):
+        load_session(tmp_path)
+
+
+def test_joint_errors_against_truth():
+    from shadowmap.teleop import JointErrors
+
+    e = JointErrors(("a", "b", "c"), 0.2, active=[0, 1])
+    e.add(np.array([0.0, 0.1, 5.0]), np.zeros(3))  # c is not active: ignored
+    e.add(np.array([0.3, 0.1, 0.0]), np.zeros(3))
+    d = e.to_dict()
+    assert d["frames"] == 2 and d["fraction_max_under_threshold"] == 0.5
+    assert d["per_joint_rad"] == pytest.approx({"a": 0.15, "b": 0.1})
+    assert d["mean_abs_rad"] == pytest.approx(0.125)

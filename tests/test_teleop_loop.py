@@ -223,6 +223,7 @@ def test_blocking_sink_does_not_stall_the_loop(frames):
         ConstantPredictor(mid_pose()),
         [blocking, good],
         sink_block_warn=0.1,
+        live=False,
     )
     t = time.perf_counter()
     s = loop.run()

@@ -27,9 +27,14 @@ class Frame:
 
 
 class Source:
-    """One camera or recording. ``read`` blocks until the next frame."""
+    """One camera or recording. ``read`` blocks until the next frame.
+
+    ``live``: frames come at the camera's pace whether or not the loop keeps
+    up, so the loop drops stale ones; otherwise every frame is processed.
+    """
 
     name = "source"
+    live = False
     intrinsics: Intrinsics = BIGHAND_INTRINSICS
 
     def read(self) -> Frame | None:
@@ -52,6 +57,7 @@ class _Paced(Source):
         if fps is not None and not (np.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be positive, got {fps}")
         self.period = None if fps is None else 1.0 / fps
+        self.live = fps is not None  # paced like a camera
         self._next = 0.0
 
     def _pace(self) -> None:
@@ -188,6 +194,8 @@ def save_frames(
 
 class RealSenseSource(Source):
     """An Intel RealSense depth camera through pyrealsense2 (an optional extra)."""
+
+    live = True
 
     def __init__(
         self, width: int = 640, height: int = 480, fps: int = 60, timeout_ms: int = 1000
