@@ -51,11 +51,11 @@ def architecture(name: str):
     from shadowmap.learning.data import _fake_space
     from shadowmap.learning.runs import build_model
 
-    from shadowmap.teleop.predictor import _onnx_of
+    from shadowmap.teleop.predictor import _onnx_of, _onnx_variants
 
     model = build_model("hard-late", name, _fake_space(None)).eval()
     policy = model.policy("human").eval()
-    return fastest([TorchPredictor(policy), _onnx_of(policy)])
+    return fastest([TorchPredictor(policy), *_onnx_variants(_onnx_of(policy))])
 
 
 def frames(n: int) -> tuple[np.ndarray, np.ndarray | None, str]:

@@ -203,7 +203,8 @@ def test_torch_and_onnx_predictors_agree_and_the_faster_is_picked(tmp_path):
     assert a.shape == b.shape == (24,) and a.dtype == np.float64
     np.testing.assert_allclose(a, b, atol=1e-5)
     p, times = load_predictor(tmp_path)
-    assert set(times) == {"onnx", "torchscript"} and p.name == min(times, key=times.get)
+    assert set(times) == {"onnx", "onnx-1thread", "torchscript"}
+    assert p.name == min(times, key=times.get)
     np.testing.assert_allclose(p.predict(crop), a, atol=1e-5)
     with pytest.raises(FileNotFoundError):
         load_predictor(tmp_path / "missing.onnx")

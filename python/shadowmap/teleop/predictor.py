@@ -99,6 +99,8 @@ class OnnxPredictor:
         opts = ort.SessionOptions()
         if threads:
             opts.intra_op_num_threads = threads
+        # idle pool threads must not spin: on 2 cores they starve capture and the sinks
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
         self.input = self.session.get_inputs()[0].name
         self.name = name
@@ -150,10 +152,10 @@ def load_predictor(spec: str | Path, backend: str = "auto") -> tuple[Predictor, 
     cands: list[Predictor] = []
     want_torch, want_onnx = backend in ("auto", "torch"), backend in ("auto", "onnx")
     if path.is_file() and path.suffix == ".onnx":
-        cands.append(OnnxPredictor(path))
+        cands += _onnx_variants(path)
     elif path.is_dir() and ((path / "policy.onnx").is_file() or (path / "policy.pt").is_file()):
         if want_onnx and (path / "policy.onnx").is_file():
-            cands.append(OnnxPredictor(path / "policy.onnx"))
+            cands += _onnx_variants(path / "policy.onnx")
         if want_torch and (path / "policy.pt").is_file():
             cands.append(_torchscript(path / "policy.pt"))
     else:
@@ -165,7 +167,7 @@ def load_predictor(spec: str | Path, backend: str = "auto") -> tuple[Predictor, 
             if want_torch:
                 cands.append(TorchPredictor(policy, name="torch"))
             if want_onnx:
-                cands.append(_onnx_of(policy))
+                cands += _onnx_variants(_onnx_of(policy))
     if not cands:
         raise ValueError(f"{path}: no {backend} model found")
     return fastest(cands)
@@ -189,9 +191,14 @@ def _run_policy(path: Path):
     return run.model.policy("human").eval()
 
 
-def _onnx_of(policy) -> OnnxPredictor:
+def _onnx_variants(path: Path) -> list[OnnxPredictor]:
+    """One thread and onnxruntime's default: small models often run best on one."""
+    return [OnnxPredictor(path, threads=1, name="onnx-1thread"), OnnxPredictor(path, name="onnx")]
+
+
+def _onnx_of(policy) -> Path:
     from shadowmap.learning.export import export_onnx
 
     out = Path(tempfile.mkdtemp(prefix="shadowmap-teleop-")) / "policy.onnx"
     export_onnx(policy, out)
-    return OnnxPredictor(out)
+    return out
