@@ -267,3 +267,17 @@ def test_tracking_window_finds_the_same_hand_as_a_full_search(frames):
         crops[scale] = np.stack([c.crop for c in sink.cmds[1:]])
     # same centre up to the mean of a window: depth crops agree almost everywhere
     assert np.mean(np.abs(crops[0.0] - crops[1.5]) < 1e-3) > 0.97
+
+
+def test_live_rate_display_and_preview_in_the_loop(frames, tmp_path, hand):
+    from shadowmap.teleop.preview import PreviewSink
+
+    preview = PreviewSink(tmp_path, hand, size=64)
+    lim = limits()
+    g = guard(lim, BallCollision(colliding_pose(lim)))
+    log = io.StringIO()
+    opts = LoopOptions(display=True, display_period=0.01)
+    src = ArraySource(frames[:20], fps=100)
+    s = TeleopLoop(src, ConstantPredictor(mid_pose()), g, [preview], opts, log=log).run()
+    assert s.ok and "fps |" in log.getvalue() and "crop" in log.getvalue()
+    assert len(list(tmp_path.glob("preview_*.png"))) == s.sinks[preview.name]["sent"] > 0
