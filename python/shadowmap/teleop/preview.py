@@ -21,30 +21,20 @@ Renderer = Callable[[NDArray[np.float64]], NDArray[np.uint8]]  # q -> (S, S, 3) 
 
 def depth_renderer(hand, size: int = 200) -> Renderer | None:
     """The commanded hand as depth from the frontal TeachNet view; None without a renderer."""
-    import shadowmap
-
-    views = getattr(shadowmap, "teachnet_views", None)
-    if not hasattr(hand, "render_depth") or views is None:
+    try:
+        from shadowmap.render import depth_preview, hand_center, teachnet_views
+    except ImportError:
         return None
-    cam = views()[0]
-    # the hand fills the centre of the 640x480 frontal view; crop on the palm at the zero pose
-    centre = hand.link_positions(np.zeros(hand.dof), "palm")
-    crop = cam.crop(np.asarray(centre).reshape(3) + np.array([0.0, 0.0, 0.05]), cube=0.3, size=size)
+    if not hasattr(hand, "render_depth"):
+        return None
+    cam = teachnet_views()[0]
+    centre = np.asarray(hand_center(hand, np.zeros(hand.dof)), dtype=np.float64).reshape(3)
 
     def render(q: NDArray[np.float64]) -> NDArray[np.uint8]:
-        d = np.asarray(hand.render_depth(q, crop), dtype=np.float32)
-        return _colour(d)
+        d = hand.render_depth(q, cam, crop=centre, cube=0.3, size=size)
+        return depth_preview(np.asarray(d).reshape(size, size))
 
     return render
-
-
-def _colour(d: NDArray[np.float32]) -> NDArray[np.uint8]:
-    hit = d > 0
-    img = np.zeros(d.shape, np.uint8)
-    if hit.any():
-        lo, hi = float(d[hit].min()), float(d[hit].max())
-        img[hit] = (255 - 200 * (d[hit] - lo) / max(hi - lo, 1e-6)).astype(np.uint8)
-    return cv2.applyColorMap(img, cv2.COLORMAP_VIRIDIS) * hit[..., None].astype(np.uint8)
 
 
 def skeleton_renderer(hand, size: int = 200) -> Renderer:
