@@ -327,3 +327,17 @@ def test_joint_errors_against_truth():
     assert d["frames"] == 2 and d["fraction_max_under_threshold"] == 0.5
     assert d["per_joint_rad"] == pytest.approx({"a": 0.15, "b": 0.1})
     assert d["mean_abs_rad"] == pytest.approx(0.125)
+
+
+def test_preview_with_the_depth_renderer(hand):
+    from shadowmap.teleop.preview import depth_renderer
+
+    render = depth_renderer(hand, 96)
+    if render is None:
+        pytest.skip("this build has no renderer (shadowmap.render / render_depth)")
+    open_img = render(np.zeros(24))
+    fist = np.zeros(24)
+    for n in ("FFJ3", "MFJ3", "RFJ3", "LFJ3"):
+        fist[shadowmap.JOINT_NAMES.index(n)] = 1.4
+    assert open_img.shape == (96, 96, 3) and open_img.any()
+    assert (render(fist) != open_img).mean() > 0.02  # the fingers visibly moved
