@@ -248,7 +248,7 @@ def test_record_and_replay(tmp_path):
     np.testing.assert_array_equal(s.frames[4], frames[4])
     np.testing.assert_allclose(s.q, np.array([c.q for c in sink.cmds]))
     assert np.isnan(s.raw(1)).all() and s.records[1]["status"] == "hold"
-    assert set(s.records[2]["times"]) >= {"crop", "inference", "filter", "send"}
+    assert set(s.records[2]["times"]) >= {"crop", "inference", "filter", "dispatch"}
     # offline: the same raw outputs at the same times through a fresh guard give the same commands
     g2 = guard(lim, BallCollision(colliding_pose(lim)))
     g2.reset(s.t[0])

@@ -115,8 +115,9 @@ class TeleopLoop:
         for w in self.workers:
             if not w.failed:
                 w.submit(cmd)
-        times["send"] = time.perf_counter() - ts
-        self.stage["send"].add(times["send"])
+        times["dispatch"] = (
+            time.perf_counter() - ts
+        )  # the send itself is timed by the sink's worker
         self._prev = cmd
         self.summary.commands += 1
         self.summary.statuses[v.status] += 1
@@ -220,6 +221,8 @@ class TeleopLoop:
         )
         self.capture = Capture(self.source, live)
         self.workers = [SinkWorker(s, self.opt.max_sink_errors) for s in self.sinks]
+        if self.workers:  # "send" is the time inside the first sink's send()
+            self.stage["send"] = self.workers[0].send_time
         self._pred_errors = 0
         old_switch = sys.getswitchinterval()
         if self.opt.switch_interval:
