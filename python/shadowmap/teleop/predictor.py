@@ -178,8 +178,8 @@ def _torchscript(path: Path) -> TorchPredictor | None:
 
     try:
         return TorchPredictor(torch.jit.load(str(path), map_location="cpu"), name="torchscript")
-    except RuntimeError:
-        return None  # not TorchScript (e.g. a training checkpoint)
+    except Exception:  # noqa: BLE001 (not TorchScript, e.g. a training checkpoint)
+        return None
 
 
 def _run_policy(path: Path):
