@@ -341,3 +341,33 @@ def test_preview_with_the_depth_renderer(hand):
         fist[shadowmap.JOINT_NAMES.index(n)] = 1.4
     assert open_img.shape == (96, 96, 3) and open_img.any()
     assert (render(fist) != open_img).mean() > 0.02  # the fingers visibly moved
+
+
+def test_load_predictor_from_a_training_run(tmp_path, hand):
+    learning = pytest.importorskip(
+        "shadowmap.learning", reason="shadowmap.learning not on main yet"
+    )
+    from shadowmap.learning.data import _fake_space
+    from shadowmap.learning.models import branch_config
+    from shadowmap.learning.runs import build_model
+
+    space = _fake_space(hand)
+    model = build_model("hard-late", "light", space)
+    torch.save(
+        {
+            "epoch": 0,
+            "config": {"variant": "hard-late", "model": "light"},
+            "joint_space": space.to_dict(),
+            "branch": branch_config("light").to_dict(),
+            "model": model.state_dict(),
+            "metrics": {},
+        },
+        tmp_path / "best.pt",
+    )
+    p, times = load_predictor(tmp_path)
+    assert {"torch", "onnx", "onnx-1thread"} == set(times), learning.__name__
+    crop = np.random.default_rng(1).uniform(-1, 1, (100, 100)).astype(np.float32)
+    q = p.predict(crop)
+    ref = TorchPredictor(model.policy("human")).predict(crop)
+    np.testing.assert_allclose(q, ref, atol=1e-4)
+    assert np.all(q >= hand.lower - 1e-6) and np.all(q <= hand.upper + 1e-6)
