@@ -265,7 +265,7 @@ class SyntheticSource(_Paced):
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="teleop-synthetic")
         self._k, self._j, self._n = 0, 0, 0
         self._cur = self._clip(0)
-        self._next = self._pool.submit(self._clip, 1)
+        self._ahead = self._pool.submit(self._clip, 1)
 
     def _clip(self, k: int):
         fr = self.gen.sequence(self.clip_s, self.rate_hz, subject=k % len(self.gen.hands), seed=k)
@@ -284,8 +284,8 @@ class SyntheticSource(_Paced):
             self._k += 1
             if self.clips is not None and self._k >= self.clips:
                 return None
-            self._cur, self._j = self._next.result(), 0
-            self._next = self._pool.submit(self._clip, self._k + 1)
+            self._cur, self._j = self._ahead.result(), 0
+            self._ahead = self._pool.submit(self._clip, self._k + 1)
             depth, kp, joints = self._cur
         j = self._j
         self._j += 1
