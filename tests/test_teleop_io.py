@@ -371,3 +371,28 @@ def test_load_predictor_from_a_training_run(tmp_path, hand):
     ref = TorchPredictor(model.policy("human")).predict(crop)
     np.testing.assert_allclose(q, ref, atol=1e-4)
     assert np.all(q >= hand.lower - 1e-6) and np.all(q <= hand.upper + 1e-6)
+
+
+def test_synthetic_source_through_the_loop():
+    try:
+        from shadowmap.teleop import SyntheticSource
+
+        src = SyntheticSource(seed=0, clip_s=0.5, rate_hz=30.0, fps=1000.0, clips=2)
+    except RuntimeError as e:
+        pytest.skip(f"no synthetic hands in this build: {e}")
+    lim = limits()
+    g = guard(lim, BallCollision(colliding_pose(lim)))
+    sink = ListSink()
+    pose = lim.project(np.full(24, 0.2))
+    loop = TeleopLoop(
+        src,
+        ConstantPredictor(pose),
+        g,
+        [sink],
+        LoopOptions(display=False, live=False),
+        log=io.StringIO(),
+    )
+    s = loop.run()
+    assert s.ok and s.frames == 30 and s.stop == "end of source"
+    assert s.statuses["hold"] <= 2  # the hand is found in (nearly) every frame
+    assert_all_safe(sink.cmds, g)
