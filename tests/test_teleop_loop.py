@@ -281,3 +281,28 @@ def test_live_rate_display_and_preview_in_the_loop(frames, tmp_path, hand):
     s = TeleopLoop(src, ConstantPredictor(mid_pose()), g, [preview], opts, log=log).run()
     assert s.ok and "fps |" in log.getvalue() and "crop" in log.getvalue()
     assert len(list(tmp_path.glob("preview_*.png"))) == s.sinks[preview.name]["sent"] > 0
+
+
+def test_memory_stays_flat_over_a_long_run(frames):
+    """The loop keeps fixed-size statistics: traced memory after 300 and after 1500 frames agree."""
+    import tracemalloc
+
+    sizes = {}
+
+    class Probe(ListSink):
+        queue = 1
+
+        def send(self, cmd):
+            if cmd.seq in (300, 1500):
+                sizes[cmd.seq] = tracemalloc.get_traced_memory()[0]
+
+    tracemalloc.start()
+    try:
+        src = ArraySource(frames, loop=True)
+        loop, _, _ = make_loop(src, ConstantPredictor(mid_pose()), [Probe()], live=False)
+        loop.run(max_frames=1600)
+    finally:
+        tracemalloc.stop()
+    assert set(sizes) == {300, 1500}
+    # 1 kB kept per frame would exceed this; one kept crop per frame would be 48 MB
+    assert sizes[1500] - sizes[300] < 1024 * 1024, sizes
