@@ -23,8 +23,16 @@ from .render import (
     save_depth_png,
     teachnet_views,
 )
+from .retarget import (
+    BIGHAND_NAMES,
+    RetargetDiagnostics,
+    Retargeter,
+    RetargetOptions,
+    retarget,
+)
 
 __all__ = [
+    "BIGHAND_NAMES",
     "Camera",
     "load_cameras",
     "random_views",
@@ -37,9 +45,13 @@ __all__ = [
     "KEYPOINT_NAMES",
     "TEACHNET_JOINT_NAMES",
     "HandModel",
+    "RetargetDiagnostics",
+    "RetargetOptions",
+    "Retargeter",
     "ShadowHand",
     "ShadowmapError",
     "__version__",
     "from_teachnet",
+    "retarget",
     "to_teachnet",
 ]

@@ -1,11 +1,13 @@
 //! shadowmap core: hand models, kinematics, collision, retargeting, rendering.
 //!
 //! Pure Rust; the Python bindings live in [`py`] behind the `python` feature.
+pub mod collision;
 pub mod error;
 pub mod joint_order;
 pub mod kinematics;
 pub mod model;
 pub mod render;
+pub mod retarget;
 
 #[cfg(feature = "python")]
 mod py;
