@@ -31,7 +31,7 @@ class CollisionChecker(Protocol):
 class CoreCollision:
     """The Rust core's checker: ``ShadowHand.min_distance`` and ``Retargeter.make_safe``."""
 
-    def __init__(self, hand) -> None:
+    def __init__(self, hand, margin: float = 0.001) -> None:
         if not hasattr(hand, "min_distance"):
             raise RuntimeError(
                 "this shadowmap build has no self-collision checker (ShadowHand.min_distance); "
@@ -42,7 +42,10 @@ class CoreCollision:
         try:
             from shadowmap import Retargeter  # type: ignore[attr-defined]
 
-            self._retargeter = Retargeter(hand)
+            # make_safe's margin is a soft penalty: aim past the guard's hard margin
+            self._retargeter = Retargeter(
+                hand, collision_margin=margin + 0.002, penetration_tolerance=0.0
+            )
         except (ImportError, TypeError):
             pass  # no projection: the guard backs off along the segment instead
         if self._retargeter is not None and hasattr(self._retargeter, "make_safe"):
@@ -223,7 +226,7 @@ def make_guard(
     """The guard for ``hand``: its limits, the core's self-collision, One Euro smoothing."""
     return SafetyGuard(
         JointLimits.from_hand(hand),
-        collision if collision is not None else CoreCollision(hand),
+        collision if collision is not None else CoreCollision(hand, margin),
         vmax=vmax,
         smoothing=OneEuroFilter(min_cutoff, beta) if smoothing else None,
         margin=margin,
