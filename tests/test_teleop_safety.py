@@ -80,9 +80,14 @@ def test_adversarial_with_the_core_checker(hand, rng):
     bad = np.zeros(lim.dof)
     for n, v in (("FFJ4", -0.349), ("MFJ4", 0.349), ("RFJ4", -0.349), ("LFJ4", 0.349)):
         bad[lim.names.index(n)] = v
+    assert hand.min_distance(bad) < -0.01  # really colliding: 20 mm interpenetration
     g = SafetyGuard(lim, col, smoothing=OneEuroFilter())
-    cmds = run_guard(g, adversarial(lim, bad, rng, 200), rng)
+    # and random in-limit poses, most of which collide somewhere
+    noise = list(rng.uniform(lim.lower, lim.upper, (150, lim.dof)).repeat(4, axis=0))
+    cmds = run_guard(g, adversarial(lim, bad, rng, 200) + noise, rng)
     check(cmds, g)
+    statuses = {c.status for c in cmds}
+    assert {"projected", "hold"} <= statuses, statuses  # make_safe was used, and holds happened
 
 
 def test_in_range_outputs_pass_through_unchanged(rng):
