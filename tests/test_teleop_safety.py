@@ -171,3 +171,22 @@ def test_bad_guard_settings_are_rejected():
         SafetyGuard(lim, BallCollision(np.zeros(lim.dof)))  # home collides
     with pytest.raises(ValueError, match="JointLimits"):
         JointLimits(["a", "b"], [0.0], [1.0])
+
+
+def test_a_colliding_target_is_approached_not_frozen_at_first_contact(hand):
+    """The guard slides to the safe pose nearest the target instead of stopping on contact."""
+    lim = limits(hand)
+    rng = np.random.default_rng(0)
+    qs = rng.uniform(lim.lower, lim.upper, (500, lim.dof))
+    checkers = [("ball", BallCollision(colliding_pose(lim), radius=0.6))]
+    target = {"ball": colliding_pose(lim) + 0.1 * (lim.upper - lim.lower) / 4}
+    if real_collision(hand) is not None:
+        checkers.append(("core", real_collision(hand)))
+        target["core"] = qs[np.argmin(hand.min_distance(qs))]
+    for name, col in checkers:
+        g = SafetyGuard(lim, col, smoothing=OneEuroFilter())
+        cmds = run_guard(g, [target[name]] * 600, np.random.default_rng(1))
+        check(cmds, g)
+        goal = lim.project(np.asarray(col.make_safe(target[name])[0], float))
+        assert sum(c.status == "hold" for c in cmds) < 60, name
+        assert np.abs(cmds[-1].q - goal).mean() < 0.08, name

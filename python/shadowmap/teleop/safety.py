@@ -143,7 +143,7 @@ class SafetyGuard:
         ok, d = self._safe(cand)
         status = "clamped" if clamped else "ok"
         if not ok:
-            q_new, status, d = self._resolve(cand, dt)
+            q_new, status, d = self._resolve(target, cand, dt)
             if q_new is None:
                 return self.hold(t, f"collision (min distance {d * 1e3:.1f} mm)")
             cand = q_new
@@ -151,22 +151,40 @@ class SafetyGuard:
         self.t_last = t
         return Verdict(self.last.copy(), status, "" if status == "ok" else status, d)
 
+    def _projection(self, q: NDArray[np.float64], make_safe) -> NDArray[np.float64] | None:
+        s, ok = make_safe(q.copy())
+        s = np.asarray(s, dtype=np.float64)
+        if not (ok and s.shape == q.shape and np.isfinite(s).all()):
+            return None
+        return self.limits.project(s)
+
     def _resolve(
-        self, cand: NDArray[np.float64], dt: float
+        self, target: NDArray[np.float64], cand: NDArray[np.float64], dt: float
     ) -> tuple[NDArray[np.float64] | None, str, float]:
-        """A collision-free replacement for ``cand`` that still obeys limits and speed."""
+        """A collision-free replacement for ``cand`` (the speed-limited step toward
+        ``target``) that still obeys limits and speed."""
         make_safe = getattr(self.collision, "make_safe", None)
+        toward = cand
         if make_safe is not None:
-            s, ok = make_safe(cand.copy())
-            s = np.asarray(s, dtype=np.float64)
-            if ok and s.shape == cand.shape and np.isfinite(s).all():
-                s = self.velocity.apply(self.last, self.limits.project(s), dt, out=np.empty_like(s))
-                ok2, d = self._safe(s)
-                if ok2:
-                    return s, "projected", d
-        # Every point of the segment last -> cand obeys limits, coupling and
+            # head for the nearest safe pose to the target; failing that, slide: the
+            # safe pose nearest to that step (or to the plain step), itself speed-limited
+            st = self._projection(target, make_safe)
+            if st is not None:
+                toward = self.velocity.apply(self.last, st, dt, out=np.empty_like(st))
+            for q in (
+                toward,
+                self._projection(toward, make_safe),
+                self._projection(cand, make_safe),
+            ):
+                if q is None or q is cand:
+                    continue
+                q = self.velocity.apply(self.last, q, dt, out=np.empty_like(q))
+                ok, d = self._safe(q)
+                if ok:
+                    return q, "projected", d
+        # Every point of the segment last -> toward obeys limits, coupling and
         # speed (convex constraints); find a far collision-free one.
-        step = cand - self.last
+        step = toward - self.last
         lo, hi, d_lo = 0.0, 1.0, float("nan")
         for _ in range(self.bisect_steps):
             mid = 0.5 * (lo + hi)
