@@ -50,7 +50,6 @@ def architecture(name: str):
     """An untrained ``JointPolicy`` of the named branch config, with ONNX beside torch."""
     from shadowmap.learning.data import _fake_space
     from shadowmap.learning.runs import build_model
-
     from shadowmap.teleop.predictor import _onnx_of, _onnx_variants
 
     model = build_model("hard-late", name, _fake_space(None)).eval()
