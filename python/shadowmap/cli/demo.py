@@ -17,7 +17,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the whole pipeline on the bundled defaults")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     p.add_argument("--pairs", type=int, default=6000, help="synthetic dataset size")
-    p.add_argument("--minutes", type=float, default=6.0, help="training time budget")
+    p.add_argument("--minutes", type=float, default=8.0, help="training time budget")
     p.add_argument("--frames", type=int, default=600, help="teleop frames (30 Hz sequence)")
     p.add_argument("--threads", type=int, default=1, help="torch threads for training")
     p.set_defaults(func=run)
