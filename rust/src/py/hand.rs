@@ -142,20 +142,7 @@ impl HandModel {
         links: &Bound<'py, PyAny>,
         frame: Option<&str>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let ids = self.links_of(links)?;
-        let frame = self.frame_of(frame)?;
-        let (lead, arr) = self.configs(q)?;
-        let qs = arr.slice()?;
-        let rows: usize = lead.iter().product();
-        let model = &self.model;
-        let out = detached(py, || {
-            let mut out = vec![0.0; rows * ids.len() * 3];
-            model.link_positions_batch(qs, &ids, frame, &mut out);
-            out
-        })?;
-        let mut shape = lead;
-        shape.extend([ids.len(), 3]);
-        to_numpy(py, out, &shape)
+        self.batch(py, q, links, frame, &[3], Model::link_positions_batch)
     }
 
     /// Homogeneous poses of `links` in `frame`: (..., L, 4, 4).
@@ -167,20 +154,7 @@ impl HandModel {
         links: &Bound<'py, PyAny>,
         frame: Option<&str>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let ids = self.links_of(links)?;
-        let frame = self.frame_of(frame)?;
-        let (lead, arr) = self.configs(q)?;
-        let qs = arr.slice()?;
-        let rows: usize = lead.iter().product();
-        let model = &self.model;
-        let out = detached(py, || {
-            let mut out = vec![0.0; rows * ids.len() * 16];
-            model.link_poses_batch(qs, &ids, frame, &mut out);
-            out
-        })?;
-        let mut shape = lead;
-        shape.extend([ids.len(), 4, 4]);
-        to_numpy(py, out, &shape)
+        self.batch(py, q, links, frame, &[4, 4], Model::link_poses_batch)
     }
 
     /// Geometric Jacobian of `link`'s origin, (6, dof): rows 0-2 d(position)/dq,
@@ -250,6 +224,39 @@ impl HandModel {
             self.model.dof(),
             self.model.links.len()
         )
+    }
+}
+
+/// A batch kernel: rows of q, link indices, frame, output (rows x links x item).
+type BatchFn = fn(&Model, &[f64], &[usize], Frame, &mut [f64]);
+
+impl HandModel {
+    /// Runs a batch kernel over validated input, GIL released: (..., L, *item).
+    fn batch<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        links: &Bound<'py, PyAny>,
+        frame: Option<&str>,
+        item: &[usize],
+        kernel: BatchFn,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let ids = self.links_of(links)?;
+        let frame = self.frame_of(frame)?;
+        let (lead, arr) = self.configs(q)?;
+        let qs = arr.slice()?;
+        let rows: usize = lead.iter().product();
+        let width = ids.len() * item.iter().product::<usize>();
+        let model = &self.model;
+        let out = detached(py, || {
+            let mut out = vec![0.0; rows * width];
+            kernel(model, qs, &ids, frame, &mut out);
+            out
+        })?;
+        let mut shape = lead;
+        shape.push(ids.len());
+        shape.extend_from_slice(item);
+        to_numpy(py, out, &shape)
     }
 }
 
