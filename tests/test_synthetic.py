@@ -196,3 +196,21 @@ def test_synth_cli_writes_a_bighand_folder(tmp_path, capsys):
     assert "wrote 3 frames" in capsys.readouterr().out
     reader = BigHandReader(tmp_path)
     assert len(reader) == 3 and {f.subject for f in reader} <= {0, 1}
+
+
+def test_depth_located_crops_match_locating_in_the_full_frame():
+    """The dataset's crops centre where the teleop loop would (from depth alone)."""
+    from shadowmap.data.crop import crop_depth, locate_hand
+
+    gen = SyntheticHands(seed=3, subjects=2, noise=None)
+    full = gen.frames(0, 6)
+    fast = gen.crops(0, 6, center="depth")
+    for j in range(6):
+        c = locate_hand(full.depth[j].astype(np.float32), gen.intrinsics)
+        assert c is not None and np.isfinite(fast.center[j]).all()
+        np.testing.assert_allclose(fast.center[j, :2], c[:2], atol=3.0)  # pixels
+        assert abs(fast.center[j, 2] - c[2]) < 6.0  # mm
+        ref = crop_depth(full.depth[j].astype(np.float32), c, gen.intrinsics)[0]
+        hand = (ref > 0) & (fast.depth[j] > 0)
+        assert hand.sum() > 0.8 * (ref > 0).sum()
+        assert np.median(np.abs(ref[hand] - fast.depth[j][hand])) < 3.0

@@ -103,10 +103,13 @@ def locate_hand(
 ) -> NDArray[np.float64] | None:
     """Hand centre (u, v, z) from depth alone, or None if no hand is found.
 
-    DeepPrior++ style: the hand is taken as the nearest object; start from
-    the pixels within one cube depth of the nearest valid depth, then
-    re-centre the centre of mass on the pixels inside the metric cube a few
-    times. Depth units as ``near``/``far``/``spec.cube``.
+    DeepPrior++ style: the hand is taken as the nearest object. The start is
+    local, the metric cube around the nearest surface (not the centre of mass
+    of everything near, which a long forearm drags away); then the centre of
+    mass of the pixels inside the cube is re-taken a few times. Only pixels
+    within the cube of the start take part, so the answer is the same on a
+    full frame and on any window that holds that cube. Depth units as
+    ``near``/``far``/``spec.cube``.
     """
     d = np.asarray(depth, dtype=np.float32)
     if d.ndim != 2:
@@ -114,15 +117,10 @@ def locate_hand(
     valid = (d > near) & (d < far) & np.isfinite(d)
     if valid.sum() < min_pixels:
         return None
-    vals = d[valid]
     # A low percentile, not the minimum, so that speckle does not decide.
-    z_near = float(np.percentile(vals, 0.5))
-    band = valid & (d <= z_near + spec.cube[2])
-    vs, us = np.nonzero(band)
-    if len(us) < min_pixels:
-        return None
-    zs = d[vs, us]
-    c = np.array([us.mean(), vs.mean(), zs.mean()])
+    z_near = float(np.percentile(d[valid], 0.5))
+    vs, us = np.nonzero(valid & (d <= z_near + 0.05 * spec.cube[2]))
+    c = np.array([np.median(us), np.median(vs), z_near + 0.25 * spec.cube[2]])
     vs_all, us_all = np.nonzero(valid)
     zs_all = d[vs_all, us_all]
     for _ in range(iterations):

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from .bighand import BigHandWriter
 from .camera import BIGHAND_INTRINSICS, Intrinsics
-from .crop import DEFAULT_CROP, CropSpec, keypoint_center
+from .crop import DEFAULT_CROP, CropSpec, crop_depth, crop_window, keypoint_center, locate_hand
 from .human_hand import HandParams, HumanHand, base_from_pose
 from .noise import DepthNoise, composite, plane_depth
 from .poses import library, pose_sequence, random_poses
@@ -241,22 +241,69 @@ class SyntheticHands:
         center = self.intrinsics.project(keypoint_center(kp))
         return SyntheticFrames(idx, subject, kp, depth, poses, q, center)
 
-    def crops(self, start: int, count: int, spec: CropSpec = DEFAULT_CROP) -> SyntheticFrames:
+    def crops(
+        self, start: int, count: int, spec: CropSpec = DEFAULT_CROP, center: str = "keypoints"
+    ) -> SyntheticFrames:
         """The fast path: only the (size, size) crop around each hand, float32 mm (0 = none).
 
-        The crop is the one :func:`shadowmap.data.crop.crop_from_keypoints`
-        would cut from the full frame (same centre, cube and size).
+        ``center="keypoints"``: the crop :func:`shadowmap.data.crop.crop_from_keypoints`
+        would cut from the full frame. ``center="depth"``: the crop around the
+        centre :func:`shadowmap.data.crop.locate_hand` finds from depth alone,
+        as the teleop loop crops (it has no keypoints); it is located in a
+        window of twice the cube, enough for the forearm's pull on it. Frames
+        where no hand is found get an empty crop and a NaN centre.
         """
+        if center not in ("keypoints", "depth"):
+            raise ValueError(f"center must be 'keypoints' or 'depth', got {center!r}")
         idx = np.arange(start, start + count, dtype=np.int64)
         subject, poses, q, kp = self._plan(idx)
         centers = keypoint_center(kp)
-        clean = self._render(subject, q, centers / 1000.0, spec)
+        window = (
+            spec
+            if center == "keypoints"
+            else CropSpec(tuple(2 * c for c in spec.cube), 2 * spec.size)
+        )
+        clean = self._render(subject, q, centers / 1000.0, window)
         if self.noise is not None:
             f = self.intrinsics.fx
-            scale = spec.size / (spec.cube[0] * f / centers[:, 2])  # crop px per sensor px
+            scale = window.size / (window.cube[0] * f / centers[:, 2])  # crop px per sensor px
             rngs = [self._rng(int(i), 1) for i in idx]
             clean = self.noise.apply(clean, rngs, f, scale)
-        return SyntheticFrames(idx, subject, kp, clean, poses, q, self.intrinsics.project(centers))
+        uvz = self.intrinsics.project(centers)
+        self._outside_sensor(clean, uvz, window)
+        if center == "depth":
+            clean, uvz = self._relocate(clean, uvz, window, spec)
+        return SyntheticFrames(idx, subject, kp, clean, poses, q, uvz)
+
+    def _outside_sensor(self, crops, uvz, spec: CropSpec) -> None:
+        """Blanks crop pixels beyond the sensor's image, as a crop of a real frame has none."""
+        k = self.intrinsics
+        x = np.arange(spec.size) + 0.5
+        for j, c in enumerate(uvz):
+            u0, v0, u1, v1 = crop_window(c, k, spec)
+            u = x * (u1 - u0) / spec.size + u0  # crop pixel centre -> sensor pixel
+            v = x * (v1 - v0) / spec.size + v0
+            crops[j][:, (u < -0.5) | (u >= k.width - 0.5)] = 0
+            crops[j][(v < -0.5) | (v >= k.height - 0.5), :] = 0
+
+    def _relocate(self, wide, uvz, window: CropSpec, spec: CropSpec):
+        """Crops of ``spec`` around the depth-located hand inside ``wide`` windows."""
+        k = self.intrinsics
+        out = np.zeros((len(wide), spec.size, spec.size), np.float32)
+        located = np.full((len(wide), 3), np.nan)
+        for j, (u, v, z) in enumerate(uvz):
+            # The window is a camera of its own: same centre of projection, scaled pixels.
+            u0, v0, _, _ = crop_window((u, v, z), k, window)
+            sx = window.size / (window.cube[0] * k.fx / z)
+            sy = window.size / (window.cube[1] * k.fy / z)
+            wk = Intrinsics(k.fx * sx, k.fy * sy, sx * (k.cx - u0) - 0.5, sy * (k.cy - v0) - 0.5,
+                            window.size, window.size)  # fmt: skip
+            c = locate_hand(wide[j], wk, spec)
+            if c is None:
+                continue
+            out[j] = crop_depth(wide[j], c, wk, spec)[0]
+            located[j] = ((c[0] + 0.5) / sx + u0, (c[1] + 0.5) / sy + v0, c[2])
+        return out, located
 
     def sequence(
         self, duration_s: float, rate_hz: float = 30.0, subject: int = 0, seed: int = 0

@@ -191,7 +191,8 @@ class TeachNetPairs:
                     f"frames {start}..{stop}: more than {STRIDE - 1} in {STRIDE} rejected "
                     f"({_count(np.concatenate(reasons))}); check the retargeting options"
                 )
-            f = state["source"].crops(nxt, batch, state["crop"])
+            # Centred from depth alone, as the teleop loop will crop.
+            f = state["source"].crops(nxt, batch, state["crop"], center="depth")
             arrays, reason = self._pairs(f.depth, f.center, f.keypoints, f.subject, f.index)
             parts.append(arrays)
             reasons.append(reason)
@@ -209,10 +210,12 @@ class TeachNetPairs:
         state, c = self._get(), self.config
         n = len(crop_mm)
         reason = np.full(n, -1, np.int8)
-        human = np.stack(
-            [normalize_depth(crop_mm[j], center_uvz[j, 2], c.cube_mm) for j in range(n)]
-        )
-        reason[(human < 1.0).sum((1, 2)) < c.min_hand_pixels] = REJECTS.index("empty_human_crop")
+        found = np.isfinite(center_uvz).all(1)
+        human = np.ones((n, c.size, c.size), np.float32)
+        for j in np.flatnonzero(found):
+            human[j] = normalize_depth(crop_mm[j], center_uvz[j, 2], c.cube_mm)
+        few = (human < 1.0).sum((1, 2)) < c.min_hand_pixels
+        reason[few | ~found] = REJECTS.index("empty_human_crop")
         ok = np.flatnonzero(reason < 0)
         kp = np.asarray(keypoints, np.float64)
         # Cold start per batch: a warm start from another chunk's frames would
@@ -280,15 +283,19 @@ class TeachNetPairs:
         return out
 
     def _bighand(self, start: int, count: int):
-        from shadowmap.data.crop import crop_from_keypoints
+        from shadowmap.data.crop import crop_depth, locate_hand
 
         reader, spec = self._get()["reader"], self._get()["crop"]
         crops, centers, kps, subjects = [], [], [], []
         for i in range(start, start + count):
             frame = reader[i]
-            crop, _, center = crop_from_keypoints(
-                frame.depth(), frame.keypoints, frame.intrinsics, spec
-            )
+            depth = frame.depth().astype(np.float32)
+            # Centred from depth alone, as the teleop loop will crop.
+            center = locate_hand(depth, frame.intrinsics, spec)
+            if center is None:
+                center, crop = np.full(3, np.nan), np.zeros((spec.size, spec.size), np.float32)
+            else:
+                crop = crop_depth(depth, center, frame.intrinsics, spec)[0]
             crops.append(crop)
             centers.append(center)
             kps.append(frame.keypoints)
