@@ -140,3 +140,15 @@ def test_training_config_records_the_study_settings(study):
     with pytest.raises(ValueError, match="unknown training config"):
         TrainConfig.from_dict({"data": "x", "out": "y", "colour": 1})
     assert callable(train)
+
+
+def test_handik_retarget_survives_degenerate_predictions():
+    from shadowmap.data.synthetic import SyntheticHands
+    from shadowmap.learning.evaluate import shadow_retarget
+
+    kp = SyntheticHands(seed=0, subjects=1, noise=None).crops(0, 3).keypoints.astype(np.float64)
+    kp[1, 17] = kp[1, 16]  # a zero-length bone, as a keypoint net may predict
+    q = shadow_retarget(kp)
+    assert q.shape == (3, 24) and np.isfinite(q).all()
+    np.testing.assert_array_equal(q[1], np.zeros(24))
+    assert np.abs(q[0]).sum() > 0 and np.abs(q[2]).sum() > 0

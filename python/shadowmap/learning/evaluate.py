@@ -65,8 +65,20 @@ def shadow_retarget(keypoints_mm: np.ndarray) -> np.ndarray:
         raise ImportError(
             "HandIK needs shadowmap.retarget (the retargeting package), which this build lacks"
         )
-    result = shadowmap.retarget(keypoints_mm)
-    return np.asarray(getattr(result, "q", result), np.float64)
+    kp = np.asarray(keypoints_mm, np.float64)
+    try:
+        return np.asarray(shadowmap.retarget(kp), np.float64)
+    except shadowmap.ShadowmapError:
+        pass
+    # A predicted hand can be degenerate (a zero-length bone, say): the robot
+    # then holds its home pose for that frame, which the metrics count as wrong.
+    out = np.zeros((len(kp), len(shadowmap.JOINT_NAMES)))
+    for j, frame in enumerate(kp):
+        try:
+            out[j] = shadowmap.retarget(frame)
+        except shadowmap.ShadowmapError:
+            pass
+    return out
 
 
 @torch.no_grad()
