@@ -177,7 +177,8 @@ impl SelfCollision {
         self.exact(p.a, p.b, ws)
     }
 
-    fn bound(&self, pair: usize, ws: &CollisionWorkspace) -> f64 {
+    /// A cheap lower bound on one pair's distance (objects posed).
+    pub fn bound(&self, pair: usize, ws: &CollisionWorkspace) -> f64 {
         let p = self.pairs[pair];
         let (a, b) = (&self.objects[p.a], &self.objects[p.b]);
         lower_bound(a, &ws.posed[p.a], b, &ws.posed[p.b])

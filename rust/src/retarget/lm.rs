@@ -53,6 +53,10 @@ pub struct Workspace {
     a: Vec<f64>,
     step: Vec<f64>,
     xt: Vec<f64>,
+    /// The last accepted step, for extrapolation.
+    last: Vec<f64>,
+    /// Non-zeros of one Jacobian row.
+    nz: Vec<(usize, f64)>,
     free: Vec<usize>,
 }
 
@@ -74,6 +78,8 @@ impl Workspace {
             a: vec![0.0; n * n],
             step: vec![0.0; n],
             xt: vec![0.0; n],
+            last: vec![0.0; n],
+            nz: Vec::with_capacity(n),
             free: Vec::with_capacity(n),
         }
     }
@@ -203,6 +209,29 @@ pub fn evaluate(
     0.5 * ws.r.iter().map(|v| v * v).sum::<f64>()
 }
 
+/// `g = J^T r`, `h = J^T J`. Goal rows only touch their own finger's
+/// columns, so each row adds the outer product of its non-zeros alone.
+fn normal_equations(n: usize, ws: &mut Workspace) {
+    ws.g[..n].iter_mut().for_each(|v| *v = 0.0);
+    ws.h[..n * n].iter_mut().for_each(|v| *v = 0.0);
+    for (row, &r) in ws.jac.chunks_exact(n).zip(&ws.r) {
+        ws.nz.clear();
+        ws.nz
+            .extend(row.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(k, &v)| (k, v)));
+        for (a, &(i, vi)) in ws.nz.iter().enumerate() {
+            ws.g[i] += vi * r;
+            for &(j, vj) in &ws.nz[..=a] {
+                ws.h[i * n + j] += vi * vj;
+            }
+        }
+    }
+    for i in 0..n {
+        for j in 0..i {
+            ws.h[j * n + i] = ws.h[i * n + j];
+        }
+    }
+}
+
 /// In-place Cholesky solve of the SPD `a` (n x n, row-major) `x = a^-1 b`.
 fn cholesky_solve(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     for j in 0..n {
@@ -240,6 +269,55 @@ fn cholesky_solve(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     true
 }
 
+/// Non-zero-residual problems (goals pushed against a contact) converge
+/// linearly: successive steps point the same way, shrinking by a steady
+/// ratio `rho`. Jumping the geometric remainder `rho / (1 - rho)` of the
+/// latest step (kept only if it lowers the cost) saves most of that tail.
+/// Called with `ws.step` holding the step that led to `x`; returns whether the step was kept as `last` (no extrapolation done).
+#[allow(clippy::too_many_arguments)]
+fn extrapolate(
+    model: &HandModel,
+    p: &Problem,
+    targets: &[Vector3<f64>],
+    sub: &Sub,
+    x: &mut [f64],
+    cost: &mut f64,
+    have_last: bool,
+    ws: &mut Workspace,
+) -> bool {
+    let n = sub.vars.len();
+    let (mut ss, mut sl, mut ll) = (0.0, 0.0, 0.0);
+    for k in 0..n {
+        let s = ws.step[k];
+        ss += s * s;
+        sl += s * ws.last[k];
+        ll += ws.last[k] * ws.last[k];
+        ws.last[k] = s;
+    }
+    if !have_last || ll == 0.0 || ss == 0.0 {
+        return true;
+    }
+    let rho = (ss / ll).sqrt();
+    if sl / (ss * ll).sqrt() < 0.995 || !(0.2..0.9).contains(&rho) {
+        return true;
+    }
+    let f = rho / (1.0 - rho);
+    for (k, &v) in sub.vars.iter().enumerate() {
+        let var = &p.vars[v];
+        ws.xt[k] = (x[k] + f * ws.last[k]).clamp(var.lo, var.hi);
+    }
+    let xt = std::mem::take(&mut ws.xt);
+    let trial = evaluate(model, p, targets, sub, &xt[..n], ws);
+    if trial < *cost {
+        x[..n].copy_from_slice(&xt[..n]);
+        *cost = trial;
+    } else {
+        *cost = evaluate(model, p, targets, sub, x, ws);
+    }
+    ws.xt = xt;
+    false
+}
+
 /// Largest change of any variable in one iteration (rad).
 const MAX_STEP: f64 = 0.25;
 
@@ -266,19 +344,10 @@ pub fn solve(
         converged: false,
     };
     let mut at_x = true;
+    let mut have_last = false;
     while res.iterations < max_iterations && !res.converged {
         res.iterations += 1;
-        let rows = ws.r.len();
-        for i in 0..n {
-            ws.g[i] = (0..rows).map(|r| ws.jac[r * n + i] * ws.r[r]).sum();
-            for j in 0..=i {
-                let h: f64 = (0..rows)
-                    .map(|r| ws.jac[r * n + i] * ws.jac[r * n + j])
-                    .sum();
-                ws.h[i * n + j] = h;
-                ws.h[j * n + i] = h;
-            }
-        }
+        normal_equations(n, ws);
         // Active set: a variable at a bound whose gradient pushes it out stays put.
         ws.free.clear();
         for (k, &v) in sub.vars.iter().enumerate() {
@@ -293,6 +362,7 @@ pub fn solve(
             res.converged = true;
             break;
         }
+        let mut first_try = true;
         loop {
             let m = ws.free.len();
             for (i, &fi) in ws.free.iter().enumerate() {
@@ -315,6 +385,21 @@ pub fn solve(
                     ws.xt[fi] = (x[fi] + ws.step[i]).clamp(var.lo, var.hi);
                 }
             }
+            // Gain the quadratic model predicts for the (clamped) step.
+            let mut pred = 0.0;
+            for i in 0..n {
+                let di = ws.xt[i] - x[i];
+                if di == 0.0 {
+                    continue;
+                }
+                let hd: f64 = (0..n).map(|j| ws.h[i * n + j] * (ws.xt[j] - x[j])).sum();
+                pred -= di * (ws.g[i] + 0.5 * hd);
+            }
+            if ok && pred <= 1e-10 * cost {
+                // Nothing left to gain here: a (constrained) stationary point.
+                res.converged = true;
+                break;
+            }
             let xt = std::mem::take(&mut ws.xt);
             let trial = if ok {
                 evaluate(model, p, targets, sub, &xt[..n], ws)
@@ -325,15 +410,29 @@ pub fn solve(
             if trial < cost {
                 let dx = (0..n).map(|k| (xt[k] - x[k]).abs()).fold(0.0, f64::max);
                 let gain = cost - trial;
+                for k in 0..n {
+                    ws.step[k] = xt[k] - x[k];
+                }
                 x[..n].copy_from_slice(&xt[..n]);
                 ws.xt = xt;
                 at_x = true;
                 cost = trial;
                 lambda = (lambda * 0.3).max(1e-12);
-                res.converged = dx < 1e-9 || gain <= 1e-8 * cost;
+                // An undamped-enough step gaining under 1e-6 of the cost is in
+                // the tail (micrometres from the minimum); after a rejection the
+                // step was shortened, so only a far smaller gain means done.
+                let tol = if first_try { 1e-6 } else { 1e-8 };
+                res.converged = dx < 1e-9 || gain <= tol * cost;
+                if !res.converged && res.iterations < max_iterations {
+                    have_last = extrapolate(model, p, targets, sub, x, &mut cost, have_last, ws);
+                    if !have_last {
+                        res.iterations += 1;
+                    }
+                }
                 break;
             }
             ws.xt = xt;
+            first_try = false;
             lambda *= 6.0;
             if lambda > 1e8 {
                 // No descent direction left: a (constrained) stationary point.

@@ -52,6 +52,15 @@ pub struct Problem {
     pub groups: Vec<Group>,
     /// Per variable: the joints it turns and by how much per unit.
     pub var_joints: Vec<Vec<(usize, f64)>>,
+    /// Per link: bit [`group_bit`] of each group whose variables move it.
+    pub link_groups: Vec<u64>,
+}
+
+/// A group's bit in [`Problem::link_groups`]; groups past 63 share the last
+/// bit (a superset: never misses a link).
+#[inline]
+pub fn group_bit(group: usize) -> u64 {
+    1 << group.min(63)
 }
 
 impl Problem {
@@ -115,8 +124,19 @@ impl Problem {
             dof_var,
             groups: Vec::new(),
             var_joints,
+            link_groups: vec![0; model.links.len()],
         };
         p.groups = p.split(model);
+        let mut vs = Vec::new();
+        for l in 0..model.links.len() {
+            vs.clear();
+            p.link_vars(model, l, &mut vs);
+            for (gi, g) in p.groups.iter().enumerate() {
+                if vs.iter().any(|v| g.vars.contains(v)) {
+                    p.link_groups[l] |= group_bit(gi);
+                }
+            }
+        }
         p
     }
 

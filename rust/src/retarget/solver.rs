@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 
 use super::lm::{self, CollisionTerm, LmResult, Sub, Workspace};
-use super::problem::Problem;
+use super::problem::{group_bit, Problem};
 use crate::collision::SelfCollision;
 use crate::model::HandModel;
 
@@ -47,7 +47,6 @@ pub struct Scratch {
     groups: Vec<bool>,
     /// Pairs the coupled solve watches.
     mask: Vec<usize>,
-    link_vars: Vec<usize>,
 }
 
 fn halton(mut i: usize, base: usize) -> f64 {
@@ -79,6 +78,9 @@ fn seed(p: &Problem, vars: &[usize], s: usize, x: &mut [f64]) {
 fn cost_floor(p: &Problem, goals: &[usize]) -> f64 {
     0.5 * goals.iter().map(|&g| p.goals[g].weight).sum::<f64>() * 1e-16
 }
+
+/// Pairs farther apart than this (m) stay out of a coupled solve.
+const NEAR: f64 = 0.01;
 
 pub struct Solver<'a> {
     pub model: &'a HandModel,
@@ -114,6 +116,8 @@ impl Solver<'_> {
             sx.groups.iter_mut().for_each(|g| *g = false);
         }
         let sticky = sx.groups.iter().any(|&g| g);
+        // Whether `sx.groups` hold a coupled optimum at the base weight.
+        let mut fresh = false;
         if sticky {
             rep.collision_solve = true;
             if let Some(r) = self.coupled(p, targets, st.collision_weight, ws, sx) {
@@ -125,6 +129,7 @@ impl Solver<'_> {
                 } else {
                     rep.converged &= r.converged;
                     rep.cost += r.cost;
+                    fresh = true;
                 }
             }
         }
@@ -207,7 +212,7 @@ impl Solver<'_> {
         }
         self.verify(ws, &mut rep);
         if st.collision && rep.min_distance < 0.0 {
-            self.separate(p, targets, ws, sx, &mut rep);
+            self.separate(p, targets, fresh, ws, sx, &mut rep);
             self.verify(ws, &mut rep);
         }
         if rep.collision_solve && !self.in_contact(ws, sx) {
@@ -227,10 +232,12 @@ impl Solver<'_> {
 
     /// Coupled re-solve of the groups in contact, with the collision term at
     /// rising weights, growing the set (`sx.groups`) if new contacts appear.
+    /// `fresh`: the set was just solved at the base weight (no re-solve).
     fn separate(
         &self,
         p: &Problem,
         targets: &[Vector3<f64>],
+        fresh: bool,
         ws: &mut Workspace,
         sx: &mut Scratch,
         rep: &mut Report,
@@ -253,16 +260,17 @@ impl Solver<'_> {
             let mut grew = false;
             for k in 0..ws.pairs.len() {
                 let (la, lb) = sc.pair_links(ws.pairs[k].pair);
-                for l in [la, lb] {
-                    sx.link_vars.clear();
-                    p.link_vars(model, l, &mut sx.link_vars);
-                    for (gi, g) in p.groups.iter().enumerate() {
-                        if !sx.groups[gi] && sx.link_vars.iter().any(|v| g.vars.contains(v)) {
-                            sx.groups[gi] = true;
-                            grew = true;
-                        }
+                let touched = p.link_groups[la] | p.link_groups[lb];
+                for (gi, g) in sx.groups.iter_mut().enumerate() {
+                    if !*g && touched & group_bit(gi) != 0 {
+                        *g = true;
+                        grew = true;
                     }
                 }
+            }
+            let covered = ws.pairs.iter().all(|d| sx.mask.contains(&d.pair));
+            if !grew && round == 0 && fresh && covered {
+                continue;
             }
             if !grew && round > 0 {
                 weight *= 10.0;
@@ -291,26 +299,31 @@ impl Solver<'_> {
         let (model, st, sc) = (self.model, self.settings, self.sc);
         sx.vars.clear();
         sx.goals.clear();
+        sx.joints.clear();
+        let mut selected = 0u64;
         for (gi, g) in p.groups.iter().enumerate() {
             if sx.groups[gi] {
                 sx.vars.extend(&g.vars);
                 sx.goals.extend(&g.goals);
+                sx.joints.extend(&g.joints);
+                selected |= group_bit(gi);
             }
         }
         if sx.vars.is_empty() {
             return None;
         }
-        sx.joints = p.joints_moved_by(model, &sx.vars);
+        // Joint indices are topologically sorted: sorted, the union stays valid FK order.
+        sx.joints.sort_unstable();
+        sx.joints.dedup();
+        // Only pairs already near can touch within one warm solve; one that
+        // does anyway shows in the final check and joins on the re-solve.
+        sc.pose(&ws.data, &mut ws.cws);
         sx.mask.clear();
         for pair in 0..sc.pairs.len() {
             let (la, lb) = sc.pair_links(pair);
-            let mut moved = false;
-            for l in [la, lb] {
-                sx.link_vars.clear();
-                p.link_vars(model, l, &mut sx.link_vars);
-                moved |= sx.link_vars.iter().any(|v| sx.vars.contains(v));
-            }
-            if moved {
+            if (p.link_groups[la] | p.link_groups[lb]) & selected != 0
+                && sc.bound(pair, &ws.cws) < NEAR
+            {
                 sx.mask.push(pair);
             }
         }
@@ -329,15 +342,8 @@ impl Solver<'_> {
             reg: None,
             cost_floor: cost_floor(p, &sx.goals),
         };
-        Some(lm::solve(
-            model,
-            p,
-            targets,
-            &sub,
-            &mut sx.x,
-            st.max_iterations,
-            ws,
-        ))
+        let r = lm::solve(model, p, targets, &sub, &mut sx.x, st.max_iterations, ws);
+        Some(r)
     }
 
     /// Whether any pair the last coupled solve watched is within the margin.
