@@ -216,8 +216,12 @@ fn normal_equations(n: usize, ws: &mut Workspace) {
     ws.h[..n * n].iter_mut().for_each(|v| *v = 0.0);
     for (row, &r) in ws.jac.chunks_exact(n).zip(&ws.r) {
         ws.nz.clear();
-        ws.nz
-            .extend(row.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(k, &v)| (k, v)));
+        ws.nz.extend(
+            row.iter()
+                .enumerate()
+                .filter(|(_, v)| **v != 0.0)
+                .map(|(k, &v)| (k, v)),
+        );
         for (a, &(i, vi)) in ws.nz.iter().enumerate() {
             ws.g[i] += vi * r;
             for &(j, vj) in &ws.nz[..=a] {
@@ -432,6 +436,11 @@ pub fn solve(
                 break;
             }
             ws.xt = xt;
+            if ok && pred <= 1e-6 * cost {
+                // A rejected step that promised next to nothing: in the tail.
+                res.converged = true;
+                break;
+            }
             first_try = false;
             lambda *= 6.0;
             if lambda > 1e8 {

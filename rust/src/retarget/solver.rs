@@ -47,6 +47,9 @@ pub struct Scratch {
     groups: Vec<bool>,
     /// Pairs the coupled solve watches.
     mask: Vec<usize>,
+    /// A rejected sticky solve: its groups and answer.
+    alt_groups: Vec<bool>,
+    alt_x: Vec<f64>,
 }
 
 fn halton(mut i: usize, base: usize) -> f64 {
@@ -115,6 +118,7 @@ impl Solver<'_> {
         if !(warm && st.collision) {
             sx.groups.iter_mut().for_each(|g| *g = false);
         }
+        sx.alt_groups.clear();
         let sticky = sx.groups.iter().any(|&g| g);
         // Whether `sx.groups` hold a coupled optimum at the base weight.
         let mut fresh = false;
@@ -124,7 +128,10 @@ impl Solver<'_> {
                 rep.iterations += r.iterations;
                 let weight: f64 = sx.goals.iter().map(|&k| p.goals[k].weight).sum();
                 if (2.0 * r.cost / weight.max(1e-12)).sqrt() > st.restart_threshold {
-                    // Stuck far from the goals: solve these groups afresh below.
+                    // Stuck far from the goals: solve these groups afresh below,
+                    // keeping this answer should the same set need a re-solve.
+                    sx.alt_groups.clone_from(&sx.groups);
+                    sx.alt_x.clone_from(&sx.x);
                     sx.groups.iter_mut().for_each(|g| *g = false);
                 } else {
                     rep.converged &= r.converged;
@@ -184,6 +191,14 @@ impl Solver<'_> {
                 let mut hits = 0;
                 for s in 0..=st.restarts {
                     seed(p, &g.vars, s, &mut sx.x);
+                    if weight == st.collision_weight && sx.alt_groups == sx.groups {
+                        // Same set as the rejected sticky solve: start from whichever is lower.
+                        let here = lm::evaluate(model, p, targets, &sub, &sx.x, ws);
+                        if lm::evaluate(model, p, targets, &sub, &sx.alt_x, ws) < here {
+                            sx.x.clone_from(&sx.alt_x);
+                        }
+                        sx.alt_groups.clear();
+                    }
                     let r = lm::solve(model, p, targets, &sub, &mut sx.x, st.max_iterations, ws);
                     rep.iterations += r.iterations;
                     let c = cold.map_or(f64::INFINITY, |b| b.cost);
@@ -342,8 +357,23 @@ impl Solver<'_> {
             reg: None,
             cost_floor: cost_floor(p, &sx.goals),
         };
-        let r = lm::solve(model, p, targets, &sub, &mut sx.x, st.max_iterations, ws);
-        Some(r)
+        if weight == st.collision_weight && sx.alt_groups == sx.groups {
+            // Same set as the rejected sticky solve: start from whichever is lower.
+            let here = lm::evaluate(model, p, targets, &sub, &sx.x, ws);
+            if lm::evaluate(model, p, targets, &sub, &sx.alt_x, ws) < here {
+                sx.x.clone_from(&sx.alt_x);
+            }
+            sx.alt_groups.clear();
+        }
+        Some(lm::solve(
+            model,
+            p,
+            targets,
+            &sub,
+            &mut sx.x,
+            st.max_iterations,
+            ws,
+        ))
     }
 
     /// Whether any pair the last coupled solve watched is within the margin.
