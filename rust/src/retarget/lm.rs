@@ -212,6 +212,9 @@ pub fn evaluate(
 /// `g = J^T r`, `h = J^T J`. Goal rows only touch their own finger's
 /// columns, so each row adds the outer product of its non-zeros alone.
 fn normal_equations(n: usize, ws: &mut Workspace) {
+    if n == 0 {
+        return;
+    }
     ws.g[..n].iter_mut().for_each(|v| *v = 0.0);
     ws.h[..n * n].iter_mut().for_each(|v| *v = 0.0);
     for (row, &r) in ws.jac.chunks_exact(n).zip(&ws.r) {
@@ -277,7 +280,8 @@ fn cholesky_solve(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
 /// linearly: successive steps point the same way, shrinking by a steady
 /// ratio `rho`. Jumping the geometric remainder `rho / (1 - rho)` of the
 /// latest step (kept only if it lowers the cost) saves most of that tail.
-/// Called with `ws.step` holding the step that led to `x`; returns whether the step was kept as `last` (no extrapolation done).
+/// Called with `ws.step` holding the step that led to `x`; returns whether
+/// that step was kept as `last` (no extrapolation tried).
 #[allow(clippy::too_many_arguments)]
 fn extrapolate(
     model: &HandModel,
