@@ -162,6 +162,14 @@ impl SelfCollision {
         }
     }
 
+    /// Re-poses the listed objects only (the others keep their poses).
+    pub fn pose_objects(&self, data: &Data, objects: &[usize], ws: &mut CollisionWorkspace) {
+        for &o in objects {
+            let obj = &self.objects[o];
+            ws.posed[o] = Posed::new(obj, &data.poses[obj.link]);
+        }
+    }
+
     fn exact(&self, a: usize, b: usize, ws: &CollisionWorkspace) -> Separation {
         separation(
             &self.objects[a],

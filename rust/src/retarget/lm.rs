@@ -11,6 +11,9 @@ use crate::model::HandModel;
 pub struct CollisionTerm<'a> {
     pub sc: &'a SelfCollision,
     pub pairs: &'a [usize],
+    /// Objects re-posed at each evaluation (those the variables move); the
+    /// rest must already be posed in the workspace.
+    pub objects: &'a [usize],
     pub margin: f64,
     pub weight: f64,
 }
@@ -53,8 +56,6 @@ pub struct Workspace {
     a: Vec<f64>,
     step: Vec<f64>,
     xt: Vec<f64>,
-    /// The last accepted step, for extrapolation.
-    last: Vec<f64>,
     /// Non-zeros of one Jacobian row.
     nz: Vec<(usize, f64)>,
     free: Vec<usize>,
@@ -78,7 +79,6 @@ impl Workspace {
             a: vec![0.0; n * n],
             step: vec![0.0; n],
             xt: vec![0.0; n],
-            last: vec![0.0; n],
             nz: Vec::with_capacity(n),
             free: Vec::with_capacity(n),
         }
@@ -178,7 +178,7 @@ pub fn evaluate(
         }
     }
     if let Some(c) = &sub.collision {
-        c.sc.pose(&ws.data, &mut ws.cws);
+        c.sc.pose_objects(&ws.data, c.objects, &mut ws.cws);
         ws.pairs.clear();
         c.sc.distances_of(&ws.cws, c.margin, c.pairs, &mut ws.pairs);
         let sw = c.weight.sqrt();
@@ -276,56 +276,6 @@ fn cholesky_solve(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     true
 }
 
-/// Non-zero-residual problems (goals pushed against a contact) converge
-/// linearly: successive steps point the same way, shrinking by a steady
-/// ratio `rho`. Jumping the geometric remainder `rho / (1 - rho)` of the
-/// latest step (kept only if it lowers the cost) saves most of that tail.
-/// Called with `ws.step` holding the step that led to `x`; returns whether
-/// that step was kept as `last` (no extrapolation tried).
-#[allow(clippy::too_many_arguments)]
-fn extrapolate(
-    model: &HandModel,
-    p: &Problem,
-    targets: &[Vector3<f64>],
-    sub: &Sub,
-    x: &mut [f64],
-    cost: &mut f64,
-    have_last: bool,
-    ws: &mut Workspace,
-) -> bool {
-    let n = sub.vars.len();
-    let (mut ss, mut sl, mut ll) = (0.0, 0.0, 0.0);
-    for k in 0..n {
-        let s = ws.step[k];
-        ss += s * s;
-        sl += s * ws.last[k];
-        ll += ws.last[k] * ws.last[k];
-        ws.last[k] = s;
-    }
-    if !have_last || ll == 0.0 || ss == 0.0 {
-        return true;
-    }
-    let rho = (ss / ll).sqrt();
-    if sl / (ss * ll).sqrt() < 0.995 || !(0.2..0.9).contains(&rho) {
-        return true;
-    }
-    let f = rho / (1.0 - rho);
-    for (k, &v) in sub.vars.iter().enumerate() {
-        let var = &p.vars[v];
-        ws.xt[k] = (x[k] + f * ws.last[k]).clamp(var.lo, var.hi);
-    }
-    let xt = std::mem::take(&mut ws.xt);
-    let trial = evaluate(model, p, targets, sub, &xt[..n], ws);
-    if trial < *cost {
-        x[..n].copy_from_slice(&xt[..n]);
-        *cost = trial;
-    } else {
-        *cost = evaluate(model, p, targets, sub, x, ws);
-    }
-    ws.xt = xt;
-    false
-}
-
 /// Largest change of any variable in one iteration (rad).
 const MAX_STEP: f64 = 0.25;
 
@@ -352,7 +302,6 @@ pub fn solve(
         converged: false,
     };
     let mut at_x = true;
-    let mut have_last = false;
     while res.iterations < max_iterations && !res.converged {
         res.iterations += 1;
         normal_equations(n, ws);
@@ -418,9 +367,6 @@ pub fn solve(
             if trial < cost {
                 let dx = (0..n).map(|k| (xt[k] - x[k]).abs()).fold(0.0, f64::max);
                 let gain = cost - trial;
-                for k in 0..n {
-                    ws.step[k] = xt[k] - x[k];
-                }
                 x[..n].copy_from_slice(&xt[..n]);
                 ws.xt = xt;
                 at_x = true;
@@ -431,12 +377,6 @@ pub fn solve(
                 // step was shortened, so only a far smaller gain means done.
                 let tol = if first_try { 1e-6 } else { 1e-8 };
                 res.converged = dx < 1e-9 || gain <= tol * cost;
-                if !res.converged && res.iterations < max_iterations {
-                    have_last = extrapolate(model, p, targets, sub, x, &mut cost, have_last, ws);
-                    if !have_last {
-                        res.iterations += 1;
-                    }
-                }
                 break;
             }
             ws.xt = xt;

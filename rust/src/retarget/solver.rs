@@ -47,6 +47,8 @@ pub struct Scratch {
     groups: Vec<bool>,
     /// Pairs the coupled solve watches.
     mask: Vec<usize>,
+    /// Collision objects its variables move.
+    objects: Vec<usize>,
     /// A rejected sticky solve: its groups and answer.
     alt_groups: Vec<bool>,
     alt_x: Vec<f64>,
@@ -333,6 +335,10 @@ impl Solver<'_> {
         // Only pairs already near can touch within one warm solve; one that
         // does anyway shows in the final check and joins on the re-solve.
         sc.pose(&ws.data, &mut ws.cws);
+        sx.objects.clear();
+        sx.objects.extend(
+            (0..sc.objects.len()).filter(|&o| p.link_groups[sc.objects[o].link] & selected != 0),
+        );
         sx.mask.clear();
         for pair in 0..sc.pairs.len() {
             let (la, lb) = sc.pair_links(pair);
@@ -351,6 +357,7 @@ impl Solver<'_> {
             collision: Some(CollisionTerm {
                 sc,
                 pairs: &sx.mask,
+                objects: &sx.objects,
                 margin: st.collision_margin,
                 weight,
             }),
@@ -412,6 +419,8 @@ impl Solver<'_> {
         let reference: Vec<f64> = sx.vars.iter().map(|&v| ws.q[p.vars[v].dof]).collect();
         sx.mask.clear();
         sx.mask.extend(0..sc.pairs.len());
+        sx.objects.clear();
+        sx.objects.extend(0..sc.objects.len());
         sx.x.clear();
         sx.x.extend_from_slice(&reference);
         let mut weight = 1.0;
@@ -423,6 +432,7 @@ impl Solver<'_> {
                 collision: Some(CollisionTerm {
                     sc,
                     pairs: &sx.mask,
+                    objects: &sx.objects,
                     margin: st.collision_margin,
                     weight,
                 }),
