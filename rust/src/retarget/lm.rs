@@ -319,7 +319,6 @@ pub fn solve(
             res.converged = true;
             break;
         }
-        let mut first_try = true;
         loop {
             let m = ws.free.len();
             for (i, &fi) in ws.free.iter().enumerate() {
@@ -342,21 +341,6 @@ pub fn solve(
                     ws.xt[fi] = (x[fi] + ws.step[i]).clamp(var.lo, var.hi);
                 }
             }
-            // Gain the quadratic model predicts for the (clamped) step.
-            let mut pred = 0.0;
-            for i in 0..n {
-                let di = ws.xt[i] - x[i];
-                if di == 0.0 {
-                    continue;
-                }
-                let hd: f64 = (0..n).map(|j| ws.h[i * n + j] * (ws.xt[j] - x[j])).sum();
-                pred -= di * (ws.g[i] + 0.5 * hd);
-            }
-            if ok && pred <= 1e-10 * cost {
-                // Nothing left to gain here: a (constrained) stationary point.
-                res.converged = true;
-                break;
-            }
             let xt = std::mem::take(&mut ws.xt);
             let trial = if ok {
                 evaluate(model, p, targets, sub, &xt[..n], ws)
@@ -372,20 +356,10 @@ pub fn solve(
                 at_x = true;
                 cost = trial;
                 lambda = (lambda * 0.3).max(1e-12);
-                // An undamped-enough step gaining under 1e-6 of the cost is in
-                // the tail (micrometres from the minimum); after a rejection the
-                // step was shortened, so only a far smaller gain means done.
-                let tol = if first_try { 1e-6 } else { 1e-8 };
-                res.converged = dx < 1e-9 || gain <= tol * cost;
+                res.converged = dx < 1e-9 || gain <= 1e-8 * cost;
                 break;
             }
             ws.xt = xt;
-            if ok && pred <= 1e-6 * cost {
-                // A rejected step that promised next to nothing: in the tail.
-                res.converged = true;
-                break;
-            }
-            first_try = false;
             lambda *= 6.0;
             if lambda > 1e8 {
                 // No descent direction left: a (constrained) stationary point.
