@@ -209,10 +209,26 @@ pub fn evaluate(
     0.5 * ws.r.iter().map(|v| v * v).sum::<f64>()
 }
 
-/// `g = J^T r`, `h = J^T J`. Goal rows only touch their own finger's
-/// columns, so each row adds the outer product of its non-zeros alone.
+/// `g = J^T r`, `h = J^T J`. In coupled solves goal rows only touch their
+/// own finger's columns, so each row adds the outer product of its
+/// non-zeros alone.
 fn normal_equations(n: usize, ws: &mut Workspace) {
     if n == 0 {
+        return;
+    }
+    if n <= 5 {
+        // One finger: dense rows, the plain products are cheaper.
+        let rows = ws.r.len();
+        for i in 0..n {
+            ws.g[i] = (0..rows).map(|r| ws.jac[r * n + i] * ws.r[r]).sum();
+            for j in 0..=i {
+                let h: f64 = (0..rows)
+                    .map(|r| ws.jac[r * n + i] * ws.jac[r * n + j])
+                    .sum();
+                ws.h[i * n + j] = h;
+                ws.h[j * n + i] = h;
+            }
+        }
         return;
     }
     ws.g[..n].iter_mut().for_each(|v| *v = 0.0);
