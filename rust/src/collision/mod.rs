@@ -162,6 +162,14 @@ impl SelfCollision {
         }
     }
 
+    /// Re-poses the listed objects only (the others keep their poses).
+    pub fn pose_objects(&self, data: &Data, objects: &[usize], ws: &mut CollisionWorkspace) {
+        for &o in objects {
+            let obj = &self.objects[o];
+            ws.posed[o] = Posed::new(obj, &data.poses[obj.link]);
+        }
+    }
+
     fn exact(&self, a: usize, b: usize, ws: &CollisionWorkspace) -> Separation {
         separation(
             &self.objects[a],
@@ -177,7 +185,8 @@ impl SelfCollision {
         self.exact(p.a, p.b, ws)
     }
 
-    fn bound(&self, pair: usize, ws: &CollisionWorkspace) -> f64 {
+    /// A cheap lower bound on one pair's distance (objects posed).
+    pub fn bound(&self, pair: usize, ws: &CollisionWorkspace) -> f64 {
         let p = self.pairs[pair];
         let (a, b) = (&self.objects[p.a], &self.objects[p.b]);
         lower_bound(a, &ws.posed[p.a], b, &ws.posed[p.b])

@@ -11,6 +11,9 @@ use crate::model::HandModel;
 pub struct CollisionTerm<'a> {
     pub sc: &'a SelfCollision,
     pub pairs: &'a [usize],
+    /// Objects re-posed at each evaluation (those the variables move); the
+    /// rest must already be posed in the workspace.
+    pub objects: &'a [usize],
     pub margin: f64,
     pub weight: f64,
 }
@@ -53,6 +56,8 @@ pub struct Workspace {
     a: Vec<f64>,
     step: Vec<f64>,
     xt: Vec<f64>,
+    /// Non-zeros of one Jacobian row.
+    nz: Vec<(usize, f64)>,
     free: Vec<usize>,
 }
 
@@ -74,6 +79,7 @@ impl Workspace {
             a: vec![0.0; n * n],
             step: vec![0.0; n],
             xt: vec![0.0; n],
+            nz: Vec::with_capacity(n),
             free: Vec::with_capacity(n),
         }
     }
@@ -172,7 +178,7 @@ pub fn evaluate(
         }
     }
     if let Some(c) = &sub.collision {
-        c.sc.pose(&ws.data, &mut ws.cws);
+        c.sc.pose_objects(&ws.data, c.objects, &mut ws.cws);
         ws.pairs.clear();
         c.sc.distances_of(&ws.cws, c.margin, c.pairs, &mut ws.pairs);
         let sw = c.weight.sqrt();
@@ -201,6 +207,52 @@ pub fn evaluate(
         }
     }
     0.5 * ws.r.iter().map(|v| v * v).sum::<f64>()
+}
+
+/// `g = J^T r`, `h = J^T J`. In coupled solves goal rows only touch their
+/// own finger's columns, so each row adds the outer product of its
+/// non-zeros alone.
+fn normal_equations(n: usize, ws: &mut Workspace) {
+    if n == 0 {
+        return;
+    }
+    if n <= 5 {
+        // One finger: dense rows, the plain products are cheaper.
+        let rows = ws.r.len();
+        for i in 0..n {
+            ws.g[i] = (0..rows).map(|r| ws.jac[r * n + i] * ws.r[r]).sum();
+            for j in 0..=i {
+                let h: f64 = (0..rows)
+                    .map(|r| ws.jac[r * n + i] * ws.jac[r * n + j])
+                    .sum();
+                ws.h[i * n + j] = h;
+                ws.h[j * n + i] = h;
+            }
+        }
+        return;
+    }
+    ws.g[..n].iter_mut().for_each(|v| *v = 0.0);
+    ws.h[..n * n].iter_mut().for_each(|v| *v = 0.0);
+    for (row, &r) in ws.jac.chunks_exact(n).zip(&ws.r) {
+        ws.nz.clear();
+        ws.nz.extend(
+            row.iter()
+                .enumerate()
+                .filter(|(_, v)| **v != 0.0)
+                .map(|(k, &v)| (k, v)),
+        );
+        for (a, &(i, vi)) in ws.nz.iter().enumerate() {
+            ws.g[i] += vi * r;
+            for &(j, vj) in &ws.nz[..=a] {
+                ws.h[i * n + j] += vi * vj;
+            }
+        }
+    }
+    for i in 0..n {
+        for j in 0..i {
+            ws.h[j * n + i] = ws.h[i * n + j];
+        }
+    }
 }
 
 /// In-place Cholesky solve of the SPD `a` (n x n, row-major) `x = a^-1 b`.
@@ -268,17 +320,7 @@ pub fn solve(
     let mut at_x = true;
     while res.iterations < max_iterations && !res.converged {
         res.iterations += 1;
-        let rows = ws.r.len();
-        for i in 0..n {
-            ws.g[i] = (0..rows).map(|r| ws.jac[r * n + i] * ws.r[r]).sum();
-            for j in 0..=i {
-                let h: f64 = (0..rows)
-                    .map(|r| ws.jac[r * n + i] * ws.jac[r * n + j])
-                    .sum();
-                ws.h[i * n + j] = h;
-                ws.h[j * n + i] = h;
-            }
-        }
+        normal_equations(n, ws);
         // Active set: a variable at a bound whose gradient pushes it out stays put.
         ws.free.clear();
         for (k, &v) in sub.vars.iter().enumerate() {

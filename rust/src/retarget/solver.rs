@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 
 use super::lm::{self, CollisionTerm, LmResult, Sub, Workspace};
-use super::problem::Problem;
+use super::problem::{group_bit, Problem};
 use crate::collision::SelfCollision;
 use crate::model::HandModel;
 
@@ -47,7 +47,11 @@ pub struct Scratch {
     groups: Vec<bool>,
     /// Pairs the coupled solve watches.
     mask: Vec<usize>,
-    link_vars: Vec<usize>,
+    /// Collision objects its variables move.
+    objects: Vec<usize>,
+    /// A rejected sticky solve: its groups and answer.
+    alt_groups: Vec<bool>,
+    alt_x: Vec<f64>,
 }
 
 fn halton(mut i: usize, base: usize) -> f64 {
@@ -79,6 +83,9 @@ fn seed(p: &Problem, vars: &[usize], s: usize, x: &mut [f64]) {
 fn cost_floor(p: &Problem, goals: &[usize]) -> f64 {
     0.5 * goals.iter().map(|&g| p.goals[g].weight).sum::<f64>() * 1e-16
 }
+
+/// Pairs farther apart than this (m) stay out of a coupled solve.
+const NEAR: f64 = 0.01;
 
 pub struct Solver<'a> {
     pub model: &'a HandModel,
@@ -113,18 +120,25 @@ impl Solver<'_> {
         if !(warm && st.collision) {
             sx.groups.iter_mut().for_each(|g| *g = false);
         }
+        sx.alt_groups.clear();
         let sticky = sx.groups.iter().any(|&g| g);
+        // Whether `sx.groups` hold a coupled optimum at the base weight.
+        let mut fresh = false;
         if sticky {
             rep.collision_solve = true;
             if let Some(r) = self.coupled(p, targets, st.collision_weight, ws, sx) {
                 rep.iterations += r.iterations;
                 let weight: f64 = sx.goals.iter().map(|&k| p.goals[k].weight).sum();
                 if (2.0 * r.cost / weight.max(1e-12)).sqrt() > st.restart_threshold {
-                    // Stuck far from the goals: solve these groups afresh below.
+                    // Stuck far from the goals: solve these groups afresh below,
+                    // keeping this answer should the same set need a re-solve.
+                    sx.alt_groups.clone_from(&sx.groups);
+                    sx.alt_x.clone_from(&sx.x);
                     sx.groups.iter_mut().for_each(|g| *g = false);
                 } else {
                     rep.converged &= r.converged;
                     rep.cost += r.cost;
+                    fresh = true;
                 }
             }
         }
@@ -179,6 +193,14 @@ impl Solver<'_> {
                 let mut hits = 0;
                 for s in 0..=st.restarts {
                     seed(p, &g.vars, s, &mut sx.x);
+                    if weight == st.collision_weight && sx.alt_groups == sx.groups {
+                        // Same set as the rejected sticky solve: start from whichever is lower.
+                        let here = lm::evaluate(model, p, targets, &sub, &sx.x, ws);
+                        if lm::evaluate(model, p, targets, &sub, &sx.alt_x, ws) < here {
+                            sx.x.clone_from(&sx.alt_x);
+                        }
+                        sx.alt_groups.clear();
+                    }
                     let r = lm::solve(model, p, targets, &sub, &mut sx.x, st.max_iterations, ws);
                     rep.iterations += r.iterations;
                     let c = cold.map_or(f64::INFINITY, |b| b.cost);
@@ -207,7 +229,7 @@ impl Solver<'_> {
         }
         self.verify(ws, &mut rep);
         if st.collision && rep.min_distance < 0.0 {
-            self.separate(p, targets, ws, sx, &mut rep);
+            self.separate(p, targets, fresh, ws, sx, &mut rep);
             self.verify(ws, &mut rep);
         }
         if rep.collision_solve && !self.in_contact(ws, sx) {
@@ -227,10 +249,12 @@ impl Solver<'_> {
 
     /// Coupled re-solve of the groups in contact, with the collision term at
     /// rising weights, growing the set (`sx.groups`) if new contacts appear.
+    /// `fresh`: the set was just solved at the base weight (no re-solve).
     fn separate(
         &self,
         p: &Problem,
         targets: &[Vector3<f64>],
+        fresh: bool,
         ws: &mut Workspace,
         sx: &mut Scratch,
         rep: &mut Report,
@@ -253,16 +277,17 @@ impl Solver<'_> {
             let mut grew = false;
             for k in 0..ws.pairs.len() {
                 let (la, lb) = sc.pair_links(ws.pairs[k].pair);
-                for l in [la, lb] {
-                    sx.link_vars.clear();
-                    p.link_vars(model, l, &mut sx.link_vars);
-                    for (gi, g) in p.groups.iter().enumerate() {
-                        if !sx.groups[gi] && sx.link_vars.iter().any(|v| g.vars.contains(v)) {
-                            sx.groups[gi] = true;
-                            grew = true;
-                        }
+                let touched = p.link_groups[la] | p.link_groups[lb];
+                for (gi, g) in sx.groups.iter_mut().enumerate() {
+                    if !*g && touched & group_bit(gi) != 0 {
+                        *g = true;
+                        grew = true;
                     }
                 }
+            }
+            let covered = ws.pairs.iter().all(|d| sx.mask.contains(&d.pair));
+            if !grew && round == 0 && fresh && covered {
+                continue;
             }
             if !grew && round > 0 {
                 weight *= 10.0;
@@ -291,26 +316,35 @@ impl Solver<'_> {
         let (model, st, sc) = (self.model, self.settings, self.sc);
         sx.vars.clear();
         sx.goals.clear();
+        sx.joints.clear();
+        let mut selected = 0u64;
         for (gi, g) in p.groups.iter().enumerate() {
             if sx.groups[gi] {
                 sx.vars.extend(&g.vars);
                 sx.goals.extend(&g.goals);
+                sx.joints.extend(&g.joints);
+                selected |= group_bit(gi);
             }
         }
         if sx.vars.is_empty() {
             return None;
         }
-        sx.joints = p.joints_moved_by(model, &sx.vars);
+        // Joint indices are topologically sorted: sorted, the union stays valid FK order.
+        sx.joints.sort_unstable();
+        sx.joints.dedup();
+        // Only pairs already near can touch within one warm solve; one that
+        // does anyway shows in the final check and joins on the re-solve.
+        sc.pose(&ws.data, &mut ws.cws);
+        sx.objects.clear();
+        sx.objects.extend(
+            (0..sc.objects.len()).filter(|&o| p.link_groups[sc.objects[o].link] & selected != 0),
+        );
         sx.mask.clear();
         for pair in 0..sc.pairs.len() {
             let (la, lb) = sc.pair_links(pair);
-            let mut moved = false;
-            for l in [la, lb] {
-                sx.link_vars.clear();
-                p.link_vars(model, l, &mut sx.link_vars);
-                moved |= sx.link_vars.iter().any(|v| sx.vars.contains(v));
-            }
-            if moved {
+            if (p.link_groups[la] | p.link_groups[lb]) & selected != 0
+                && sc.bound(pair, &ws.cws) < NEAR
+            {
                 sx.mask.push(pair);
             }
         }
@@ -323,12 +357,21 @@ impl Solver<'_> {
             collision: Some(CollisionTerm {
                 sc,
                 pairs: &sx.mask,
+                objects: &sx.objects,
                 margin: st.collision_margin,
                 weight,
             }),
             reg: None,
             cost_floor: cost_floor(p, &sx.goals),
         };
+        if weight == st.collision_weight && sx.alt_groups == sx.groups {
+            // Same set as the rejected sticky solve: start from whichever is lower.
+            let here = lm::evaluate(model, p, targets, &sub, &sx.x, ws);
+            if lm::evaluate(model, p, targets, &sub, &sx.alt_x, ws) < here {
+                sx.x.clone_from(&sx.alt_x);
+            }
+            sx.alt_groups.clear();
+        }
         Some(lm::solve(
             model,
             p,
@@ -376,6 +419,8 @@ impl Solver<'_> {
         let reference: Vec<f64> = sx.vars.iter().map(|&v| ws.q[p.vars[v].dof]).collect();
         sx.mask.clear();
         sx.mask.extend(0..sc.pairs.len());
+        sx.objects.clear();
+        sx.objects.extend(0..sc.objects.len());
         sx.x.clear();
         sx.x.extend_from_slice(&reference);
         let mut weight = 1.0;
@@ -387,6 +432,7 @@ impl Solver<'_> {
                 collision: Some(CollisionTerm {
                     sc,
                     pairs: &sx.mask,
+                    objects: &sx.objects,
                     margin: st.collision_margin,
                     weight,
                 }),
