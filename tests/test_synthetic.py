@@ -4,15 +4,11 @@ import numpy as np
 import pytest
 
 import shadowmap
-from shadowmap import _core
 from shadowmap.data import poses
 from shadowmap.data.bighand import BIGHAND_JOINTS, BigHandReader
 from shadowmap.data.crop import DEFAULT_CROP, crop_from_keypoints
 from shadowmap.data.synthetic import SyntheticHands, Viewpoints
 
-needs_renderer = pytest.mark.skipif(
-    not hasattr(_core, "Camera"), reason="renderer (shadowmap.Camera/render_depth) not merged yet"
-)
 K = {n: i for i, n in enumerate(BIGHAND_JOINTS)}
 
 
@@ -69,7 +65,6 @@ def test_bad_arguments(gen):
         SyntheticHands(clutter=2.0)
 
 
-@needs_renderer
 @pytest.mark.parametrize("clutter", [0.0, 1.0])
 def test_frames_are_bighand_format_and_keypoints_land_on_the_hand(clutter):
     gen = SyntheticHands(seed=3, subjects=2, noise=None, clutter=clutter)
@@ -101,7 +96,6 @@ def test_frames_are_bighand_format_and_keypoints_land_on_the_hand(clutter):
         np.testing.assert_array_equal(fr.depth[hand_px], bare[hand_px])
 
 
-@needs_renderer
 def test_noise_changes_depth_by_the_model_and_keeps_ground_truth():
     clean = SyntheticHands(seed=5, subjects=1, noise=None).frames(0, 4)
     noisy = SyntheticHands(seed=5, subjects=1).frames(0, 4)
@@ -114,7 +108,6 @@ def test_noise_changes_depth_by_the_model_and_keeps_ground_truth():
     assert ((clean.depth > 0) & (noisy.depth == 0)).any()  # edge dropouts
 
 
-@needs_renderer
 def test_crop_fast_path_matches_cropping_the_full_frame():
     gen = SyntheticHands(seed=8, subjects=2, noise=None)
     full = gen.frames(0, 6)
@@ -129,7 +122,6 @@ def test_crop_fast_path_matches_cropping_the_full_frame():
         assert np.median(np.abs(ref[a & b] - c[a & b])) < 2.0
 
 
-@needs_renderer
 def test_written_folder_reads_back(tmp_path):
     gen = SyntheticHands(seed=2, subjects=2)
     gen.write(tmp_path, 5, chunk=2)
@@ -153,9 +145,6 @@ def _frontal(gen, names):
     return hand.keypoints(hand.q(np.stack([lib[n] for n in names]), base))
 
 
-@pytest.mark.skipif(
-    not hasattr(shadowmap, "retarget"), reason="shadowmap.retarget not merged yet (issue 5 test)"
-)
 def test_asl_digits_retarget_to_distinct_robot_poses_with_flexion_order(gen):
     names = list(poses.ASL_DIGITS)
     kp = _frontal(gen, names)
@@ -178,7 +167,6 @@ def test_asl_digits_retarget_to_distinct_robot_poses_with_flexion_order(gen):
         assert np.corrcoef(h, r)[0, 1] > 0.9, robot
 
 
-@needs_renderer
 def test_sequence_is_smooth_and_rendered():
     gen = SyntheticHands(seed=4, subjects=2)
     clip = gen.sequence(2.0, 30.0, subject=1)
@@ -188,7 +176,6 @@ def test_sequence_is_smooth_and_rendered():
     assert (clip.depth > 0).sum(axis=(1, 2)).min() > 1000
 
 
-@needs_renderer
 def test_synth_cli_writes_a_bighand_folder(tmp_path, capsys):
     from shadowmap.cli import main
 

@@ -269,8 +269,6 @@ def test_record_and_replay(tmp_path):
 
 
 def test_cli_dry_run(tmp_path, hand):
-    if not hasattr(hand, "min_distance"):
-        pytest.skip("this build has no ShadowHand.min_distance (retarget branch not merged)")
     from shadowmap.cli import main
 
     save_frames(tmp_path / "f.npz", blob_sequence(10))
@@ -333,8 +331,7 @@ def test_preview_with_the_depth_renderer(hand):
     from shadowmap.teleop.preview import depth_renderer
 
     render = depth_renderer(hand, 96)
-    if render is None:
-        pytest.skip("this build has no renderer (shadowmap.render / render_depth)")
+    assert render is not None, "the renderer must be available"
     open_img = render(np.zeros(24))
     fist = np.zeros(24)
     for n in ("FFJ3", "MFJ3", "RFJ3", "LFJ3"):
@@ -344,9 +341,7 @@ def test_preview_with_the_depth_renderer(hand):
 
 
 def test_load_predictor_from_a_training_run(tmp_path, hand):
-    learning = pytest.importorskip(
-        "shadowmap.learning", reason="shadowmap.learning not on main yet"
-    )
+    import shadowmap.learning as learning
     from shadowmap.learning.data import _fake_space
     from shadowmap.learning.models import branch_config
     from shadowmap.learning.runs import build_model
@@ -374,12 +369,9 @@ def test_load_predictor_from_a_training_run(tmp_path, hand):
 
 
 def test_synthetic_source_through_the_loop():
-    try:
-        from shadowmap.teleop import SyntheticSource
+    from shadowmap.teleop import SyntheticSource
 
-        src = SyntheticSource(seed=0, clip_s=0.5, rate_hz=30.0, fps=1000.0, clips=2)
-    except RuntimeError as e:
-        pytest.skip(f"no synthetic hands in this build: {e}")
+    src = SyntheticSource(seed=0, clip_s=0.5, rate_hz=30.0, fps=1000.0, clips=2)
     lim = limits()
     g = guard(lim, BallCollision(colliding_pose(lim)))
     sink = ListSink()

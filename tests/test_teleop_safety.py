@@ -73,8 +73,7 @@ def test_adversarial_outputs_never_unsafe(project, rng):
 
 def test_adversarial_with_the_core_checker(hand, rng):
     col = real_collision(hand)
-    if col is None:
-        pytest.skip("this build has no ShadowHand.min_distance (retarget branch not merged)")
+    assert col is not None, "the core's self-collision check must be available"
     lim = limits(hand)
     # colliding poses of the real hand: full abduction towards each other
     bad = np.zeros(lim.dof)
