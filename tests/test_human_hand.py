@@ -19,6 +19,7 @@ from shadowmap.data.human_hand import (
     finger_rest_direction,
     palm_layout,
 )
+from shadowmap.data.synthetic import random_rotations
 
 K = {n: i for i, n in enumerate(BIGHAND_JOINTS)}
 A = {n: i for i, n in enumerate(ARTICULATION_JOINTS)}
@@ -35,17 +36,7 @@ def _angle(a, b):
     return np.arccos(np.clip(cos, -1, 1))
 
 
-def _rotations(rng, n):
-    q = rng.standard_normal((n, 4))
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    ).transpose(2, 0, 1)
+_rotations = random_rotations
 
 
 def test_urdf_is_clean_and_joint_limits_are_the_claimed_ranges(subjects):

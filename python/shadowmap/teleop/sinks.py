@@ -6,6 +6,7 @@ may block or raise without stalling the loop or the other sinks.
 
 from __future__ import annotations
 
+import abc
 import json
 import socket
 import sys
@@ -44,16 +45,16 @@ class Command:
         }
 
 
-class Sink:
+class Sink(abc.ABC):
     name = "sink"
     queue = (
         1  # commands kept while the sink is busy; 1 = only the newest (a robot wants no backlog)
     )
 
-    def send(self, cmd: Command) -> None:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def send(self, cmd: Command) -> None: ...
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
         pass
 
 
@@ -77,7 +78,7 @@ class JsonLinesSink(Sink):
         self.stream.write(json.dumps(cmd.to_dict()) + "\n")
         self.stream.flush()
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
         if self._own:
             self.stream.close()
 
@@ -116,7 +117,7 @@ class UdpSink(Sink):
         except (ConnectionRefusedError, BlockingIOError):
             pass  # no bridge listening yet, or a full buffer: UDP drops, the next command follows
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
         self.sock.close()
 
 
@@ -184,7 +185,7 @@ class Ros2Sink(Sink):
             msg.points = [pt]
             self.pubs[topic].publish(msg)
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
         self.node.destroy_node()
 
 

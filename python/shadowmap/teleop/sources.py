@@ -7,6 +7,7 @@ data) until it returns None at the end of the stream. Implement ``read`` (and
 
 from __future__ import annotations
 
+import abc
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +27,7 @@ class Frame:
     joints: NDArray[np.float64] | None = None  # (24,) rad ground truth, when known
 
 
-class Source:
+class Source(abc.ABC):
     """One camera or recording. ``read`` blocks until the next frame.
 
     ``live``: frames come at the camera's pace whether or not the loop keeps
@@ -37,10 +38,10 @@ class Source:
     live = False
     intrinsics: Intrinsics = BIGHAND_INTRINSICS
 
-    def read(self) -> Frame | None:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def read(self) -> Frame | None: ...
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
         pass
 
     def __enter__(self) -> Source:
@@ -226,7 +227,7 @@ class RealSenseSource(Source):
         self.i += 1
         return Frame(depth, self.i - 1, time.perf_counter())
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
         self.pipeline.stop()
 
 
@@ -294,7 +295,7 @@ class SyntheticSource(_Paced):
         gt = None if joints is None else joints[j]
         return Frame(depth[j], self._n - 1, time.perf_counter(), kp[j], gt)
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
         self._pool.shutdown(wait=False, cancel_futures=True)
 
 
