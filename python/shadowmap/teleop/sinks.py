@@ -78,7 +78,7 @@ class JsonLinesSink(Sink):
         self.stream.write(json.dumps(cmd.to_dict()) + "\n")
         self.stream.flush()
 
-    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
+    def close(self) -> None:
         if self._own:
             self.stream.close()
 
@@ -117,7 +117,7 @@ class UdpSink(Sink):
         except (ConnectionRefusedError, BlockingIOError):
             pass  # no bridge listening yet, or a full buffer: UDP drops, the next command follows
 
-    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
+    def close(self) -> None:
         self.sock.close()
 
 
@@ -185,7 +185,7 @@ class Ros2Sink(Sink):
             msg.points = [pt]
             self.pubs[topic].publish(msg)
 
-    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
+    def close(self) -> None:
         self.node.destroy_node()
 
 

@@ -227,7 +227,7 @@ class RealSenseSource(Source):
         self.i += 1
         return Frame(depth, self.i - 1, time.perf_counter())
 
-    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
+    def close(self) -> None:
         self.pipeline.stop()
 
 
@@ -295,7 +295,7 @@ class SyntheticSource(_Paced):
         gt = None if joints is None else joints[j]
         return Frame(depth[j], self._n - 1, time.perf_counter(), kp[j], gt)
 
-    def close(self) -> None:  # noqa: B027 (optional hook: most need no clean-up)
+    def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
 
 
