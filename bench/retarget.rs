@@ -85,7 +85,9 @@ fn frames(e: &Engine, keys: usize, per: usize, seed: u64) -> Frames {
     f
 }
 
-fn tip_errors(e: &Engine, f: &Frames, out: &[f64]) -> (f64, f64, usize) {
+/// Fingertip error (mean, max in mm; frames counted) over the frames whose
+/// true pose is collision-free (`free`) or over those that collide.
+fn tip_errors(e: &Engine, f: &Frames, out: &[f64], free: bool) -> (f64, f64, usize) {
     let m = &e.model;
     let tips: Vec<usize> = ["fftip", "mftip", "rftip", "lftip", "thtip"]
         .iter()
@@ -94,7 +96,7 @@ fn tip_errors(e: &Engine, f: &Frames, out: &[f64]) -> (f64, f64, usize) {
     let (mut da, mut db) = (Data::new(m), Data::new(m));
     let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0);
     for (i, q) in out.chunks(m.dof()).enumerate() {
-        if !f.free[i] {
+        if f.free[i] != free {
             continue;
         }
         m.forward(q, &mut da);
@@ -133,6 +135,12 @@ fn sequential(e: &Engine, f: &Frames, warm: bool, label: &str) {
         collided += usize::from(!f.free[i]);
         flagged += usize::from(!d.collision_free);
         iterations += d.iterations;
+        if std::env::var_os("RETARGET_DUMP").is_some() {
+            eprintln!(
+                "DUMP {i} {:.2} {} {} {:.5}",
+                times[i], d.iterations, f.free[i], d.min_distance
+            );
+        }
         if std::env::var_os("RETARGET_DEBUG").is_some() && !f.free[i] {
             eprintln!(
                 "collide frame {i}: {:.1} us, {} iterations, min d {:.5}",
@@ -140,13 +148,17 @@ fn sequential(e: &Engine, f: &Frames, warm: bool, label: &str) {
             );
         }
     }
-    let (mean, max, counted) = tip_errors(e, f, &out);
+    let (mean, max, counted) = tip_errors(e, f, &out, true);
+    let contact = match tip_errors(e, f, &out, false) {
+        (_, _, 0) => String::new(),
+        (m, x, _) => format!(": there {m:.3} mm mean, {x:.2} mm max"),
+    };
     let (med, p95) = (percentile(&mut times, 0.5), percentile(&mut times, 0.95));
     println!(
         "{label}: {n} frames, one core: median {med:.1} us, p95 {p95:.1} us per frame; \
          fingertip error mean {mean:.4} mm, max {max:.3} mm over {counted} frames whose true pose is \
-         collision-free ({collided} true poses collide; {flagged} outputs flagged not collision-free); \
-         {:.1} LM iterations per frame",
+         collision-free ({collided} true poses collide{contact}; \
+         {flagged} outputs flagged not collision-free); {:.1} LM iterations per frame",
         iterations as f64 / n as f64
     );
 }
@@ -164,7 +176,7 @@ fn batch(e: &Engine, f: &Frames, threads: usize) {
     pool.install(|| e.retarget_batch(&f.keypoints, None, &mut out, &mut diags, &mut res))
         .unwrap();
     let secs = t.elapsed().as_secs_f64();
-    let (mean, max, _) = tip_errors(e, f, &out);
+    let (mean, max, _) = tip_errors(e, f, &out, true);
     let flagged = diags.iter().filter(|d| !d.collision_free).count();
     println!(
         "batch: {n} frames (smooth trajectory), {threads} threads: {:.0} frames/s; \

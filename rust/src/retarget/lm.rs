@@ -29,6 +29,8 @@ pub struct Sub<'a> {
     pub reg: Option<(&'a [f64], f64)>,
     /// Stop once the cost is below this (goals met to well under a micrometre).
     pub cost_floor: f64,
+    /// Stop once an accepted step gains less than this fraction of the cost.
+    pub stop_gain: f64,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -49,6 +51,8 @@ pub struct Workspace {
     jq: Vec<Vector3<f64>>,
     /// Per joint turned by the sub-problem: (variable slot, joint, axis * mult, origin).
     axes: Vec<(usize, usize, Vector3<f64>, Vector3<f64>)>,
+    /// Per model joint: its entry in `axes`, or `usize::MAX`.
+    axis_slot: Vec<usize>,
     r: Vec<f64>,
     jac: Vec<f64>,
     h: Vec<f64>,
@@ -72,6 +76,7 @@ impl Workspace {
             jp: vec![Vector3::zeros(); n],
             jq: vec![Vector3::zeros(); n],
             axes: Vec::with_capacity(2 * n),
+            axis_slot: vec![usize::MAX; model.joints.len()],
             r: Vec::with_capacity(256),
             jac: Vec::with_capacity(256 * n),
             h: vec![0.0; n * n],
@@ -108,9 +113,10 @@ fn columns(
     ws: &mut Workspace,
 ) {
     ws.jp[..n].iter_mut().for_each(|c| *c = Vector3::zeros());
-    let chain = &model.chains[link];
-    for &(k, j, axis, origin) in &ws.axes {
-        if chain.contains(&j) {
+    for &j in &model.chains[link] {
+        let slot = ws.axis_slot[j];
+        if slot != usize::MAX {
+            let (k, _, axis, origin) = ws.axes[slot];
             ws.jp[k] += if angular {
                 axis
             } else {
@@ -137,10 +143,14 @@ pub fn evaluate(
     }
     ws.r.clear();
     ws.jac.clear();
+    for &(_, j, _, _) in &ws.axes {
+        ws.axis_slot[j] = usize::MAX;
+    }
     ws.axes.clear();
     for (k, &v) in sub.vars.iter().enumerate() {
         for &(j, m) in &p.var_joints[v] {
             let (axis, origin) = model.joint_axis_world(j, &ws.data);
+            ws.axis_slot[j] = ws.axes.len();
             ws.axes.push((k, j, axis * m, origin));
         }
     }
@@ -372,7 +382,7 @@ pub fn solve(
                 at_x = true;
                 cost = trial;
                 lambda = (lambda * 0.3).max(1e-12);
-                res.converged = dx < 1e-9 || gain <= 1e-8 * cost;
+                res.converged = dx < 1e-9 || gain <= sub.stop_gain * cost;
                 break;
             }
             ws.xt = xt;

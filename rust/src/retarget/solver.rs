@@ -84,6 +84,13 @@ fn cost_floor(p: &Problem, goals: &[usize]) -> f64 {
     0.5 * goals.iter().map(|&g| p.goals[g].weight).sum::<f64>() * 1e-16
 }
 
+/// Relative gain at which a goal-only solve stops.
+const GOAL_STOP_GAIN: f64 = 1e-8;
+/// Goals pushed against a contact converge only linearly. Stopping at 1e-4
+/// left the benchmark's fingertip errors unchanged to 1 um (1e-3 did not);
+/// the final check, not this stop, guards the penetration.
+const CONTACT_STOP_GAIN: f64 = 1e-4;
+
 /// Pairs farther apart than this (m) stay out of a coupled solve.
 const NEAR: f64 = 0.01;
 
@@ -156,6 +163,7 @@ impl Solver<'_> {
                 collision: None,
                 reg: None,
                 cost_floor: cost_floor(p, &g.goals),
+                stop_gain: GOAL_STOP_GAIN,
             };
             let weight: f64 = g.goals.iter().map(|&k| p.goals[k].weight).sum();
             let rms = |r: &LmResult| (2.0 * r.cost / weight.max(1e-12)).sqrt();
@@ -173,6 +181,7 @@ impl Solver<'_> {
                     collision: None,
                     reg: (st.smoothness > 0.0).then_some((&sx.prev[..], st.smoothness)),
                     cost_floor: sub.cost_floor,
+                    stop_gain: GOAL_STOP_GAIN,
                 };
                 let r = lm::solve(
                     model,
@@ -363,6 +372,7 @@ impl Solver<'_> {
             }),
             reg: None,
             cost_floor: cost_floor(p, &sx.goals),
+            stop_gain: CONTACT_STOP_GAIN,
         };
         if weight == st.collision_weight && sx.alt_groups == sx.groups {
             // Same set as the rejected sticky solve: start from whichever is lower.
@@ -439,6 +449,7 @@ impl Solver<'_> {
                 // 1 rad of joint motion weighs like 1 cm of penetration.
                 reg: Some((&reference, 1e-4)),
                 cost_floor: 0.0,
+                stop_gain: CONTACT_STOP_GAIN,
             };
             lm::solve(model, p, &[], &sub, &mut sx.x, st.max_iterations, ws);
             self.verify(ws, &mut rep);
