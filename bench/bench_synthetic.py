@@ -1,8 +1,10 @@
 """Synthetic human hand throughput: `python bench/bench_synthetic.py [--frames N]`.
 
 Full frames (pose, keypoints, 640x480 uint16 depth with structured-light
-noise), the same with clutter, and the 100x100 crop fast path; plus the
-time split (sampling+FK, rendering, noise) of the full path.
+noise), the same with clutter, and the 100x100 crop fast path (centred on
+the keypoints, and from depth alone, with how far that centre lands from
+the keypoints'); plus the time split (sampling+FK, rendering, noise) of the
+full path.
 """
 
 import argparse
@@ -11,6 +13,7 @@ import time
 
 import numpy as np
 
+from shadowmap.data.crop import keypoint_center
 from shadowmap.data.synthetic import SyntheticHands
 
 
@@ -22,6 +25,15 @@ def rate(fn, n_items: int, repeats: int = 3) -> float:
         fn()
         best = min(best, time.perf_counter() - t)
     return n_items / best
+
+
+def hand_centre_error(gen: SyntheticHands, f) -> np.ndarray:
+    """Distance (mm) from each depth-located crop centre to the keypoints' centre."""
+    k = gen.intrinsics
+    located = k.backproject(f.center)
+    truth = keypoint_center(f.keypoints)
+    e = np.linalg.norm(located - truth, axis=1)
+    return np.where(np.isfinite(e), e, np.inf)
 
 
 def main() -> None:
@@ -48,6 +60,23 @@ def main() -> None:
     print(f"full frames 640x480 + noise: {rate(full, n):8.1f} frames/s")
     print(f"  with clutter (body+table):  {rate(lambda: full(clutter), n):8.1f} frames/s")
     print(f"100x100 crops + noise:       {rate(crop, crops):8.1f} crops/s")
+
+    def located(out=None):
+        for s in range(0, n, c):
+            f = gen.crops(s, c, center="depth")
+            if out is not None:
+                out.append(hand_centre_error(gen, f))
+
+    print(f"  centred from depth alone:   {rate(located, n):8.1f} crops/s")
+    errs: list = []
+    located(errs)
+    e = np.concatenate(errs)
+    print(
+        f"depth-located centre vs keypoint centre over {len(e)} frames: "
+        f"median {np.median(e):.1f} mm, "
+        f"p90 {np.percentile(e, 90):.1f} mm, p95 {np.percentile(e, 95):.1f} mm, "
+        f"{100 * np.mean(e > 60):.1f} % over 60 mm"
+    )
     # Where the time goes (one pass over fresh frames, full path).
     fresh = SyntheticHands(seed=1, subjects=8)
     fresh.frames(10 * n, c)  # warm: output pages, thread pool

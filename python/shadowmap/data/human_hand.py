@@ -245,7 +245,8 @@ def build_urdf(p: HandParams, name: str = "human_hand_right") -> str:
             u.link(chain[i + 1])
         u.joint(jn, kind, chain[i], chain[i + 1], axis=axis, limits=lim)
     r_arm = 17.0 * s * th
-    arm = [capsule((x, 0, -15 * s), (x, 0, -140 * s), r_arm) for x in (-10 * s, 10 * s)]
+    # To the elbow: in view the arm leaves the crop, as a real one does.
+    arm = [capsule((x, 0, -15 * s), (x, 0, -270 * s), r_arm) for x in (-10 * s, 10 * s)]
     u.link("forearm", arm)
     u.link("_wrist_dev")
     u.joint(

@@ -250,7 +250,7 @@ class SyntheticHands:
         would cut from the full frame. ``center="depth"``: the crop around the
         centre :func:`shadowmap.data.crop.locate_hand` finds from depth alone,
         as the teleop loop crops (it has no keypoints); it is located in a
-        window of twice the cube, enough for the forearm's pull on it. Frames
+        window of three cubes, room for the sphere of one cube it looks in. Frames
         where no hand is found get an empty crop and a NaN centre.
         """
         if center not in ("keypoints", "depth"):
@@ -261,7 +261,7 @@ class SyntheticHands:
         window = (
             spec
             if center == "keypoints"
-            else CropSpec(tuple(2 * c for c in spec.cube), 2 * spec.size)
+            else CropSpec(tuple(3 * c for c in spec.cube), 3 * spec.size)
         )
         clean = self._render(subject, q, centers / 1000.0, window)
         if self.noise is not None:
@@ -298,7 +298,8 @@ class SyntheticHands:
             sy = window.size / (window.cube[1] * k.fy / z)
             wk = Intrinsics(k.fx * sx, k.fy * sy, sx * (k.cx - u0) - 0.5, sy * (k.cy - v0) - 0.5,
                             window.size, window.size)  # fmt: skip
-            c = locate_hand(wide[j], wk, spec)
+            box = (-sx * u0, -sy * v0, sx * (k.width - u0), sy * (k.height - v0))
+            c = locate_hand(wide[j], wk, spec, sensor=box)
             if c is None:
                 continue
             out[j] = crop_depth(wide[j], c, wk, spec)[0]
