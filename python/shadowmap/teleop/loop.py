@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import IO
 
 import numpy as np
@@ -39,7 +39,9 @@ class LoopOptions:
     max_predictor_errors: int = 100  # consecutive failures before stopping
     max_sink_errors: int = 50
     sink_block_warn: float = 0.5  # s inside one send before saying the sink blocks
-    track_scale: float = 1.5  # search the hand within this many cubes of the last centre; 0: off
+    # Search the hand within this many cubes of the last centre (0: off); three
+    # hold the sphere of one cube that locate_hand looks in.
+    track_scale: float = 3.0
     live: bool | None = None  # drop old frames when behind; default: the source's ``live``
     # GIL hand-over interval while running (Python's default 5 ms adds up to that much
     # delay at each thread hand-off: capture -> loop -> sink); None leaves it alone
@@ -190,7 +192,9 @@ class TeleopLoop:
             u0, v0 = max(int(u - hu), 0), max(int(v - hv), 0)
             u1, v1 = min(int(u + hu) + 1, depth.shape[1]), min(int(v + hv) + 1, depth.shape[0])
             if u1 > u0 and v1 > v0:
-                c = locate_hand(depth[v0:v1, u0:u1], intr, spec, o.near, o.far)
+                # The window is a camera of its own: the principal point moves.
+                win = replace(intr, cx=intr.cx - u0, cy=intr.cy - v0, width=u1 - u0, height=v1 - v0)
+                c = locate_hand(depth[v0:v1, u0:u1], win, spec, o.near, o.far)
                 if c is not None:
                     c = c + np.array([u0, v0, 0.0])
         if c is None:
