@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from shadowmap.data.crop import keypoint_center
+from shadowmap.data.crop import keypoint_center, locate_hand
 from shadowmap.data.synthetic import SyntheticHands
 
 
@@ -77,6 +77,11 @@ def main() -> None:
         f"p90 {np.percentile(e, 90):.1f} mm, p95 {np.percentile(e, 95):.1f} mm, "
         f"{100 * np.mean(e > 60):.1f} % over 60 mm"
     )
+    frames = gen.frames(0, 32).depth.astype(np.float32)
+    t = time.perf_counter()
+    for d in frames:
+        locate_hand(d, gen.intrinsics)
+    print(f"locate_hand on a full 640x480 frame: {1e3 * (time.perf_counter() - t) / 32:.2f} ms")
     # Where the time goes (one pass over fresh frames, full path).
     fresh = SyntheticHands(seed=1, subjects=8)
     fresh.frames(10 * n, c)  # warm: output pages, thread pool
