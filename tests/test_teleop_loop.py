@@ -258,7 +258,7 @@ def test_live_source_drops_old_frames_when_behind(frames):
 
 def test_tracking_window_finds_the_same_hand_as_a_full_search(frames):
     crops = {}
-    for scale in (0.0, 3.0):
+    for scale in (0.0, 1.5):
         sink = ListSink()
         loop, _, _ = make_loop(
             ArraySource(frames), ConstantPredictor(mid_pose()), [sink], track_scale=scale
@@ -266,7 +266,7 @@ def test_tracking_window_finds_the_same_hand_as_a_full_search(frames):
         loop.run()
         crops[scale] = np.stack([c.crop for c in sink.cmds[1:]])
     # same centre up to the mean of a window: depth crops agree almost everywhere
-    assert np.mean(np.abs(crops[0.0] - crops[3.0]) < 1e-3) > 0.97
+    assert np.mean(np.abs(crops[0.0] - crops[1.5]) < 1e-3) > 0.97
 
 
 def test_live_rate_display_and_preview_in_the_loop(frames, tmp_path, hand):

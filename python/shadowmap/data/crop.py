@@ -138,11 +138,15 @@ def locate_hand(
         if inside.sum() < min_pixels:
             break
         c = np.array([us_all[inside].mean(), vs_all[inside].mean(), np.median(zs_all[inside])])
-    pts = intr.backproject(np.column_stack([us_all, vs_all, zs_all]))
+    # Every other row and column is plenty for the shape of hand and arm.
+    k = (us_all % 2 == 0) & (vs_all % 2 == 0)
+    us, vs, zs = us_all[k], vs_all[k], zs_all[k]
+    pts = intr.backproject(np.column_stack([us, vs, zs]))
     su0, sv0, su1, sv1 = sensor or (0.0, 0.0, float(d.shape[1]), float(d.shape[0]))
     su0, sv0, su1, sv1 = max(su0, 0.0), max(sv0, 0.0), min(su1, d.shape[1]), min(sv1, d.shape[0])
-    edge = (us_all < su0 + 2) | (vs_all < sv0 + 2) | (us_all >= su1 - 2) | (vs_all >= sv1 - 2)
-    return _hand_end(pts, edge | (zs_all > far - 0.06 * spec.cube[2]), c, intr, spec, min_pixels)
+    edge = (us < su0 + 3) | (vs < sv0 + 3) | (us >= su1 - 3) | (vs >= sv1 - 3)
+    edge |= zs > far - 0.06 * spec.cube[2]
+    return _hand_end(pts, edge, c, intr, spec, min_pixels // 4)
 
 
 def _hand_end(

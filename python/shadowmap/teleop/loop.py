@@ -39,9 +39,9 @@ class LoopOptions:
     max_predictor_errors: int = 100  # consecutive failures before stopping
     max_sink_errors: int = 50
     sink_block_warn: float = 0.5  # s inside one send before saying the sink blocks
-    # Search the hand within this many cubes of the last centre (0: off); three
-    # hold the sphere of one cube that locate_hand looks in.
-    track_scale: float = 3.0
+    # Search the hand within this many cubes of the last centre (0: off). The
+    # last centre is on the hand, so the arm still leaves this window first.
+    track_scale: float = 1.5
     live: bool | None = None  # drop old frames when behind; default: the source's ``live``
     # GIL hand-over interval while running (Python's default 5 ms adds up to that much
     # delay at each thread hand-off: capture -> loop -> sink); None leaves it alone
