@@ -61,16 +61,14 @@ def main() -> None:
     print(f"  with clutter (body+table):  {rate(lambda: full(clutter), n):8.1f} frames/s")
     print(f"100x100 crops + noise:       {rate(crop, crops):8.1f} crops/s")
 
-    def located(out=None):
+    def located():
         for s in range(0, n, c):
-            f = gen.crops(s, c, center="depth")
-            if out is not None:
-                out.append(hand_centre_error(gen, f))
+            gen.crops(s, c, center="depth")
 
     print(f"  centred from depth alone:   {rate(located, n):8.1f} crops/s")
-    errs: list = []
-    located(errs)
-    e = np.concatenate(errs)
+    e = np.concatenate(
+        [hand_centre_error(gen, gen.crops(s, c, center="depth")) for s in range(0, n, c)]
+    )
     print(
         f"depth-located centre vs keypoint centre over {len(e)} frames: "
         f"median {np.median(e):.1f} mm, "

@@ -135,12 +135,6 @@ fn sequential(e: &Engine, f: &Frames, warm: bool, label: &str) {
         collided += usize::from(!f.free[i]);
         flagged += usize::from(!d.collision_free);
         iterations += d.iterations;
-        if std::env::var_os("RETARGET_DUMP").is_some() {
-            eprintln!(
-                "DUMP {i} {:.2} {} {} {:.5}",
-                times[i], d.iterations, f.free[i], d.min_distance
-            );
-        }
         if std::env::var_os("RETARGET_DEBUG").is_some() && !f.free[i] {
             eprintln!(
                 "collide frame {i}: {:.1} us, {} iterations, min d {:.5}",

@@ -207,7 +207,11 @@ def test_depth_located_centre_finds_the_hand_not_the_forearm():
     """With the forearm in view, the located centre sits on the hand."""
     gen = SyntheticHands(seed=5)
     f = gen.crops(0, 200, center="depth")
-    err = np.linalg.norm(gen.intrinsics.backproject(f.center) - f.keypoints.mean(1), axis=1)
+    from shadowmap.data.crop import keypoint_center
+
+    err = np.linalg.norm(
+        gen.intrinsics.backproject(f.center) - keypoint_center(f.keypoints), axis=1
+    )
     err = np.where(np.isfinite(err), err, np.inf)
     # Before the hand-end step: median 55 mm, 42 % over 60 mm (half the cube is 125).
     assert np.median(err) < 35.0

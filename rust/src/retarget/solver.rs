@@ -86,9 +86,10 @@ fn cost_floor(p: &Problem, goals: &[usize]) -> f64 {
 
 /// Relative gain at which a goal-only solve stops.
 const GOAL_STOP_GAIN: f64 = 1e-8;
-/// Goals pushed against a contact converge only linearly. Stopping at 1e-4
-/// left the benchmark's fingertip errors unchanged to 1 um (1e-3 did not);
-/// the final check, not this stop, guards the penetration.
+/// Solves with a collision term (coupled solves, `make_safe`): goals pushed
+/// against a contact converge only linearly. Stopping at 1e-4 left the
+/// benchmark's fingertip errors unchanged to 1 um (1e-3 did not); the final
+/// check, not this stop, guards the penetration.
 const CONTACT_STOP_GAIN: f64 = 1e-4;
 
 /// Pairs farther apart than this (m) stay out of a coupled solve.
