@@ -48,15 +48,31 @@ def test_a_run_leaves_config_log_and_safe_checkpoints(tmp_path, tiny, variant): 
     assert load_run(run).epoch in (0, 1)
 
 
-def test_resume_repeats_an_uninterrupted_run(tmp_path, tiny):  # noqa: F811
-    train(cfg(tmp_path / "full", tiny, epochs=3))
-    train(cfg(tmp_path / "cut", tiny, epochs=1))
-    train(cfg(tmp_path / "cut", tiny, epochs=3), resume=True)
+@pytest.mark.parametrize("schedule", ["cosine", "step"])
+def test_resume_repeats_an_uninterrupted_run(tmp_path, tiny, schedule):  # noqa: F811
+    train(cfg(tmp_path / "full", tiny, epochs=3, lr_schedule=schedule))
+    # cut short by the time budget after one epoch, then resumed without one
+    train(cfg(tmp_path / "cut", tiny, epochs=3, lr_schedule=schedule, max_minutes=1e-9))
+    assert len(rows(tmp_path / "cut")) == 1
+    train(cfg(tmp_path / "cut", tiny, epochs=3, lr_schedule=schedule), resume=True)
     a = load_checkpoint(tmp_path / "full" / "last.pt")["model"]
     b = load_checkpoint(tmp_path / "cut" / "last.pt")["model"]
     assert a.keys() == b.keys()
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert [r["epoch"] for r in rows(tmp_path / "cut")] == ["0", "1", "2"]
+
+
+def test_cosine_schedule_warms_up_anneals_to_zero_and_resumes(tmp_path, tiny):  # noqa: F811
+    kw = dict(lr_schedule="cosine", lr=1e-3, warmup_epochs=1.0)
+    train(cfg(tmp_path / "full", tiny, epochs=4, **kw))
+    lrs = [float(r["lr"]) for r in rows(tmp_path / "full")]
+    assert lrs[0] == pytest.approx(1e-3, rel=1e-6)  # warm-up ends with the first epoch
+    assert lrs[0] > lrs[1] > lrs[2] > lrs[3] and lrs[3] < 1e-9  # cosine down to zero
+    train(cfg(tmp_path / "cut", tiny, epochs=2, **kw))
+    with pytest.raises(ValueError, match="epochs"):  # the schedule's length is part of the run
+        train(cfg(tmp_path / "cut", tiny, epochs=4, **kw), resume=True)
+    with pytest.raises(ValueError, match="lr_schedule"):
+        TrainConfig(data="fake:8", out=str(tmp_path), lr_schedule="linear").validate()
 
 
 def test_existing_runs_and_changed_settings_are_refused(tmp_path, tiny):  # noqa: F811

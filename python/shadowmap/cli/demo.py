@@ -17,7 +17,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the whole pipeline on the bundled defaults")
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     p.add_argument("--pairs", type=int, default=6000, help="synthetic dataset size")
-    p.add_argument("--minutes", type=float, default=8.0, help="training time budget")
+    p.add_argument("--minutes", type=float, default=9.0, help="training time budget")
+    p.add_argument("--epochs", type=int, default=26, help="training epochs (about 7 min)")
     p.add_argument("--frames", type=int, default=600, help="teleop frames (30 Hz sequence)")
     p.add_argument("--threads", type=int, default=1, help="torch threads for training")
     p.set_defaults(func=run)
@@ -45,13 +46,13 @@ def run(args: argparse.Namespace) -> int:
         return rc
     print(f"    {time.perf_counter() - t:.0f} s")
 
-    t = _step(f"2/5 train: light Teach Hard-Late, {args.minutes:g} min -> {run_dir}")
+    t = _step(f"2/5 train: light Teach Hard-Late, {args.epochs} epochs -> {run_dir}")
     if (run_dir / DONE_FILE).is_file():
         print("    already trained, kept")
     else:
         resume = ["--resume"] if (run_dir / LAST).is_file() else []
         rc = main(["train", "--data", str(data), "--out", str(run_dir), "--variant", "hard-late",
-                   "--model", "light", "--epochs", "40", "--max-minutes", str(args.minutes),
+                   "--model", "light", "--epochs", str(args.epochs), "--max-minutes", str(args.minutes),
                    "--threads", str(args.threads), *resume])  # fmt: skip
         if rc:
             return rc

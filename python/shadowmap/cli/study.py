@@ -24,6 +24,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-minutes", type=float, default=0.0, help="per-run time budget (0 = none)")
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument(
+        "--lr-schedule", default="cosine", choices=("cosine", "step"),
+        help="cosine anneals to 0 at --epochs: with --max-minutes, give epochs that fit",
+    )  # fmt: skip
+    p.add_argument(
+        "--upright", action=argparse.BooleanOptionalAction, default=True,
+        help="human branches turn their crops hand-up (default on)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=0)
     p.add_argument("--threads", type=int, default=0)
@@ -42,6 +50,8 @@ def run(args: argparse.Namespace) -> int:
             "max_minutes",
             "batch_size",
             "lr",
+            "lr_schedule",
+            "upright",
             "seed",
             "workers",
             "threads",

@@ -19,19 +19,22 @@ class TrainConfig:
     out: str
     variant: str = "hard-late"
     model: str = "light"
-    epochs: int = 20
+    epochs: int = 40  # hard-late, light, 15K training pairs: about 25 min on 2 cores
     batch_size: int = 64
     lr: float = 1e-3
     weight_decay: float = 0.0
+    lr_schedule: str = "cosine"  # cosine: warm-up, then to 0 at `epochs`; step: StepLR
     lr_step: int = 8  # StepLR period in epochs (the paper: 80 of 200)
     lr_gamma: float = 0.5
+    warmup_epochs: float = 0.5  # cosine only: linear warm-up from lr/10
     consistency_weight: float = 1.0  # hard variants
     soft_alpha: float = 0.1  # soft variants (the paper's alpha)
     bound: str = "sigmoid"  # or "clamp" + the joint-limit loss
     limit_weight: float = 1.0  # used with bound="clamp"
     share_head: bool = True
+    upright: bool = True  # human branch turns its crop hand-up (learning/upright.py)
     keypoint_scale_mm: float = 125.0  # HandIK target scale (half the crop cube)
-    patience: int = 5  # epochs without validation improvement before stopping; 0 = never
+    patience: int = 10  # epochs without validation improvement before stopping; 0 = never
     max_minutes: float = 0.0  # wall-clock budget, checked per epoch; 0 = none
     seed: int = 0
     workers: int = 0
@@ -56,6 +59,8 @@ class TrainConfig:
                 raise ValueError(f"{f} must be >= 1, got {getattr(self, f)}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ValueError(f"lr must be positive, got {self.lr}")
+        if self.lr_schedule not in ("step", "cosine"):
+            raise ValueError(f"lr_schedule must be step or cosine, got {self.lr_schedule!r}")
         if self.amp not in ("auto", "off", "bf16", "fp16"):
             raise ValueError(f"amp must be auto, off, bf16 or fp16, got {self.amp!r}")
 

@@ -16,6 +16,8 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from .upright import Upright
+
 CROP = 100  # network input size in pixels (the dataset's crop size)
 
 
@@ -111,8 +113,10 @@ def _fc(cin: int, cout: int) -> nn.Sequential:
 class Branch(nn.Module):
     """Encoder + embedding + regressor; `forward` returns every alignment point."""
 
-    def __init__(self, cfg: BranchConfig, n_out: int) -> None:
+    def __init__(self, cfg: BranchConfig, n_out: int, upright: bool = False) -> None:
         super().__init__()
+        # human crops: turned hand-up first (no parameters, so state dicts are the same)
+        self.upright = Upright(CROP) if upright else None
         self.encoder = Encoder(cfg)
         self.embed = _fc(self.encoder.out_features, cfg.embedding)
         widths = (cfg.embedding, *cfg.hidden)
@@ -122,13 +126,16 @@ class Branch(nn.Module):
         self.last = nn.Linear(widths[-1], n_out)
         self.early_dim, self.late_dim = cfg.embedding, widths[-1]
 
+    def _encode(self, x: torch.Tensor) -> torch.Tensor:
+        return self.encoder(x if self.upright is None else self.upright(x))
+
     def features(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        early = self.embed(self.encoder(x))
+        early = self.embed(self._encode(x))
         late = self.hidden(early)
         return {"early": early, "late": late}
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.last(self.hidden(self.embed(self.encoder(x))))
+        return self.last(self.hidden(self.embed(self._encode(x))))
 
 
 class Bounded(nn.Module):

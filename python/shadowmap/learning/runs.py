@@ -36,11 +36,13 @@ def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw
         space,
         share_head=kw.get("share_head", True),
         bound=kw.get("bound", "sigmoid"),
+        upright=kw.get("upright", False),  # runs from before `upright` did not turn
     )
 
 
 def model_kwargs(config: dict[str, Any]) -> dict[str, Any]:
-    return {k: config[k] for k in ("share_head", "bound", "keypoint_scale_mm") if k in config}
+    keys = ("share_head", "bound", "keypoint_scale_mm", "upright")
+    return {k: config[k] for k in keys if k in config}
 
 
 def save_atomic(obj: dict[str, Any], path: Path) -> None:

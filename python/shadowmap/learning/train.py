@@ -98,7 +98,7 @@ class Trainer:
             cfg.variant,
             cfg.model,
             space,
-            **{k: getattr(cfg, k) for k in ("share_head", "bound", "keypoint_scale_mm")},
+            **{k: getattr(cfg, k) for k in ("share_head", "bound", "keypoint_scale_mm", "upright")},
         )
         self.model.to(self.device)
         if cfg.channels_last:
@@ -116,9 +116,8 @@ class Trainer:
         self.disc_opt = (
             torch.optim.Adam(self.disc.parameters(), lr=cfg.lr) if self.disc is not None else None
         )
-        self.sched = torch.optim.lr_scheduler.StepLR(
-            self.opt, step_size=max(cfg.lr_step, 1), gamma=cfg.lr_gamma if cfg.lr_step else 1.0
-        )
+        self.train_set, self.val_set = train_set, val_set
+        self.sched = self._schedule()
         self.amp = _amp_dtype(cfg, self.device)
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp == torch.float16)
         self.net: nn.Module = self.model
@@ -128,11 +127,38 @@ class Trainer:
             self.net = nn.parallel.DistributedDataParallel(self.model, device_ids=ids)
             if self.disc is not None:
                 self.disc_net = nn.parallel.DistributedDataParallel(self.disc, device_ids=ids)
-        self.train_set, self.val_set = train_set, val_set
         self.out = Path(cfg.out)
         self.start_epoch, self.best, self.bad_epochs = 0, math.inf, 0
         self.keys = self._input_keys()
         self.stop_reason = "all epochs done"
+
+    def _steps_per_epoch(self) -> int:
+        cfg = self.cfg
+        per_rank = len(self.train_set) // self.world
+        full = max(per_rank // cfg.batch_size, 1)  # drop_last when the set allows it
+        return min(full, cfg.max_train_batches or full)
+
+    def _schedule(self) -> torch.optim.lr_scheduler.LRScheduler:
+        """StepLR stepped per epoch, or a per-batch cosine that reaches 0 at the last epoch.
+
+        The cosine's length is `epochs`, so a run stopped early by `max_minutes`
+        ends before the annealing does: set `epochs` to what the budget holds.
+        """
+        cfg = self.cfg
+        if cfg.lr_schedule == "step":
+            return torch.optim.lr_scheduler.StepLR(
+                self.opt, step_size=max(cfg.lr_step, 1), gamma=cfg.lr_gamma if cfg.lr_step else 1.0
+            )
+        total = cfg.epochs * self._steps_per_epoch()
+        warm = min(int(cfg.warmup_epochs * self._steps_per_epoch()), total // 2)
+
+        def factor(step: int) -> float:
+            if step < warm:
+                return 0.1 + 0.9 * step / warm
+            t = min((step - warm) / max(total - warm, 1), 1.0)
+            return 0.5 * (1.0 + math.cos(math.pi * t))
+
+        return torch.optim.lr_scheduler.LambdaLR(self.opt, factor)
 
     def _input_keys(self) -> list[str]:
         if self.cfg.variant == HANDIK:
@@ -300,10 +326,13 @@ class Trainer:
                 seen += len(raw[self.keys[0]]) * self.world
                 for k, v in logs.items():
                     sums[k] = sums.get(k, 0.0) + v
+                if cfg.lr_schedule == "cosine":
+                    self.sched.step()
                 bar.update(1)
                 bar.set_postfix(loss=f"{logs['total']:.4f}")
             bar.close()
-            self.sched.step()
+            if cfg.lr_schedule == "step":
+                self.sched.step()
             row: dict[str, Any] = {"epoch": epoch, "lr": self.opt.param_groups[0]["lr"]}
             row.update({f"train_{k}": v / max(n_batches, 1) for k, v in sums.items()})
             row["samples_per_s"] = seen / max(time.monotonic() - te, 1e-9)
@@ -348,6 +377,8 @@ def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str,
             for k, v in cfg.to_dict().items()
             if stored.get(k) != v and k not in TrainConfig.RESUMABLE
         }
+        if cfg.lr_schedule == "cosine" and stored.get("epochs") != cfg.epochs:
+            changed.add("epochs")  # the cosine's length: a new one would restart the annealing
         if changed:
             raise ValueError(
                 f"--resume with settings that differ from {out / CONFIG_FILE}: {sorted(changed)}"

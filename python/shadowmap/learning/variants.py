@@ -51,7 +51,11 @@ def get_variant(name: str) -> Variant:
 
 
 class TeachNet(nn.Module):
-    """Both branches (as the variant needs), bounded outputs over the active joints."""
+    """Both branches (as the variant needs), bounded outputs over the active joints.
+
+    `upright`: the human branch turns its crop hand-up first (`Upright`); robot
+    views are upright already.
+    """
 
     def __init__(
         self,
@@ -60,13 +64,14 @@ class TeachNet(nn.Module):
         space: JointSpace,
         share_head: bool = True,
         bound: str = "sigmoid",
+        upright: bool = False,
     ) -> None:
         super().__init__()
         self.variant, self.space = variant, space
         lo, hi = space.active_limits()
         self.bound = Bounded(lo, hi, bound)
         n = space.n_active
-        self.human = Branch(cfg, n) if variant.human else None
+        self.human = Branch(cfg, n, upright=upright) if variant.human else None
         self.robot = Branch(cfg, n) if variant.robot else None
         if self.human is not None and self.robot is not None and share_head:
             self.robot.last = self.human.last
