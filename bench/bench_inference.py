@@ -40,14 +40,21 @@ def main() -> None:
     ap.add_argument("--models", nargs="+", default=["light", "faithful"])
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--reps", type=int, default=200)
+    ap.add_argument(
+        "--upright", action=argparse.BooleanOptionalAction, default=True,
+        help="include the human branch's Upright turn (what a default-trained run deploys)",
+    )  # fmt: skip
     args = ap.parse_args()
     x = torch.rand(1, 1, 100, 100) * 2 - 1
     print(f"torch {torch.__version__}, {torch.get_num_threads()} default threads")
     for name in args.models:
         torch.manual_seed(0)
-        policy = TeachNet(get_variant("single-human"), branch_config(name), toy_space()).policy()
+        policy = TeachNet(
+            get_variant("single-human"), branch_config(name), toy_space(), upright=args.upright
+        ).policy()
         policy.eval()
-        print(f"\n{name}: {count_params(policy) / 1e6:.2f} M parameters")
+        turn = "with Upright" if args.upright else "no Upright"
+        print(f"\n{name} ({turn}): {count_params(policy) / 1e6:.2f} M parameters")
         reps = args.reps if name == "light" else max(args.reps // 5, 20)
         onnx_path = Path(tempfile.mkdtemp()) / "p.onnx"
         export_onnx(policy, onnx_path)

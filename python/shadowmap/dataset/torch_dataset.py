@@ -3,6 +3,7 @@
 Items are dicts: ``human`` (1, H, W) float32, ``robot`` (1, H, W) float32
 (or (V, H, W) with ``view="all"``), ``joints`` (24,) float32, canonical
 order, ``human_keypoints`` (21, 3) float32 mm camera frame,
+``human_crop_keypoints`` (21, 2) float32 the same in crop pixels (u, v),
 ``robot_keypoints`` (20, 3) float32 m palm frame, plus ``view`` and
 ``index`` (the store slot).
 
@@ -101,6 +102,21 @@ def augment_batch(
     return np.concatenate([xy, z + dz], axis=-1).astype(np.float32)
 
 
+def crop_pixels(
+    keypoints: np.ndarray, centers: np.ndarray, cube_xy_mm: tuple[float, float], size: int
+) -> np.ndarray:
+    """(n, 21, 2) crop pixel coordinates (u, v) of camera-frame keypoints (n, 21, 3) mm.
+
+    A crop pixel's offset from the crop centre is ``size*zc/cube`` times
+    ``(x/z - xc/zc)`` (see :func:`augment_batch`); pixel i covers [i-0.5, i+0.5].
+    """
+    kp = np.asarray(keypoints, np.float64)
+    c = np.asarray(centers, np.float64)
+    ratio = kp[..., :2] / kp[..., 2:3] - (c[:, :2] / c[:, 2:3])[:, None, :]
+    scale = size * c[:, 2:3, None] / np.asarray(cube_xy_mm, np.float64)
+    return ((size - 1) / 2.0 + scale * ratio).astype(np.float32)
+
+
 class PairDataset(torch.utils.data.Dataset):
     """Pairs of one subject split of a completed build.
 
@@ -140,7 +156,8 @@ class PairDataset(torch.utils.data.Dataset):
             raise ValueError("rotation_deg and depth_shift_mm must be >= 0")
         self.rotation_deg, self.depth_shift_mm = float(rotation_deg), float(depth_shift_mm)
         crop = group.attrs.asdict().get("shadowmap", {}).get("crop", {})
-        self.cube_z_mm = float(crop.get("cube", (250.0,) * 3)[2])
+        cube = crop.get("cube", (250.0,) * 3)
+        self.cube_xy_mm, self.cube_z_mm = (float(cube[0]), float(cube[1])), float(cube[2])
         take = self.slots
         self.joints = group["joints"][:][take].astype(np.float32)
         self.human_kp = group["human_keypoints"][:][take].astype(np.float32)
@@ -203,6 +220,9 @@ class PairDataset(torch.utils.data.Dataset):
             "robot": robot_t,
             "joints": torch.from_numpy(self.joints[items]),
             "human_keypoints": torch.from_numpy(hkp),
+            "human_crop_keypoints": torch.from_numpy(
+                crop_pixels(hkp, self.center[items], self.cube_xy_mm, w)
+            ),
             "robot_keypoints": torch.from_numpy(self.robot_kp[items]),
             "view": torch.from_numpy(views),
             "index": torch.from_numpy(self.slots[items].astype(np.int64)),

@@ -33,6 +33,8 @@ class TrainConfig:
     limit_weight: float = 1.0  # used with bound="clamp"
     share_head: bool = True
     upright: bool = True  # human branch turns its crop hand-up (learning/upright.py)
+    align: bool = False  # then a learned turn and shift (learning/align.py)
+    align_weight: float = 1.0
     keypoint_scale_mm: float = 125.0  # HandIK target scale (half the crop cube)
     patience: int = 10  # epochs without validation improvement before stopping; 0 = never
     max_minutes: float = 0.0  # wall-clock budget, checked per epoch; 0 = none

@@ -2,7 +2,8 @@
 
 Items are dicts of float32 tensors: `human` (1, 100, 100) and `robot`
 (1, 100, 100) crops in [-1, 1] (background +1), `joints` (24,) rad canonical,
-`human_keypoints` (21, 3) mm camera frame, `robot_keypoints` (20, 3) m palm.
+`human_keypoints` (21, 3) mm camera frame, `human_crop_keypoints` (21, 2) the
+same in crop pixels (u, v), `robot_keypoints` (20, 3) m palm.
 A dataset also tells the joint mapping: `active_joints` (names) and
 `fixed_joints` (name -> value for the others).
 """
@@ -189,6 +190,10 @@ class FakePairs(Dataset):
                 (u @ self._kp_h).reshape(21, 3).astype(np.float32) + 500
             ),
             "robot_keypoints": torch.from_numpy((u @ self._kp_r).reshape(20, 3).astype(np.float32)),
+            # blob-like: a smooth function of the joints, in crop pixels
+            "human_crop_keypoints": torch.from_numpy(
+                (50.0 + (u @ self._kp_h).reshape(21, 3)[:, :2] / 8.0).astype(np.float32)
+            ),
         }
 
 

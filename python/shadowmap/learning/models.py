@@ -16,7 +16,8 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from .upright import Upright
+from .align import Aligner
+from .upright import Upright, warp
 
 CROP = 100  # network input size in pixels (the dataset's crop size)
 
@@ -113,10 +114,14 @@ def _fc(cin: int, cout: int) -> nn.Sequential:
 class Branch(nn.Module):
     """Encoder + embedding + regressor; `forward` returns every alignment point."""
 
-    def __init__(self, cfg: BranchConfig, n_out: int, upright: bool = False) -> None:
+    def __init__(
+        self, cfg: BranchConfig, n_out: int, upright: bool = False, align: bool = False
+    ) -> None:
         super().__init__()
-        # human crops: turned hand-up first (no parameters, so state dicts are the same)
+        # human crops: turned hand-up first (no parameters, so state dicts are the same),
+        # then optionally realigned by a learned turn and shift (`Aligner`)
         self.upright = Upright(CROP) if upright else None
+        self.aligner = Aligner(CROP) if align else None
         self.encoder = Encoder(cfg)
         self.embed = _fc(self.encoder.out_features, cfg.embedding)
         widths = (cfg.embedding, *cfg.hidden)
@@ -126,16 +131,28 @@ class Branch(nn.Module):
         self.last = nn.Linear(widths[-1], n_out)
         self.early_dim, self.late_dim = cfg.embedding, widths[-1]
 
-    def _encode(self, x: torch.Tensor) -> torch.Tensor:
-        return self.encoder(x if self.upright is None else self.upright(x))
+    def _prepare(self, x: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        extra: dict[str, torch.Tensor] = {}
+        if self.upright is None and self.aligner is None:
+            return x, extra
+        n = x.shape[0]
+        turn = torch.eye(2, device=x.device).expand(n, 2, 2)
+        if self.upright is not None:
+            turn = self.upright.rotation(x)
+            x = warp(x, self.upright.grid, turn)
+        if self.aligner is not None:
+            x, extra["align"] = self.aligner(x)
+            extra["turn"] = turn  # what the aligner's targets must be turned by
+        return x, extra
 
     def features(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        early = self.embed(self._encode(x))
+        x, extra = self._prepare(x)
+        early = self.embed(self.encoder(x))
         late = self.hidden(early)
-        return {"early": early, "late": late}
+        return {"early": early, "late": late, **extra}
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.last(self.hidden(self.embed(self._encode(x))))
+        return self.last(self.hidden(self.embed(self.encoder(self._prepare(x)[0]))))
 
 
 class Bounded(nn.Module):

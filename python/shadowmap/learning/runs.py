@@ -37,12 +37,16 @@ def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw
         share_head=kw.get("share_head", True),
         bound=kw.get("bound", "sigmoid"),
         upright=kw.get("upright", False),  # runs from before `upright` did not turn
+        align=kw.get("align", False),
     )
 
 
+#: TrainConfig fields that shape the model (a run's config rebuilds it from these)
+MODEL_KEYS = ("share_head", "bound", "keypoint_scale_mm", "upright", "align")
+
+
 def model_kwargs(config: dict[str, Any]) -> dict[str, Any]:
-    keys = ("share_head", "bound", "keypoint_scale_mm", "upright")
-    return {k: config[k] for k in keys if k in config}
+    return {k: config[k] for k in MODEL_KEYS if k in config}
 
 
 def save_atomic(obj: dict[str, Any], path: Path) -> None:

@@ -23,6 +23,7 @@ from torch.utils.data import Dataset, DistributedSampler, RandomSampler
 from tqdm import tqdm
 
 from . import losses
+from .align import align_loss
 from .config import TrainConfig, stored_config
 from .data import batch_to, joint_space_of, make_loader, open_split
 from .joints import JointSpace
@@ -34,6 +35,7 @@ from .runs import (
     DONE_FILE,
     LAST,
     LOG_FILE,
+    MODEL_KEYS,
     append_log,
     build_model,
     format_row,
@@ -98,7 +100,7 @@ class Trainer:
             cfg.variant,
             cfg.model,
             space,
-            **{k: getattr(cfg, k) for k in ("share_head", "bound", "keypoint_scale_mm", "upright")},
+            **{k: getattr(cfg, k) for k in MODEL_KEYS},
         )
         self.model.to(self.device)
         if cfg.channels_last:
@@ -164,7 +166,10 @@ class Trainer:
         if self.cfg.variant == HANDIK:
             return ["human", "human_keypoints"]
         v = self.model.variant
-        return [k for k, on in (("human", v.human), ("robot", v.robot)) if on] + ["joints"]
+        keys = [k for k, on in (("human", v.human), ("robot", v.robot)) if on] + ["joints"]
+        if self.model.human is not None and self.model.human.aligner is not None:
+            keys.append("human_crop_keypoints")
+        return keys
 
     # -- one optimisation step ---------------------------------------------------------
     def _losses(self, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -181,6 +186,10 @@ class Trainer:
         for side in ("human", "robot"):
             if f"q_{side}" in out:
                 terms[side] = losses.joint_mse(out[f"q_{side}"], target)
+        if "align_human" in out and "human_crop_keypoints" in b:
+            terms["align"] = cfg.align_weight * align_loss(
+                out["align_human"], b["human_crop_keypoints"], out["turn_human"]
+            )
         v = self.model.variant
         if v.consistency == "hard":
             terms["consistency"] = cfg.consistency_weight * losses.hard_consistency(

@@ -87,14 +87,34 @@ class Upright(nn.Module):
         out = torch.where((has & by_axis)[:, None], hand_axis, up)
         return torch.where((has & by_rim)[:, None], hand_rim, out)
 
+    def rotation(self, x: torch.Tensor) -> torch.Tensor:
+        """(N, 2, 2) rotation R that takes the hand direction to up: R h = (0, -1)."""
+        return rotation_to_up(self.direction(x))
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h = self.direction(x)
-        hx, hy = h[:, 0], h[:, 1]
-        # output pixel p' samples input R^T p', where R h = (0, -1)
-        r = torch.stack([torch.stack([-hy, hx], 1), torch.stack([-hx, -hy], 1)], 1)
-        n, _, hh, ww = x.shape
-        grid = (self.grid @ r).reshape(n, hh, ww, 2)  # rows p'^T R = (R^T p')^T
-        out = F.grid_sample(
-            x.float() - 1.0, grid, mode="nearest", padding_mode="zeros", align_corners=True
-        )
-        return (out + 1.0).to(x.dtype)
+        return warp(x, self.grid, self.rotation(x))
+
+
+def rotation_to_up(h: torch.Tensor) -> torch.Tensor:
+    """(N, 2, 2) rotations R with R h = (0, -1) for unit (N, 2) directions h (v down)."""
+    hx, hy = h[:, 0], h[:, 1]
+    return torch.stack([torch.stack([-hy, hx], 1), torch.stack([-hx, -hy], 1)], 1)
+
+
+def warp(
+    x: torch.Tensor, grid: torch.Tensor, r: torch.Tensor, shift: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Crops x (background +1) resampled so output pixel p' shows input pixel shift + R^T p'.
+
+    ``grid``: (S*S, 2) pixel centres in grid_sample's normalised units; ``shift``
+    (N, 2) in the same units. Nearest: no depth is blended across the silhouette.
+    """
+    n, _, hh, ww = x.shape
+    g = grid @ r  # rows p'^T R = (R^T p')^T
+    if shift is not None:
+        g = g + shift[:, None, :]
+    out = F.grid_sample(
+        x.float() - 1.0, g.reshape(n, hh, ww, 2), mode="nearest", padding_mode="zeros",
+        align_corners=True,
+    )  # fmt: skip
+    return (out + 1.0).to(x.dtype)

@@ -65,33 +65,35 @@ class TeachNet(nn.Module):
         share_head: bool = True,
         bound: str = "sigmoid",
         upright: bool = False,
+        align: bool = False,
     ) -> None:
         super().__init__()
         self.variant, self.space = variant, space
         lo, hi = space.active_limits()
         self.bound = Bounded(lo, hi, bound)
         n = space.n_active
-        self.human = Branch(cfg, n, upright=upright) if variant.human else None
+        self.human = Branch(cfg, n, upright=upright, align=align) if variant.human else None
         self.robot = Branch(cfg, n) if variant.robot else None
         if self.human is not None and self.robot is not None and share_head:
             self.robot.last = self.human.last
             if variant.point == "early":
                 self.robot.hidden = self.human.hidden
 
-    def _run(self, branch: Branch, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _run(self, branch: Branch, x: torch.Tensor) -> dict[str, torch.Tensor]:
         f = branch.features(x)
-        z = f[self.variant.point or "late"]
-        return self.bound(branch.last(f["late"])), z
+        out = {"q": self.bound(branch.last(f["late"])), "z": f[self.variant.point or "late"]}
+        out.update({k: f[k] for k in ("align", "turn") if k in f})
+        return out
 
     def forward(
         self, human: torch.Tensor | None, robot: torch.Tensor | None
     ) -> dict[str, torch.Tensor]:
-        """Active-joint predictions `q_human`/`q_robot` and features `z_human`/`z_robot`."""
+        """Active-joint predictions `q_human`/`q_robot`, features `z_human`/`z_robot`, and with
+        an aligner its prediction `align_human` and the turn before it `turn_human`."""
         out: dict[str, torch.Tensor] = {}
-        if self.human is not None and human is not None:
-            out["q_human"], out["z_human"] = self._run(self.human, human)
-        if self.robot is not None and robot is not None:
-            out["q_robot"], out["z_robot"] = self._run(self.robot, robot)
+        for side, branch, x in (("human", self.human, human), ("robot", self.robot, robot)):
+            if branch is not None and x is not None:
+                out.update({f"{k}_{side}": v for k, v in self._run(branch, x).items()})
         return out
 
     def policy(self, side: str = "human") -> JointPolicy:
