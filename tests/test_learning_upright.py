@@ -10,13 +10,12 @@ import onnxruntime as ort
 import pytest
 import torch
 
+from learning_helpers import tiny  # noqa: F401  (fixture)
 from shadowmap.learning.export import export_onnx
 from shadowmap.learning.models import branch_config
 from shadowmap.learning.runs import build_model, model_kwargs
 from shadowmap.learning.upright import Upright
 from shadowmap.learning.variants import TeachNet, get_variant
-
-from learning_helpers import tiny  # noqa: F401  (fixture)
 
 
 def arm_and_hand(angle_deg: float, arm: bool = True, size: int = 100) -> np.ndarray:

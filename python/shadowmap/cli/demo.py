@@ -52,8 +52,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         resume = ["--resume"] if (run_dir / LAST).is_file() else []
         rc = main(["train", "--data", str(data), "--out", str(run_dir), "--variant", "hard-late",
-                   "--model", "light", "--epochs", str(args.epochs), "--max-minutes", str(args.minutes),
-                   "--threads", str(args.threads), *resume])  # fmt: skip
+                   "--model", "light", "--epochs", str(args.epochs),
+                   "--max-minutes", str(args.minutes), "--threads", str(args.threads),
+                   *resume])  # fmt: skip
         if rc:
             return rc
     print(f"    {time.perf_counter() - t:.0f} s")

@@ -50,7 +50,8 @@ class Aligner(nn.Module):
         self.net = nn.Sequential(
             convs, nn.Linear(flat, 64), nn.ReLU(inplace=True), nn.Linear(64, 4)
         )
-        with torch.no_grad():  # starts as no shift and no turn, so early training sees Upright's crop
+        # it starts as no shift and no turn, so early training sees Upright's crop
+        with torch.no_grad():
             self.net[-1].weight.mul_(0.01)
             self.net[-1].bias.copy_(torch.tensor([0.0, 0.0, 0.0, -1.0]))
         c = (size - 1) / 2.0

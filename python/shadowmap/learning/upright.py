@@ -44,7 +44,9 @@ class Upright(nn.Module):
         rim = (r > c - RIM_PX).float()
         self.radius = c
         # every moment is one matrix product: columns 1, u, v, uu, uv, vv, rim, rim u, rim v
-        moments = torch.stack([torch.ones_like(u), u, v, u * u, u * v, v * v, rim, rim * u, rim * v])
+        moments = torch.stack(
+            [torch.ones_like(u), u, v, u * u, u * v, v * v, rim, rim * u, rim * v]
+        )
         self.register_buffer("moments", moments.T.contiguous(), persistent=False)
         self.register_buffer("disc", (r <= c + 0.5).float(), persistent=False)
         # pixel centres in grid_sample's normalised (x, y), align_corners=True
