@@ -52,7 +52,8 @@ def architecture(name: str):
     from shadowmap.learning.runs import build_model
     from shadowmap.teleop.predictor import _onnx_of, _onnx_variants
 
-    model = build_model("hard-late", name, _fake_space(None)).eval()
+    # upright: the human branch a default-trained run deploys
+    model = build_model("hard-late", name, _fake_space(None), upright=True).eval()
     policy = model.policy("human").eval()
     return fastest([TorchPredictor(policy), *_onnx_variants(_onnx_of(policy))])
 

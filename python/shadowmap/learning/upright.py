@@ -11,8 +11,9 @@ one). No cue, no turn.
 Everything is computed inside the inscribed circle, so the estimate turns
 with the crop (the training rotation augmentation stays valid), and from
 plain tensor ops, so it exports to ONNX with the network. Measured on the
-study set's test subject: median 8 deg from the wrist-to-middle-knuckle
-direction where the arm crosses the rim (60 % of frames), 18 deg otherwise.
+study set's validation and test subjects: the arm crosses the rim in 65-67 %
+of frames, and there the direction is a median 7-8 deg from the
+wrist-to-middle-knuckle one; otherwise 18-19 deg.
 """
 
 from __future__ import annotations
