@@ -95,7 +95,7 @@ def augment_batch(
     kp = np.asarray(keypoints, np.float64)
     c = np.asarray(centers, np.float64)
     z = kp[..., 2:3]
-    ratio = kp[..., :2] / z - (c[:, :2] / c[:, 2:3])[:, None, :]
+    ratio = _view_ratios(kp, c)
     rotated = np.einsum("nij,nkj->nki", mats[:, :, :2], ratio)
     dz = np.asarray(shifts_mm, np.float64)[:, None, None]
     xy = (rotated + (c[:, :2] / c[:, 2:3])[:, None, :]) * (z + dz)
@@ -110,11 +110,16 @@ def crop_pixels(
     A crop pixel's offset from the crop centre is ``size*zc/cube`` times
     ``(x/z - xc/zc)`` (see :func:`augment_batch`); pixel i covers [i-0.5, i+0.5].
     """
+    c = np.asarray(centers, np.float64)
+    scale = size * c[:, 2:3, None] / np.asarray(cube_xy_mm, np.float64)
+    return ((size - 1) / 2.0 + scale * _view_ratios(keypoints, c)).astype(np.float32)
+
+
+def _view_ratios(keypoints: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """(n, 21, 2) ``x/z - xc/zc`` (and y): the crop offset up to the scale ``size*zc/cube``."""
     kp = np.asarray(keypoints, np.float64)
     c = np.asarray(centers, np.float64)
-    ratio = kp[..., :2] / kp[..., 2:3] - (c[:, :2] / c[:, 2:3])[:, None, :]
-    scale = size * c[:, 2:3, None] / np.asarray(cube_xy_mm, np.float64)
-    return ((size - 1) / 2.0 + scale * ratio).astype(np.float32)
+    return kp[..., :2] / kp[..., 2:3] - (c[:, :2] / c[:, 2:3])[:, None, :]
 
 
 class PairDataset(torch.utils.data.Dataset):

@@ -15,9 +15,11 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .upright import rotation_to_up, warp
+from shadowmap.data.bighand import BIGHAND_JOINTS
 
-WRIST, MIDDLE_MCP = 0, 3  # BigHand joint order
+from .upright import pixel_grid, rotation_to_up, warp
+
+WRIST, MIDDLE_MCP = BIGHAND_JOINTS.index("Wrist"), BIGHAND_JOINTS.index("MMCP")
 
 
 def _conv(cin: int, cout: int, k: int) -> nn.Sequential:
@@ -54,11 +56,7 @@ class Aligner(nn.Module):
         with torch.no_grad():
             self.net[-1].weight.mul_(0.01)
             self.net[-1].bias.copy_(torch.tensor([0.0, 0.0, 0.0, -1.0]))
-        c = (size - 1) / 2.0
-        ax = (torch.arange(size, dtype=torch.float32) - c) / c
-        v, u = torch.meshgrid(ax, ax, indexing="ij")
-        self.radius = c
-        self.register_buffer("grid", torch.stack([u.reshape(-1), v.reshape(-1)], 1), False)
+        self.register_buffer("grid", pixel_grid(size), persistent=False)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         pred = self.net(x).float()
@@ -72,7 +70,7 @@ def align_targets(crop_kp: torch.Tensor, turn: torch.Tensor, size: int = 100) ->
     """(N, 4) targets from (N, 21, 2) keypoints in crop pixels and the turn R already applied."""
     c = (size - 1) / 2.0
     kp = crop_kp.float() - c
-    centre = kp.mean(1) / c
+    centre = kp.mean(1) / c  # data.crop.keypoint_center's definition, in crop pixels
     d = kp[:, MIDDLE_MCP] - kp[:, WRIST]
     d = d / torch.linalg.vector_norm(d, dim=1, keepdim=True).clamp_min(1e-6)
     rot = turn.float()

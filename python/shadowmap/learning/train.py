@@ -134,10 +134,14 @@ class Trainer:
         self.keys = self._input_keys()
         self.stop_reason = "all epochs done"
 
+    def _drop_last(self) -> bool:
+        # BatchNorm needs more than one sample: drop a ragged last batch when there are others
+        return len(self.train_set) >= 2 * self.cfg.batch_size * self.world
+
     def _steps_per_epoch(self) -> int:
         cfg = self.cfg
         per_rank = len(self.train_set) // self.world
-        full = max(per_rank // cfg.batch_size, 1)  # drop_last when the set allows it
+        full = per_rank // cfg.batch_size if self._drop_last() else -(-per_rank // cfg.batch_size)
         return min(full, cfg.max_train_batches or full)
 
     def _schedule(self) -> torch.optim.lr_scheduler.LRScheduler:
@@ -315,7 +319,7 @@ class Trainer:
                 cfg.batch_size,
                 sampler,
                 cfg.workers,
-                drop_last=len(self.train_set) >= 2 * cfg.batch_size * self.world,  # BN needs > 1
+                drop_last=self._drop_last(),
                 pin_memory=self.device.type == "cuda",
                 generator=g,
             )

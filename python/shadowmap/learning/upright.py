@@ -50,8 +50,7 @@ class Upright(nn.Module):
         )
         self.register_buffer("moments", moments.T.contiguous(), persistent=False)
         self.register_buffer("disc", (r <= c + 0.5).float(), persistent=False)
-        # pixel centres in grid_sample's normalised (x, y), align_corners=True
-        self.register_buffer("grid", torch.stack([u, v], 1) / c, persistent=False)
+        self.register_buffer("grid", pixel_grid(size), persistent=False)
         self.register_buffer("up", torch.tensor([[0.0, -1.0]]), persistent=False)
 
     def direction(self, x: torch.Tensor) -> torch.Tensor:
@@ -96,6 +95,14 @@ class Upright(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return warp(x, self.grid, self.rotation(x))
+
+
+def pixel_grid(size: int) -> torch.Tensor:
+    """(S*S, 2) pixel centres (x, y), row-major, in grid_sample's units (align_corners=True)."""
+    c = (size - 1) / 2.0
+    ax = (torch.arange(size, dtype=torch.float32) - c) / c
+    v, u = torch.meshgrid(ax, ax, indexing="ij")
+    return torch.stack([u.reshape(-1), v.reshape(-1)], 1)
 
 
 def rotation_to_up(h: torch.Tensor) -> torch.Tensor:
