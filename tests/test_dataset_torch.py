@@ -30,6 +30,9 @@ def test_item_shapes_and_dtypes(store):
     assert (
         item["robot_keypoints"].shape == (20, 3) and item["robot_keypoints"].dtype == torch.float32
     )
+    assert item["human_crop_depth"].shape == (21,)
+    # keypoints are joint centres, inside the hand: near the depth the crop shows
+    assert item["human_crop_depth"].abs().max() < 1.0
     for key in ("human", "robot"):
         v = item[key]
         assert torch.isfinite(v).all() and v.min() >= -1 and v.max() <= 1

@@ -4,6 +4,7 @@ Items are dicts: ``human`` (1, H, W) float32, ``robot`` (1, H, W) float32
 (or (V, H, W) with ``view="all"``), ``joints`` (24,) float32, canonical
 order, ``human_keypoints`` (21, 3) float32 mm camera frame,
 ``human_crop_keypoints`` (21, 2) float32 the same in crop pixels (u, v),
+``human_crop_depth`` (21,) float32 their depths in the crop's encoding,
 ``robot_keypoints`` (20, 3) float32 m palm frame, plus ``view`` and
 ``index`` (the store slot).
 
@@ -113,6 +114,12 @@ def crop_pixels(
     c = np.asarray(centers, np.float64)
     scale = size * c[:, 2:3, None] / np.asarray(cube_xy_mm, np.float64)
     return ((size - 1) / 2.0 + scale * _view_ratios(keypoints, c)).astype(np.float32)
+
+
+def crop_depths(keypoints: np.ndarray, centers: np.ndarray, cube_z_mm: float) -> np.ndarray:
+    """(n, 21) keypoint depths in the crop's encoding, ``(z - zc) / (cube_z / 2)`` (unclipped)."""
+    kp, c = np.asarray(keypoints, np.float64), np.asarray(centers, np.float64)
+    return ((kp[..., 2] - c[:, 2:3]) / (cube_z_mm / 2.0)).astype(np.float32)
 
 
 def _view_ratios(keypoints: np.ndarray, centers: np.ndarray) -> np.ndarray:
@@ -227,6 +234,9 @@ class PairDataset(torch.utils.data.Dataset):
             "human_keypoints": torch.from_numpy(hkp),
             "human_crop_keypoints": torch.from_numpy(
                 crop_pixels(hkp, self.center[items], self.cube_xy_mm, w)
+            ),
+            "human_crop_depth": torch.from_numpy(
+                crop_depths(hkp, self.center[items], self.cube_z_mm)
             ),
             "robot_keypoints": torch.from_numpy(self.robot_kp[items]),
             "view": torch.from_numpy(views),

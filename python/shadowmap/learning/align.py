@@ -60,10 +60,16 @@ class Aligner(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         pred = self.net(x).float()
+        turn, shift = self.transform(pred)
+        return warp(x, self.grid, turn, shift), pred
+
+    @staticmethod
+    def transform(pred: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The turn R and shift s (grid units) of `warp` for a prediction (no gradient)."""
         shift = pred[:, :2].detach().clamp(-0.5, 0.5)  # at most a quarter crop
         d = pred[:, 2:].detach()
         d = d / torch.linalg.vector_norm(d, dim=1, keepdim=True).clamp_min(1e-6)
-        return warp(x, self.grid, rotation_to_up(d), shift), pred
+        return rotation_to_up(d), shift
 
 
 def align_targets(crop_kp: torch.Tensor, turn: torch.Tensor, size: int = 100) -> torch.Tensor:

@@ -35,6 +35,9 @@ class TrainConfig:
     upright: bool = True  # human branch turns its crop hand-up (learning/upright.py)
     align: bool = False  # then a learned turn and shift (learning/align.py)
     align_weight: float = 1.0
+    teacher: str = ""  # a run whose robot branch is the frozen teacher (learning/teacher.py)
+    teacher_init: bool = False  # with a teacher: the student starts as a copy of it
+    keypoint_weight: float = 0.0  # > 0: auxiliary crop-keypoint head (learning/crop_keypoints.py)
     keypoint_scale_mm: float = 125.0  # HandIK target scale (half the crop cube)
     patience: int = 10  # epochs without validation improvement before stopping; 0 = never
     max_minutes: float = 0.0  # wall-clock budget, checked per epoch; 0 = none
@@ -63,6 +66,10 @@ class TrainConfig:
             raise ValueError(f"lr must be positive, got {self.lr}")
         if self.lr_schedule not in ("step", "cosine"):
             raise ValueError(f"lr_schedule must be step or cosine, got {self.lr_schedule!r}")
+        if self.teacher_init and not self.teacher:
+            raise ValueError("teacher_init needs a teacher run (--teacher RUN)")
+        if not (self.keypoint_weight >= 0 and math.isfinite(self.keypoint_weight)):
+            raise ValueError(f"keypoint_weight must be >= 0, got {self.keypoint_weight}")
         if self.amp not in ("auto", "off", "bf16", "fp16"):
             raise ValueError(f"amp must be auto, off, bf16 or fp16, got {self.amp!r}")
 

@@ -3,7 +3,8 @@
 Items are dicts of float32 tensors: `human` (1, 100, 100) and `robot`
 (1, 100, 100) crops in [-1, 1] (background +1), `joints` (24,) rad canonical,
 `human_keypoints` (21, 3) mm camera frame, `human_crop_keypoints` (21, 2) the
-same in crop pixels (u, v), `robot_keypoints` (20, 3) m palm.
+same in crop pixels (u, v), `human_crop_depth` (21,) their depths in the
+crop's encoding, `robot_keypoints` (20, 3) m palm.
 A dataset also tells the joint mapping: `active_joints` (names) and
 `fixed_joints` (name -> value for the others).
 """
@@ -193,6 +194,9 @@ class FakePairs(Dataset):
             # blob-like: a smooth function of the joints, in crop pixels
             "human_crop_keypoints": torch.from_numpy(
                 (50.0 + (u @ self._kp_h).reshape(21, 3)[:, :2] / 8.0).astype(np.float32)
+            ),
+            "human_crop_depth": torch.from_numpy(
+                ((u @ self._kp_h).reshape(21, 3)[:, 2] / 125.0).astype(np.float32)
             ),
         }
 

@@ -115,7 +115,12 @@ class Branch(nn.Module):
     """Encoder + embedding + regressor; `forward` returns every alignment point."""
 
     def __init__(
-        self, cfg: BranchConfig, n_out: int, upright: bool = False, align: bool = False
+        self,
+        cfg: BranchConfig,
+        n_out: int,
+        upright: bool = False,
+        align: bool = False,
+        keypoints: int = 0,
     ) -> None:
         super().__init__()
         # human crops: turned hand-up first (no parameters, so state dicts are the same),
@@ -130,25 +135,38 @@ class Branch(nn.Module):
         )
         self.last = nn.Linear(widths[-1], n_out)
         self.early_dim, self.late_dim = cfg.embedding, widths[-1]
+        # training-only head: `keypoints` crop keypoints (x, y, depth) from the embedding
+        self.keypoint_head = nn.Linear(cfg.embedding, 3 * keypoints) if keypoints else None
 
-    def _prepare(self, x: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def _prepare(
+        self, x: torch.Tensor, with_map: bool = False
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """The crop the CNN sees; `with_map` adds the map of crop points onto it
+        (`crop_turn` R and `crop_shift` s: p ends at R p - s, grid units)."""
         extra: dict[str, torch.Tensor] = {}
-        if self.upright is None and self.aligner is None:
+        if self.upright is None and self.aligner is None and not with_map:
             return x, extra
         n = x.shape[0]
         turn = torch.eye(2, device=x.device).expand(n, 2, 2)
+        shift = torch.zeros(n, 2, device=x.device)
         if self.upright is not None:
             turn = self.upright.rotation(x)
             x = warp(x, self.upright.grid, turn)
         if self.aligner is not None:
-            x, extra["align"] = self.aligner(x)
             extra["turn"] = turn  # what the aligner's targets must be turned by
+            x, extra["align"] = self.aligner(x)
+            r2, s2 = self.aligner.transform(extra["align"])
+            turn, shift = r2 @ turn, (r2 @ s2[:, :, None])[..., 0]
+        if with_map:
+            extra["crop_turn"], extra["crop_shift"] = turn, shift
         return x, extra
 
     def features(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        x, extra = self._prepare(x)
+        x, extra = self._prepare(x, with_map=self.keypoint_head is not None)
         early = self.embed(self.encoder(x))
         late = self.hidden(early)
+        if self.keypoint_head is not None:
+            extra["keypoints"] = self.keypoint_head(early)
         return {"early": early, "late": late, **extra}
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -34,15 +34,25 @@ def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw
         get_variant(variant),
         cfg,
         space,
-        share_head=kw.get("share_head", True),
+        # a frozen teacher keeps its own head; the student trains a copy
+        share_head=kw.get("share_head", True) and not kw.get("teacher"),
         bound=kw.get("bound", "sigmoid"),
         upright=kw.get("upright", False),  # runs from before `upright` did not turn
         align=kw.get("align", False),
+        keypoints=21 if kw.get("keypoint_weight", 0.0) > 0 else 0,
     )
 
 
 #: TrainConfig fields that shape the model (a run's config rebuilds it from these)
-MODEL_KEYS = ("share_head", "bound", "keypoint_scale_mm", "upright", "align")
+MODEL_KEYS = (
+    "share_head",
+    "bound",
+    "keypoint_scale_mm",
+    "upright",
+    "align",
+    "keypoint_weight",
+    "teacher",
+)
 
 
 def model_kwargs(config: dict[str, Any]) -> dict[str, Any]:

@@ -25,6 +25,7 @@ from tqdm import tqdm
 from . import losses
 from .align import align_loss
 from .config import TrainConfig, stored_config
+from .crop_keypoints import crop_keypoint_loss
 from .data import batch_to, joint_space_of, make_loader, open_split
 from .joints import JointSpace
 from .metrics import joint_errors, summary
@@ -44,6 +45,7 @@ from .runs import (
     truncate_log,
     write_config,
 )
+from .teacher import attach_teacher
 from .variants import HANDIK, TeachNet, discriminator_for
 
 
@@ -88,7 +90,12 @@ def _amp_dtype(cfg: TrainConfig, device: torch.device) -> torch.dtype | None:
 
 class Trainer:
     def __init__(
-        self, cfg: TrainConfig, train_set: Dataset, val_set: Dataset, space: JointSpace
+        self,
+        cfg: TrainConfig,
+        train_set: Dataset,
+        val_set: Dataset,
+        space: JointSpace,
+        resuming: bool = False,
     ) -> None:
         cfg.validate()
         self.cfg, self.space = cfg, space
@@ -102,6 +109,11 @@ class Trainer:
             space,
             **{k: getattr(cfg, k) for k in MODEL_KEYS},
         )
+        if cfg.teacher:  # resuming: last.pt holds the teacher's weights already
+            if resuming:
+                self.model.freeze_robot()
+            else:
+                attach_teacher(self.model, cfg.teacher, space, whole=cfg.teacher_init)
         self.model.to(self.device)
         if cfg.channels_last:
             self.model.to(memory_format=torch.channels_last)
@@ -171,8 +183,11 @@ class Trainer:
             return ["human", "human_keypoints"]
         v = self.model.variant
         keys = [k for k, on in (("human", v.human), ("robot", v.robot)) if on] + ["joints"]
-        if self.model.human is not None and self.model.human.aligner is not None:
+        human = self.model.human
+        if human is not None and (human.aligner is not None or human.keypoint_head is not None):
             keys.append("human_crop_keypoints")
+        if human is not None and human.keypoint_head is not None:
+            keys.append("human_crop_depth")
         return keys
 
     # -- one optimisation step ---------------------------------------------------------
@@ -188,11 +203,19 @@ class Trainer:
         out = self.net(b.get("human"), b.get("robot"))
         terms: dict[str, torch.Tensor] = {}
         for side in ("human", "robot"):
-            if f"q_{side}" in out:
+            if f"q_{side}" in out and not (side == "robot" and self.model.robot_frozen):
                 terms[side] = losses.joint_mse(out[f"q_{side}"], target)
         if "align_human" in out and "human_crop_keypoints" in b:
             terms["align"] = cfg.align_weight * align_loss(
                 out["align_human"], b["human_crop_keypoints"], out["turn_human"]
+            )
+        if "keypoints_human" in out and "human_crop_depth" in b:
+            terms["keypoints"] = cfg.keypoint_weight * crop_keypoint_loss(
+                out["keypoints_human"],
+                b["human_crop_keypoints"],
+                b["human_crop_depth"],
+                out["crop_turn_human"],
+                out["crop_shift_human"],
             )
         v = self.model.variant
         if v.consistency == "hard":
@@ -406,7 +429,7 @@ def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str,
     train_set = open_split(cfg.data, "train", train=True, hand=hand)
     val_set = open_split(cfg.data, "val", train=False, hand=hand)
     space = joint_space_of(train_set, hand)
-    trainer = Trainer(cfg, train_set, val_set, space)
+    trainer = Trainer(cfg, train_set, val_set, space, resuming=resume)
     if trainer.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
         write_config(out, cfg.to_dict())

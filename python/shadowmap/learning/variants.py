@@ -66,23 +66,45 @@ class TeachNet(nn.Module):
         bound: str = "sigmoid",
         upright: bool = False,
         align: bool = False,
+        keypoints: int = 0,
     ) -> None:
         super().__init__()
         self.variant, self.space = variant, space
+        self.robot_frozen = False
         lo, hi = space.active_limits()
         self.bound = Bounded(lo, hi, bound)
         n = space.n_active
-        self.human = Branch(cfg, n, upright=upright, align=align) if variant.human else None
+        self.human = (
+            Branch(cfg, n, upright=upright, align=align, keypoints=keypoints)
+            if variant.human
+            else None
+        )
         self.robot = Branch(cfg, n) if variant.robot else None
         if self.human is not None and self.robot is not None and share_head:
             self.robot.last = self.human.last
             if variant.point == "early":
                 self.robot.hidden = self.human.hidden
 
+    def freeze_robot(self) -> None:
+        """A pretrained teacher: no gradients, and BatchNorm on its running statistics."""
+        if self.robot is None:
+            raise ValueError(f"variant {self.variant.name} has no robot branch")
+        for p in self.robot.parameters():
+            p.requires_grad_(False)
+        self.robot_frozen = True
+        self.robot.eval()
+
+    def train(self, mode: bool = True) -> TeachNet:
+        super().train(mode)
+        if self.robot_frozen:
+            self.robot.eval()
+        return self
+
     def _run(self, branch: Branch, x: torch.Tensor) -> dict[str, torch.Tensor]:
         f = branch.features(x)
         out = {"q": self.bound(branch.last(f["late"])), "z": f[self.variant.point or "late"]}
-        out.update({k: f[k] for k in ("align", "turn") if k in f})
+        keep = ("align", "turn", "keypoints", "crop_turn", "crop_shift")
+        out.update({k: f[k] for k in keep if k in f})
         return out
 
     def forward(
