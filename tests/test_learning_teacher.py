@@ -81,5 +81,20 @@ def test_bad_teachers_are_refused(tmp_path, tiny, teacher):  # noqa: F811
         train(cfg(tmp_path / "b", tiny, variant="hard-late", teacher=str(tmp_path / "sh")))
     with pytest.raises(ValueError, match="model size"):
         train(cfg(tmp_path / "c", "light", variant="hard-late", teacher=str(teacher)))
-    with pytest.raises(ValueError, match="teacher_init"):
-        cfg(tmp_path / "d", tiny, teacher_init=True).validate()
+    with pytest.raises(ValueError, match="teacher_epochs"):
+        cfg(tmp_path / "d", tiny, teacher_epochs=0).validate()
+
+
+def test_auto_trains_the_teacher_first_then_the_student(tmp_path, tiny):  # noqa: F811
+    run = tmp_path / "r"
+    train(cfg(run, tiny, variant="hard-late", teacher="auto", teacher_epochs=2))
+    assert (run / "teacher" / "done.json").is_file() and (run / "done.json").is_file()
+    before, after = robot_state(run / "teacher" / "best.pt"), robot_state(run / "last.pt")
+    assert all(torch.equal(before[k], after[k]) for k in before)
+    with pytest.raises(FileExistsError, match="--resume"):
+        train(cfg(run, tiny, variant="hard-late", teacher="auto", teacher_epochs=2))
+    with pytest.raises(FileNotFoundError, match="config.json"):
+        train(cfg(tmp_path / "none", tiny, variant="hard-late"), resume=True)
+    # single-branch variants have nothing to teach: "auto" (the default) trains no teacher
+    train(cfg(tmp_path / "sh", tiny, variant="single-human"))
+    assert not (tmp_path / "sh" / "teacher").exists()

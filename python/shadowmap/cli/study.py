@@ -32,6 +32,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--upright", action=argparse.BooleanOptionalAction, default=True,
         help="human branches turn their crops hand-up (default on)",
     )  # fmt: skip
+    p.add_argument(
+        "--teacher", default="", choices=("", "auto"),
+        help="'' (default): both branches train together, the paper's protocol; "
+        "auto: a frozen single-robot teacher first, as `shadowmap train` does",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=0)
     p.add_argument("--threads", type=int, default=0)
@@ -52,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
             "lr",
             "lr_schedule",
             "upright",
+            "teacher",
             "seed",
             "workers",
             "threads",

@@ -35,8 +35,11 @@ class TrainConfig:
     upright: bool = True  # human branch turns its crop hand-up (learning/upright.py)
     align: bool = False  # then a learned turn and shift (learning/align.py)
     align_weight: float = 1.0
-    teacher: str = ""  # a run whose robot branch is the frozen teacher (learning/teacher.py)
-    teacher_init: bool = False  # with a teacher: the student starts as a copy of it
+    # two-branch variants: "auto" trains a single-robot teacher first (OUT/teacher), then
+    # freezes it; a run folder uses that run's robot branch; "" trains both jointly (the paper)
+    teacher: str = "auto"
+    teacher_init: bool = True  # the student starts as a copy of the teacher's branch
+    teacher_epochs: int = 12  # "auto" teacher's epochs
     keypoint_weight: float = 0.0  # > 0: auxiliary crop-keypoint head (learning/crop_keypoints.py)
     keypoint_scale_mm: float = 125.0  # HandIK target scale (half the crop cube)
     patience: int = 10  # epochs without validation improvement before stopping; 0 = never
@@ -66,8 +69,8 @@ class TrainConfig:
             raise ValueError(f"lr must be positive, got {self.lr}")
         if self.lr_schedule not in ("step", "cosine"):
             raise ValueError(f"lr_schedule must be step or cosine, got {self.lr_schedule!r}")
-        if self.teacher_init and not self.teacher:
-            raise ValueError("teacher_init needs a teacher run (--teacher RUN)")
+        if self.teacher_epochs < 1:
+            raise ValueError(f"teacher_epochs must be >= 1, got {self.teacher_epochs}")
         if not (self.keypoint_weight >= 0 and math.isfinite(self.keypoint_weight)):
             raise ValueError(f"keypoint_weight must be >= 0, got {self.keypoint_weight}")
         if self.amp not in ("auto", "off", "bf16", "fp16"):

@@ -35,7 +35,7 @@ def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw
         cfg,
         space,
         # a frozen teacher keeps its own head; the student trains a copy
-        share_head=kw.get("share_head", True) and not kw.get("teacher"),
+        share_head=kw.get("share_head", True) and not kw.get("teacher", ""),
         bound=kw.get("bound", "sigmoid"),
         upright=kw.get("upright", False),  # runs from before `upright` did not turn
         align=kw.get("align", False),

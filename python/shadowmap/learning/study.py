@@ -9,8 +9,9 @@ from typing import Any
 from .data import open_split
 from .evaluate import KeypointFn, RetargetFn, compare, predict, shadow_keypoints
 from .runs import DONE_FILE, LAST, Run, load_run
+from .teacher import AUTO_TEACHER, TEACHER_DIR
 from .train import TrainConfig, train
-from .variants import ALL_VARIANTS, HANDIK
+from .variants import ALL_VARIANTS, HANDIK, SINGLE_ROBOT
 
 
 def keypoints_for(run: Run, hand: Any = None) -> KeypointFn | None:
@@ -62,7 +63,12 @@ def run_study(
     retarget: RetargetFn | None = None,
     **common: Any,
 ) -> list[dict[str, Any]]:
-    """Train (or finish) `out/runs/<variant>` per variant alike, then evaluate into `out/eval`."""
+    """Train (or finish) `out/runs/<variant>` per variant alike, then evaluate into `out/eval`.
+
+    Two-branch variants train both branches together (the paper's protocol)
+    unless `teacher="auto"`: then single-robot trains first and is every
+    other variant's frozen teacher.
+    """
     unknown = [v for v in variants if v not in ALL_VARIANTS]
     if unknown:
         raise ValueError(f"unknown variants {unknown}; choose from {list(ALL_VARIANTS)}")
@@ -72,16 +78,21 @@ def run_study(
         if not hasattr(shadowmap, "retarget"):  # fail before hours of training, not after
             raise ImportError("HandIK needs shadowmap.retarget, which this build lacks")
     out = Path(out)
+    common.setdefault("teacher", "")
+    if common["teacher"] == AUTO_TEACHER and SINGLE_ROBOT in variants:
+        variants = [SINGLE_ROBOT, *(v for v in variants if v != SINGLE_ROBOT)]
     run_dirs = []
     for v in variants:
         rd = out / "runs" / v
         run_dirs.append(rd)
         if (rd / DONE_FILE).is_file():
             print(f"{v}: already trained, kept")
-            continue
-        print(f"{v}: training")
-        train(
-            TrainConfig(data=data, out=str(rd), variant=v, name=v, **common),
-            resume=(rd / LAST).is_file(),
-        )
+        else:
+            print(f"{v}: training")
+            train(
+                TrainConfig(data=data, out=str(rd), variant=v, name=v, **common),
+                resume=(rd / LAST).is_file() or (rd / TEACHER_DIR / LAST).is_file(),
+            )
+        if v == SINGLE_ROBOT and common["teacher"] == AUTO_TEACHER:
+            common["teacher"] = str(rd)  # the others' teacher
     return evaluate_runs(run_dirs, data, out / "eval", retarget=retarget)

@@ -18,6 +18,9 @@ from .joints import JointSpace
 from .runs import load_run
 from .variants import TeachNet
 
+AUTO_TEACHER = "auto"  # `teacher` value: train one first, into the run's TEACHER_DIR
+TEACHER_DIR = "teacher"
+
 
 def attach_teacher(model: TeachNet, path: str | Path, space: JointSpace, whole: bool) -> None:
     """Loads the robot branch of the run at `path` into `model` and freezes it."""

@@ -8,6 +8,7 @@ CSV log of every loss and metric, early stopping on the validation metric.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -45,8 +46,8 @@ from .runs import (
     truncate_log,
     write_config,
 )
-from .teacher import attach_teacher
-from .variants import HANDIK, TeachNet, discriminator_for
+from .teacher import AUTO_TEACHER, TEACHER_DIR, attach_teacher
+from .variants import HANDIK, SINGLE_ROBOT, TeachNet, discriminator_for, get_variant
 
 
 def _setup_distributed(cfg: TrainConfig) -> tuple[torch.device, int, int]:
@@ -109,11 +110,11 @@ class Trainer:
             space,
             **{k: getattr(cfg, k) for k in MODEL_KEYS},
         )
-        if cfg.teacher:  # resuming: last.pt holds the teacher's weights already
+        if uses_teacher(cfg):  # resuming: last.pt holds the teacher's weights already
             if resuming:
                 self.model.freeze_robot()
             else:
-                attach_teacher(self.model, cfg.teacher, space, whole=cfg.teacher_init)
+                attach_teacher(self.model, teacher_path(cfg), space, whole=cfg.teacher_init)
         self.model.to(self.device)
         if cfg.channels_last:
             self.model.to(memory_format=torch.channels_last)
@@ -403,8 +404,70 @@ class Trainer:
 
 
 def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str, float]:
-    """Train one run into `cfg.out`; returns the last epoch's log row."""
+    """Train one run into `cfg.out` (its "auto" teacher first); returns the last epoch's log row."""
     cfg.validate()
+    out = Path(cfg.out)
+    try:
+        if uses_teacher(cfg) and cfg.teacher == AUTO_TEACHER:
+            if not resume:
+                _refuse_existing(out)
+            elif not (out / CONFIG_FILE).is_file() and not (teacher_path(cfg) / LAST).is_file():
+                stored_config(out)  # nothing to resume: says so
+            _train_auto_teacher(cfg, resume, hand)
+            if resume and not (out / LAST).is_file() and not (out / CONFIG_FILE).is_file():
+                resume = False  # stopped while the teacher trained: the student starts now
+        return _train(cfg, resume, hand)
+    finally:
+        if dist.is_initialized():
+            dist.destroy_process_group()
+
+
+def uses_teacher(cfg: TrainConfig) -> bool:
+    """A frozen teacher is used by two-branch variants whenever `teacher` is set."""
+    if not cfg.teacher or cfg.variant == HANDIK:
+        return False
+    v = get_variant(cfg.variant)
+    if v.human and v.robot:
+        return True
+    if cfg.teacher != AUTO_TEACHER:
+        raise ValueError(f"--teacher needs a two-branch variant, not {cfg.variant}")
+    return False  # "auto" is the default: single-branch variants have nothing to teach
+
+
+def teacher_path(cfg: TrainConfig) -> Path:
+    return Path(cfg.out) / TEACHER_DIR if cfg.teacher == AUTO_TEACHER else Path(cfg.teacher)
+
+
+def _train_auto_teacher(cfg: TrainConfig, resume: bool, hand: Any) -> None:
+    """The "auto" teacher: a single-robot run in OUT/teacher, reused once it is done."""
+    tdir = teacher_path(cfg)
+    if not (tdir / DONE_FILE).is_file():
+        tcfg = dataclasses.replace(
+            cfg,
+            variant=SINGLE_ROBOT,
+            out=str(tdir),
+            epochs=cfg.teacher_epochs,
+            teacher="",
+            align=False,
+            keypoint_weight=0.0,
+            patience=0,
+            max_minutes=0.0,
+            name=f"{cfg.name}-teacher" if cfg.name else "",
+        )
+        print(f"training the teacher (single-robot, {tcfg.epochs} epochs) into {tdir}")
+        _train(tcfg, resume and (tdir / LAST).is_file(), hand)
+    if dist.is_initialized():
+        dist.barrier()  # rank 0 wrote the teacher; every rank loads it
+
+
+def _refuse_existing(out: Path) -> None:
+    if (out / LAST).exists() or (out / CONFIG_FILE).exists():
+        raise FileExistsError(
+            f"{out} already holds a run; pass --resume to continue it or choose another --out"
+        )
+
+
+def _train(cfg: TrainConfig, resume: bool, hand: Any) -> dict[str, float]:
     out = Path(cfg.out)
     if resume:
         stored = stored_config(out)
@@ -422,10 +485,8 @@ def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str,
         if not (out / LAST).is_file():
             raise FileNotFoundError(f"--resume: no {LAST} in {out}")
         (out / DONE_FILE).unlink(missing_ok=True)
-    elif (out / LAST).exists() or (out / CONFIG_FILE).exists():
-        raise FileExistsError(
-            f"{out} already holds a run; pass --resume to continue it or choose another --out"
-        )
+    else:
+        _refuse_existing(out)
     train_set = open_split(cfg.data, "train", train=True, hand=hand)
     val_set = open_split(cfg.data, "val", train=False, hand=hand)
     space = joint_space_of(train_set, hand)
@@ -435,13 +496,9 @@ def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str,
         write_config(out, cfg.to_dict())
     if resume:
         trainer.resume()
-    try:
-        last = trainer.fit()
-        if trainer.rank == 0:
-            (out / DONE_FILE).write_text(
-                json.dumps({"reason": trainer.stop_reason, "last": last}, indent=1) + "\n"
-            )
-        return last
-    finally:
-        if dist.is_initialized():
-            dist.destroy_process_group()
+    last = trainer.fit()
+    if trainer.rank == 0:
+        (out / DONE_FILE).write_text(
+            json.dumps({"reason": trainer.stop_reason, "last": last}, indent=1) + "\n"
+        )
+    return last

@@ -40,6 +40,7 @@ VARIANTS: dict[str, Variant] = {
     )
 }
 HANDIK = "handik"
+SINGLE_ROBOT = "single-robot"  # the teacher
 ALL_VARIANTS = (*VARIANTS, HANDIK)
 
 
