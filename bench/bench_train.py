@@ -5,6 +5,8 @@
 Times `Trainer._step` on a fixed pre-collated batch, so it measures the model,
 losses and optimiser, not data loading (the dataset issue measures that).
 Uses the CPU unless a GPU is present (then with the run's mixed precision).
+Two-branch variants are timed both ways: trained jointly (the paper) and
+teacher first (the default: the robot branch frozen, forward only).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from torch.utils.data import default_collate
 
 from shadowmap.learning.data import FakePairs, batch_to
 from shadowmap.learning.train import TrainConfig, Trainer
+from shadowmap.learning.variants import HANDIK, get_variant
 
 
 def main() -> None:
@@ -35,31 +38,38 @@ def main() -> None:
     for model in args.models:
         for variant in args.variants:
             for th in args.threads:
-                cfg = TrainConfig(
-                    data="fake:1",
-                    out=tempfile.mkdtemp(),
-                    variant=variant,
-                    model=model,
-                    batch_size=args.batch_size,
-                    threads=th,
-                    channels_last=not args.no_channels_last,
-                    amp=args.amp,
-                )
-                tr = Trainer(cfg, ds, ds, ds.joint_space)
-                b = batch_to(raw, tr.device, tr.keys, cfg.channels_last)
-                for _ in range(3):
-                    tr._step(b)
-                if tr.device.type == "cuda":
-                    torch.cuda.synchronize()
-                t = time.perf_counter()
-                for _ in range(args.steps):
-                    tr._step(b)
-                if tr.device.type == "cuda":
-                    torch.cuda.synchronize()
-                rate = args.steps * args.batch_size / (time.perf_counter() - t)
-                amp = str(tr.amp).replace("torch.", "") if tr.amp else "fp32"
-                where = f"{tr.device.type} {amp} {th} thread(s)"
-                print(f"{model:<9} {variant:<13} {where}: {rate:7.0f} pairs/s")
+                v = get_variant(variant) if variant != HANDIK else None
+                modes = ["joint", "teacher first"] if v and v.human and v.robot else [""]
+                for mode in modes:
+                    cfg = TrainConfig(
+                        data="fake:1",
+                        out=tempfile.mkdtemp(),
+                        variant=variant,
+                        model=model,
+                        batch_size=args.batch_size,
+                        threads=th,
+                        channels_last=not args.no_channels_last,
+                        amp=args.amp,
+                        teacher="",  # no teacher run here: frozen by hand below
+                        share_head=mode != "teacher first",  # a frozen teacher's head is its own
+                    )
+                    tr = Trainer(cfg, ds, ds, ds.joint_space)
+                    if mode == "teacher first":  # the robot branch runs forward only
+                        tr.model.freeze_robot()
+                    b = batch_to(raw, tr.device, tr.keys, cfg.channels_last)
+                    for _ in range(3):
+                        tr._step(b)
+                    if tr.device.type == "cuda":
+                        torch.cuda.synchronize()
+                    t = time.perf_counter()
+                    for _ in range(args.steps):
+                        tr._step(b)
+                    if tr.device.type == "cuda":
+                        torch.cuda.synchronize()
+                    rate = args.steps * args.batch_size / (time.perf_counter() - t)
+                    amp = str(tr.amp).replace("torch.", "") if tr.amp else "fp32"
+                    where = f"{tr.device.type} {amp} {th} thread(s)"
+                    print(f"{model:<9} {variant:<13} {mode:<13} {where}: {rate:7.0f} pairs/s")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from learning_helpers import TINY, fake_retarget
+from learning_helpers import TINY, fake_retarget, tiny  # noqa: F401  (fixture)
 from shadowmap.learning import models
 from shadowmap.learning.data import FakePairs, fake_keypoint_fn, toy_space
 from shadowmap.learning.evaluate import Predictions, compare, markdown_table, predict, score
@@ -105,6 +105,16 @@ def test_evaluation_is_deterministic(study, tmp_path):
     run = load_run(study / "runs" / "hard-late")
     ds = FakePairs(32, seed=2, space=run.space)
     assert np.array_equal(predict(run, ds).q_pred, predict(run, ds).q_pred)
+
+
+def test_study_trains_jointly_unless_told_to_teach_first(study, tmp_path, tiny):  # noqa: F811
+    joint = json.loads((study / "runs" / "hard-late" / "config.json").read_text())
+    assert joint["teacher"] == "" and not (study / "runs" / "hard-late" / "teacher").exists()
+    out = tmp_path / "s"
+    run_study("fake:128", out, ["hard-late", "single-robot"], model=tiny, epochs=1,
+              threads=1, teacher="auto")  # fmt: skip
+    taught = json.loads((out / "runs" / "hard-late" / "config.json").read_text())
+    assert taught["teacher"] == str(out / "runs" / "single-robot")  # trained first, shared
 
 
 def test_finished_study_runs_are_kept(study, capsys):

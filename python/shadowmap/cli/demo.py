@@ -32,6 +32,7 @@ def _step(title: str) -> float:
 def run(args: argparse.Namespace) -> int:
     from shadowmap.cli import main
     from shadowmap.learning.runs import DONE_FILE, LAST
+    from shadowmap.learning.teacher import TEACHER_DIR
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -46,11 +47,12 @@ def run(args: argparse.Namespace) -> int:
         return rc
     print(f"    {time.perf_counter() - t:.0f} s")
 
-    t = _step(f"2/5 train: light Teach Hard-Late, {args.epochs} epochs -> {run_dir}")
+    t = _step(f"2/5 train: light Teach Hard-Late (teacher first), {args.epochs} epochs -> {run_dir}")
     if (run_dir / DONE_FILE).is_file():
         print("    already trained, kept")
     else:
-        resume = ["--resume"] if (run_dir / LAST).is_file() else []
+        started_before = (run_dir / LAST).is_file() or (run_dir / TEACHER_DIR / LAST).is_file()
+        resume = ["--resume"] if started_before else []
         rc = main(["train", "--data", str(data), "--out", str(run_dir), "--variant", "hard-late",
                    "--model", "light", "--epochs", str(args.epochs),
                    "--max-minutes", str(args.minutes), "--threads", str(args.threads),
