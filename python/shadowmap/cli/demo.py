@@ -18,7 +18,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     p.add_argument("--pairs", type=int, default=6000, help="synthetic dataset size")
     p.add_argument("--minutes", type=float, default=9.0, help="training time budget")
-    p.add_argument("--epochs", type=int, default=26, help="training epochs (about 7 min)")
+    p.add_argument(
+        "--epochs", type=int, default=26, help="student epochs (after a 12-epoch teacher: 5.5 min)"
+    )
     p.add_argument("--frames", type=int, default=600, help="teleop frames (30 Hz sequence)")
     p.add_argument("--threads", type=int, default=1, help="torch threads for training")
     p.set_defaults(func=run)
@@ -47,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
         return rc
     print(f"    {time.perf_counter() - t:.0f} s")
 
-    t = _step(f"2/5 train: light Teach Hard-Late (teacher first), {args.epochs} epochs -> {run_dir}")
+    title = f"light Teach Hard-Late (teacher first), {args.epochs} epochs -> {run_dir}"
+    t = _step(f"2/5 train: {title}")
     if (run_dir / DONE_FILE).is_file():
         print("    already trained, kept")
     else:
