@@ -38,8 +38,8 @@ def main() -> None:
     for model in args.models:
         for variant in args.variants:
             for th in args.threads:
-                v = get_variant(variant) if variant != HANDIK else None
-                modes = ["joint", "teacher first"] if v and v.human and v.robot else [""]
+                taught = variant != HANDIK and get_variant(variant).two_branch
+                modes = ["joint", "teacher first"] if taught else [""]
                 for mode in modes:
                     cfg = TrainConfig(
                         data="fake:1",

@@ -98,3 +98,26 @@ def test_auto_trains_the_teacher_first_then_the_student(tmp_path, tiny):  # noqa
     # single-branch variants have nothing to teach: "auto" (the default) trains no teacher
     train(cfg(tmp_path / "sh", tiny, variant="single-human"))
     assert not (tmp_path / "sh" / "teacher").exists()
+
+
+def test_a_run_stopped_in_its_teacher_resumes_alike(tmp_path, tiny, monkeypatch):  # noqa: F811
+    from shadowmap.learning.train import Trainer
+
+    kw = dict(variant="hard-late", teacher="auto", teacher_epochs=3)
+    train(cfg(tmp_path / "full", tiny, **kw))
+    save = Trainer.save
+
+    def save_then_stop(self, epoch, metrics, improved):  # killed after a teacher checkpoint
+        save(self, epoch, metrics, improved)
+        if self.cfg.variant == "single-robot" and epoch == 0:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(Trainer, "save", save_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg(tmp_path / "cut", tiny, **kw))
+    monkeypatch.setattr(Trainer, "save", save)
+    assert not (tmp_path / "cut" / "config.json").exists()
+    train(cfg(tmp_path / "cut", tiny, **kw), resume=True)
+    a = load_checkpoint(tmp_path / "full" / "last.pt")["model"]
+    b = load_checkpoint(tmp_path / "cut" / "last.pt")["model"]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)

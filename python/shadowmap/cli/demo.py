@@ -33,8 +33,7 @@ def _step(title: str) -> float:
 
 def run(args: argparse.Namespace) -> int:
     from shadowmap.cli import main
-    from shadowmap.learning.runs import DONE_FILE, LAST
-    from shadowmap.learning.teacher import TEACHER_DIR
+    from shadowmap.learning.runs import DONE_FILE, run_started
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -54,8 +53,7 @@ def run(args: argparse.Namespace) -> int:
     if (run_dir / DONE_FILE).is_file():
         print("    already trained, kept")
     else:
-        started_before = (run_dir / LAST).is_file() or (run_dir / TEACHER_DIR / LAST).is_file()
-        resume = ["--resume"] if started_before else []
+        resume = ["--resume"] if run_started(run_dir) else []
         rc = main(["train", "--data", str(data), "--out", str(run_dir), "--variant", "hard-late",
                    "--model", "light", "--epochs", str(args.epochs),
                    "--max-minutes", str(args.minutes), "--threads", str(args.threads),

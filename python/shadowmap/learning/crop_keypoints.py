@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import torch
 
+from .models import CROP
+
 
 def crop_keypoint_targets(
     crop_kp: torch.Tensor,
     crop_depth: torch.Tensor,
     turn: torch.Tensor,
     shift: torch.Tensor,
-    size: int = 100,
+    size: int = CROP,
 ) -> torch.Tensor:
     """(N, 21, 3) targets from (N, 21, 2) crop pixels, (N, 21) encoded depths and the crop map.
 

@@ -183,21 +183,15 @@ class FakePairs(Dataset):
         u = rng.uniform(0, 1, sp.n_active)
         q = np.asarray(sp.fixed, np.float64)
         q[list(sp.active)] = lo + u * (hi - lo)
+        kp = (u @ self._kp_h).reshape(21, 3)  # blob-like: a smooth function of the joints
         return {
             "human": torch.from_numpy(self._render(u, "human", rng)),
             "robot": torch.from_numpy(self._render(u, "robot", rng)),
             "joints": torch.from_numpy(q.astype(np.float32)),
-            "human_keypoints": torch.from_numpy(
-                (u @ self._kp_h).reshape(21, 3).astype(np.float32) + 500
-            ),
+            "human_keypoints": torch.from_numpy(kp.astype(np.float32) + 500),
             "robot_keypoints": torch.from_numpy((u @ self._kp_r).reshape(20, 3).astype(np.float32)),
-            # blob-like: a smooth function of the joints, in crop pixels
-            "human_crop_keypoints": torch.from_numpy(
-                (50.0 + (u @ self._kp_h).reshape(21, 3)[:, :2] / 8.0).astype(np.float32)
-            ),
-            "human_crop_depth": torch.from_numpy(
-                ((u @ self._kp_h).reshape(21, 3)[:, 2] / 125.0).astype(np.float32)
-            ),
+            "human_crop_keypoints": torch.from_numpy((50.0 + kp[:, :2] / 8.0).astype(np.float32)),
+            "human_crop_depth": torch.from_numpy((kp[:, 2] / 125.0).astype(np.float32)),
         }
 
 

@@ -18,12 +18,20 @@ from typing import Any
 import torch
 from torch import nn
 
+from shadowmap.data.bighand import BIGHAND_JOINTS
+
 from .joints import JointSpace
 from .models import BranchConfig, branch_config
 from .variants import HANDIK, KeypointNet, TeachNet, get_variant
 
 CONFIG_FILE, LOG_FILE, LAST, BEST = "config.json", "log.csv", "last.pt", "best.pt"
 DONE_FILE = "done.json"  # written when training ended normally (epochs, patience or budget)
+TEACHER_DIR = "teacher"  # the run's own "auto" teacher, a run folder inside it
+
+
+def run_started(out: Path) -> bool:
+    """A run (or its "auto" teacher) has a checkpoint to resume from."""
+    return (out / LAST).is_file() or (out / TEACHER_DIR / LAST).is_file()
 
 
 def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw: Any) -> nn.Module:
@@ -39,7 +47,7 @@ def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw
         bound=kw.get("bound", "sigmoid"),
         upright=kw.get("upright", False),  # runs from before `upright` did not turn
         align=kw.get("align", False),
-        keypoints=21 if kw.get("keypoint_weight", 0.0) > 0 else 0,
+        keypoints=len(BIGHAND_JOINTS) if kw.get("keypoint_weight", 0.0) > 0 else 0,
     )
 
 

@@ -8,8 +8,8 @@ from typing import Any
 
 from .data import open_split
 from .evaluate import KeypointFn, RetargetFn, compare, predict, shadow_keypoints
-from .runs import DONE_FILE, LAST, Run, load_run
-from .teacher import AUTO_TEACHER, TEACHER_DIR
+from .runs import DONE_FILE, Run, load_run, run_started
+from .teacher import AUTO_TEACHER
 from .train import TrainConfig, train
 from .variants import ALL_VARIANTS, HANDIK, SINGLE_ROBOT
 
@@ -91,7 +91,7 @@ def run_study(
             print(f"{v}: training")
             train(
                 TrainConfig(data=data, out=str(rd), variant=v, name=v, **common),
-                resume=(rd / LAST).is_file() or (rd / TEACHER_DIR / LAST).is_file(),
+                resume=run_started(rd),
             )
         if v == SINGLE_ROBOT and common["teacher"] == AUTO_TEACHER:
             common["teacher"] = str(rd)  # the others' teacher

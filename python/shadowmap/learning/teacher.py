@@ -14,12 +14,27 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .config import TrainConfig
 from .joints import JointSpace
-from .runs import load_run
-from .variants import TeachNet
+from .runs import TEACHER_DIR, load_run
+from .variants import HANDIK, TeachNet, get_variant
 
 AUTO_TEACHER = "auto"  # `teacher` value: train one first, into the run's TEACHER_DIR
-TEACHER_DIR = "teacher"
+
+
+def uses_teacher(cfg: TrainConfig) -> bool:
+    """A frozen teacher is used by two-branch variants whenever `teacher` is set."""
+    if not cfg.teacher or cfg.variant == HANDIK:
+        return False
+    if get_variant(cfg.variant).two_branch:
+        return True
+    if cfg.teacher != AUTO_TEACHER:
+        raise ValueError(f"--teacher needs a two-branch variant, not {cfg.variant}")
+    return False  # "auto" is the default: single-branch variants have nothing to teach
+
+
+def teacher_path(cfg: TrainConfig) -> Path:
+    return Path(cfg.out) / TEACHER_DIR if cfg.teacher == AUTO_TEACHER else Path(cfg.teacher)
 
 
 def attach_teacher(model: TeachNet, path: str | Path, space: JointSpace, whole: bool) -> None:
@@ -28,7 +43,7 @@ def attach_teacher(model: TeachNet, path: str | Path, space: JointSpace, whole: 
     teacher = run.model
     if not isinstance(teacher, TeachNet) or teacher.robot is None:
         raise ValueError(f"--teacher {path}: a {run.variant} run has no robot branch to teach with")
-    if model.robot is None or model.human is None:
+    if not model.variant.two_branch:
         raise ValueError(f"--teacher needs a two-branch variant, not {model.variant.name}")
     if run.space != space:
         raise ValueError(f"--teacher {path}: its joint space differs from this dataset's")
@@ -36,11 +51,10 @@ def attach_teacher(model: TeachNet, path: str | Path, space: JointSpace, whole: 
         model.robot.load_state_dict(teacher.robot.state_dict())
     except RuntimeError as e:
         raise ValueError(f"--teacher {path}: a different model size ({e})") from None
-    shared: list[str] = ["last"] + (["hidden"] if model.variant.point == "early" else [])
     src = teacher.robot
     if whole:
         model.human.load_state_dict(src.state_dict(), strict=False)
     else:
-        for name in shared:
+        for name in model.variant.shared_layers:
             getattr(model.human, name).load_state_dict(getattr(src, name).state_dict())
     model.freeze_robot()

@@ -42,12 +42,13 @@ from .runs import (
     build_model,
     format_row,
     load_checkpoint,
+    run_started,
     save_atomic,
     truncate_log,
     write_config,
 )
-from .teacher import AUTO_TEACHER, TEACHER_DIR, attach_teacher
-from .variants import HANDIK, SINGLE_ROBOT, TeachNet, discriminator_for, get_variant
+from .teacher import AUTO_TEACHER, attach_teacher, teacher_path, uses_teacher
+from .variants import HANDIK, SINGLE_ROBOT, TeachNet, discriminator_for
 
 
 def _setup_distributed(cfg: TrainConfig) -> tuple[torch.device, int, int]:
@@ -411,8 +412,8 @@ def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str,
         if uses_teacher(cfg) and cfg.teacher == AUTO_TEACHER:
             if not resume:
                 _refuse_existing(out)
-            elif not (out / CONFIG_FILE).is_file() and not (teacher_path(cfg) / LAST).is_file():
-                stored_config(out)  # nothing to resume: says so
+            elif not (out / CONFIG_FILE).is_file() and not run_started(out):
+                raise FileNotFoundError(f"--resume: {out / CONFIG_FILE} does not exist")
             _train_auto_teacher(cfg, resume, hand)
             if resume and not (out / LAST).is_file() and not (out / CONFIG_FILE).is_file():
                 resume = False  # stopped while the teacher trained: the student starts now
@@ -420,22 +421,6 @@ def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str,
     finally:
         if dist.is_initialized():
             dist.destroy_process_group()
-
-
-def uses_teacher(cfg: TrainConfig) -> bool:
-    """A frozen teacher is used by two-branch variants whenever `teacher` is set."""
-    if not cfg.teacher or cfg.variant == HANDIK:
-        return False
-    v = get_variant(cfg.variant)
-    if v.human and v.robot:
-        return True
-    if cfg.teacher != AUTO_TEACHER:
-        raise ValueError(f"--teacher needs a two-branch variant, not {cfg.variant}")
-    return False  # "auto" is the default: single-branch variants have nothing to teach
-
-
-def teacher_path(cfg: TrainConfig) -> Path:
-    return Path(cfg.out) / TEACHER_DIR if cfg.teacher == AUTO_TEACHER else Path(cfg.teacher)
 
 
 def _train_auto_teacher(cfg: TrainConfig, resume: bool, hand: Any) -> None:
@@ -454,7 +439,8 @@ def _train_auto_teacher(cfg: TrainConfig, resume: bool, hand: Any) -> None:
             max_minutes=0.0,
             name=f"{cfg.name}-teacher" if cfg.name else "",
         )
-        print(f"training the teacher (single-robot, {tcfg.epochs} epochs) into {tdir}")
+        if int(os.environ.get("RANK", "0")) == 0:
+            print(f"training the teacher (single-robot, {tcfg.epochs} epochs) into {tdir}")
         _train(tcfg, resume and (tdir / LAST).is_file(), hand)
     if dist.is_initialized():
         dist.barrier()  # rank 0 wrote the teacher; every rank loads it

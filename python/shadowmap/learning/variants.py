@@ -27,6 +27,16 @@ class Variant:
     consistency: str | None  # "hard", "soft" or None
     point: str | None  # "early", "late" or None
 
+    @property
+    def two_branch(self) -> bool:
+        """Student and teacher both: the variants a teacher can teach."""
+        return self.human and self.robot
+
+    @property
+    def shared_layers(self) -> tuple[str, ...]:
+        """Branch layers after the alignment point: one module for both with `share_head`."""
+        return ("hidden", "last") if self.point == "early" else ("last",)
+
 
 VARIANTS: dict[str, Variant] = {
     v.name: v
@@ -82,9 +92,8 @@ class TeachNet(nn.Module):
         )
         self.robot = Branch(cfg, n) if variant.robot else None
         if self.human is not None and self.robot is not None and share_head:
-            self.robot.last = self.human.last
-            if variant.point == "early":
-                self.robot.hidden = self.human.hidden
+            for name in variant.shared_layers:
+                setattr(self.robot, name, getattr(self.human, name))
 
     def freeze_robot(self) -> None:
         """A pretrained teacher: no gradients, and BatchNorm on its running statistics."""
