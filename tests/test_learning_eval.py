@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -162,3 +165,20 @@ def test_handik_retarget_survives_degenerate_predictions():
     assert q.shape == (3, 24) and np.isfinite(q).all()
     np.testing.assert_array_equal(q[1], np.zeros(24))
     assert np.abs(q[0]).sum() > 0 and np.abs(q[2]).sum() > 0
+
+
+def test_scaling_curve_tables_runs_by_pairs_seen(study, tmp_path, monkeypatch, tiny):  # noqa: F811
+    spec = importlib.util.spec_from_file_location(
+        "scaling_curve", Path(__file__).parents[1] / "bench" / "scaling_curve.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    runs = [study / "runs" / v for v in ("hard-late", "single-robot")]
+    argv = ["scaling_curve", "--data", "fake:256", *map(str, runs), "--out", str(tmp_path)]
+    monkeypatch.setattr(sys, "argv", argv)
+    mod.main()
+    rows = (tmp_path / "scaling.md").read_text().splitlines()[2:]
+    assert len(rows) == 2 and (tmp_path / "scaling.png").is_file()
+    # fake:256 trains on 256 pairs; the study ran 2 epochs of each
+    assert all("| 256 | 512 |" in r for r in rows)
+    assert mod.pairs_seen(runs[0], "fake:256")[:2] == (256, 512)
