@@ -15,16 +15,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import matplotlib
 import torch
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from shadowmap.learning.data import open_split  # noqa: E402
-from shadowmap.learning.evaluate import predict  # noqa: E402
-from shadowmap.learning.metrics import HIGH_PRECISION, joint_errors, summary  # noqa: E402
-from shadowmap.learning.runs import load_run, read_log  # noqa: E402
+from shadowmap.learning.data import open_split
+from shadowmap.learning.evaluate import predict, score
+from shadowmap.learning.metrics import HIGH_PRECISION, below_key
+from shadowmap.learning.runs import LOG_FILE, load_run, read_log
 
 # The paper's Hard-Late high-precision table (REFERENCE section 7): the accuracy goal.
 PAPER_HARD_LATE = {0.1: 24.63, 0.15: 50.11, 0.2: 72.04}
@@ -32,9 +28,9 @@ PAPER_HARD_LATE = {0.1: 24.63, 0.15: 50.11, 0.2: 72.04}
 
 def pairs_seen(run_dir: Path, data: str) -> tuple[int, int, float]:
     """(training pairs, pairs seen, student seconds) of a run, from its config and log."""
-    log = read_log(run_dir / "log.csv")
+    log = read_log(run_dir / LOG_FILE)
     if not log:
-        raise ValueError(f"{run_dir}: empty log.csv")
+        raise ValueError(f"{run_dir}: no epochs in {LOG_FILE}")
     n = len(open_split(data, "train", train=False))
     return n, n * len(log), float(log[-1]["elapsed_s"])
 
@@ -51,8 +47,7 @@ def main() -> None:
     rows = []
     for path in args.runs:
         run = load_run(path)
-        p = predict(run, test)
-        s = summary(joint_errors(p.q_pred, p.q_true, p.active))
+        s = score(predict(run, test), None)
         n, seen, secs = pairs_seen(path, str(run.config["data"]))
         rows.append((run.name, n, seen, secs, s))
     rows.sort(key=lambda r: r[2])
@@ -64,7 +59,7 @@ def main() -> None:
         "|---|---|---|---|" + "---|" * len(HIGH_PRECISION) + "---|",
     ]
     for name, n, seen, secs, s in rows:
-        fracs = " | ".join(f"{100 * s[f'max_err_below_{t:g}']:.2f} %" for t in HIGH_PRECISION)
+        fracs = " | ".join(f"{100 * s[below_key(t)]:.2f} %" for t in HIGH_PRECISION)
         lines.append(
             f"| {name} | {n:,} | {seen:,} | {secs / 60:.1f} min | {fracs} "
             f"| {s['mean_abs_err']:.4f} |"
@@ -72,10 +67,15 @@ def main() -> None:
     table = "\n".join(lines) + "\n"
     (args.out / "scaling.md").write_text(table)
     print(table)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(6, 4))
     seen = [r[2] for r in rows]
     for t in HIGH_PRECISION:
-        frac = [100 * r[4][f"max_err_below_{t:g}"] for r in rows]
+        frac = [100 * r[4][below_key(t)] for r in rows]
         (line,) = ax.plot(seen, frac, "o-", label=f"< {t:g} rad")
         ax.axhline(PAPER_HARD_LATE[t], color=line.get_color(), ls="--", lw=1)
     ax.set_xscale("log")

@@ -32,7 +32,10 @@ def test_item_shapes_and_dtypes(store):
     )
     assert item["human_crop_depth"].shape == (21,)
     # keypoints are joint centres, inside the hand: near the depth the crop shows
-    assert item["human_crop_depth"].abs().max() < 1.0
+    # (the training item's random depth shift may move them by up to shift / (cube / 2))
+    plain = PairDataset(store, "train", augment=False)[0]
+    assert plain["human_crop_depth"].abs().max() < 1.0
+    assert item["human_crop_depth"].abs().max() < 1.0 + ds.depth_shift_mm / (ds.cube_z_mm / 2)
     for key in ("human", "robot"):
         v = item[key]
         assert torch.isfinite(v).all() and v.min() >= -1 and v.max() <= 1

@@ -19,7 +19,14 @@ import torch
 from torch.utils.data import Dataset
 
 from .data import make_loader
-from .metrics import HIGH_PRECISION, fraction_below, joint_errors, keypoint_errors, summary
+from .metrics import (
+    HIGH_PRECISION,
+    below_key,
+    fraction_below,
+    joint_errors,
+    keypoint_errors,
+    summary,
+)
 from .runs import Run
 from .variants import HANDIK
 
@@ -135,7 +142,7 @@ def markdown_table(results: Sequence[dict[str, Any]]) -> str:
     ]
     lines = ["| run | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
     for r in results:
-        cells = [f"{100 * r[f'max_err_below_{t:g}']:.2f} %" for t in HIGH_PRECISION]
+        cells = [f"{100 * r[below_key(t)]:.2f} %" for t in HIGH_PRECISION]
         cells.append(f"{r['mean_abs_err']:.4f}")
         kp = r.get("mean_keypoint_err_mm")
         cells.append("-" if kp is None else f"{kp:.2f}")

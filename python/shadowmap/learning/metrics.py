@@ -7,6 +7,11 @@ import numpy as np
 HIGH_PRECISION = (0.1, 0.15, 0.2)  # rad, the paper's table
 
 
+def below_key(threshold: float) -> str:
+    """The summary key of the fraction of frames with max error under `threshold` (rad)."""
+    return f"max_err_below_{threshold:g}"
+
+
 def fraction_below(per_frame: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
     """Fraction of frames whose error is below each threshold (strictly)."""
     per_frame = np.asarray(per_frame, float).reshape(-1)
@@ -40,5 +45,5 @@ def summary(err: np.ndarray) -> dict[str, float]:
     worst = err.max(1)
     out = {"mean_abs_err": float(err.mean()), "mean_max_err": float(worst.mean())}
     for t, f in zip(HIGH_PRECISION, fraction_below(worst, np.array(HIGH_PRECISION)), strict=True):
-        out[f"max_err_below_{t:g}"] = float(f)
+        out[below_key(t)] = float(f)
     return out

@@ -413,7 +413,7 @@ def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str,
             if not resume:
                 _refuse_existing(out)
             elif not (out / CONFIG_FILE).is_file() and not run_started(out):
-                raise FileNotFoundError(f"--resume: {out / CONFIG_FILE} does not exist")
+                stored_config(out)  # nothing to resume: raises, naming the missing file
             _train_auto_teacher(cfg, resume, hand)
             if resume and not (out / LAST).is_file() and not (out / CONFIG_FILE).is_file():
                 resume = False  # stopped while the teacher trained: the student starts now
