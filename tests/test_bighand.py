@@ -161,3 +161,89 @@ def test_missing_source(tmp_path):
         BigHandReader(tmp_path / "nope")
     with pytest.raises(FileNotFoundError, match="no annotation"):
         BigHandReader(tmp_path)
+
+
+def _png_header_only(path: Path, width: int, height: int, bits: int = 16, colour: int = 0) -> None:
+    """A PNG signature and IHDR, no image data: what a decoder would try to allocate."""
+    import struct
+    import zlib
+
+    ihdr = b"IHDR" + struct.pack(">IIBBBBB", width, height, bits, colour, 0, 0, 0)
+    crc = struct.pack(">I", zlib.crc32(ihdr))
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + ihdr + crc)
+
+
+def test_png_header_is_checked_before_decoding(tmp_path, monkeypatch):
+    ann = tmp_path / "Training_Annotation.txt"
+    ann.write_text("huge.png " + " ".join(["100"] * 63) + "\n")
+    (tmp_path / "images").mkdir()
+    _png_header_only(tmp_path / "images" / "huge.png", 20000, 20000)
+
+    def no_decoding(*args, **kwargs):
+        raise AssertionError("decoded before the size check")
+
+    monkeypatch.setattr(cv2, "imread", no_decoding)
+    with pytest.raises(BigHandFormatError, match="expected 640x480, got 20000x20000") as e:
+        list(BigHandReader(ann).iter_with_depth())
+    assert f"{ann}:1:" in str(e.value) and "huge.png" in str(e.value)
+    _png_header_only(tmp_path / "images" / "huge.png", 640, 480, bits=8, colour=2)
+    with pytest.raises(BigHandFormatError, match="16-bit PNG .*got 8-bit RGB"):
+        list(BigHandReader(ann).iter_with_depth())
+    (tmp_path / "images" / "huge.png").write_bytes(b"GIF89a" + bytes(100))
+    with pytest.raises(BigHandFormatError, match="huge.png: not a PNG"):
+        list(BigHandReader(ann).iter_with_depth())
+
+
+@pytest.mark.parametrize("block", [1, 2, 5, 64, 1 << 24])
+def test_index_and_iterator_share_one_line_rule(tmp_path, monkeypatch, block):
+    import shadowmap.data.bighand as bighand
+
+    monkeypatch.setattr(bighand, "_BLOCK", block)
+    vals = " ".join(["100"] * 63)
+    lines = ["a.png " + vals + "\r\n", "\r\n", "  \t \r\n", "b.png " + vals + "\r"]
+    lines += ["\r", "c.png " + vals + "\n", " \n", "\t\r", "d.png " + vals + "\r\r\n"]
+    lines += ["e.png " + vals]  # no line end at the end of the file
+    ann = tmp_path / "ann.txt"
+    ann.write_bytes("".join(lines).encode())
+    reader = BigHandReader(ann, check_images=False)
+    streamed = [(f.name, f.source[1]) for f in reader]
+    want = [("a.png", 1), ("b.png", 4), ("c.png", 6), ("d.png", 9), ("e.png", 11)]
+    assert streamed == want
+    assert len(reader) == len(want)
+    assert [(reader[i].name, reader[i].source[1]) for i in range(len(reader))] == want
+
+
+@pytest.mark.parametrize("name", ["../outside.png", "{absolute}", "sub/../../outside.png"])
+@pytest.mark.parametrize("check_images", [True, False])
+def test_image_names_outside_the_dataset_are_refused(tmp_path, name, check_images):
+    ann = tmp_path / "data" / "Training_Annotation.txt"
+    ann.parent.mkdir()
+    (tmp_path / "outside.png").write_bytes(b"")
+    (ann.parent / "ok.png").write_bytes(b"")
+    vals = " ".join(["100"] * 63)
+    name = name.format(absolute=tmp_path / "outside.png")
+    ann.write_text(f"ok.png {vals}\n{name} {vals}\n")
+    with pytest.raises(BigHandFormatError, match="leaves the dataset folder") as e:
+        list(BigHandReader(ann, check_images=check_images))
+    assert f"{ann}:2:" in str(e.value)
+    with pytest.raises(BigHandFormatError, match=f"{ann}:2:"):
+        BigHandReader(ann, check_images=check_images)[1]
+
+
+def test_line_rule_on_random_text(tmp_path, monkeypatch):
+    import shadowmap.data.bighand as bighand
+
+    rng = np.random.default_rng(0)
+    path = tmp_path / "t.txt"
+    for _ in range(200):
+        raw = bytes(rng.choice(list(b"x \t\r\n\x0b"), int(rng.integers(0, 40))))
+        path.write_bytes(raw)
+        monkeypatch.setattr(bighand, "_BLOCK", int(rng.integers(1, 9)))
+        lines = raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n").split(b"\n")
+        want = [i + 1 for i, line in enumerate(lines) if line.strip()]
+        assert [n for n, _ in bighand._lines(path)] == want, raw
+        offs, nums = bighand._line_offsets(path)
+        assert nums.tolist() == want, raw
+        with open(path, "rb") as f:
+            got = [bighand._read_line(f, int(o)).strip() for o in offs]
+        assert got == [lines[n - 1].strip() for n in want], raw

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,23 +62,49 @@ def _where(path: str, line: int) -> str:
     return f"{path}:{line}"
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_COLOUR = {0: "grey", 2: "RGB", 3: "palette", 4: "grey+alpha", 6: "RGBA"}
+
+
+def png_header(path: str | os.PathLike[str]) -> tuple[int, int, int, int]:
+    """(width, height, bit depth, colour type) from a PNG's IHDR, without decoding."""
+    with open(path, "rb") as f:
+        head = f.read(26)
+    if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+        raise BigHandFormatError(f"{path}: not a PNG file (no PNG signature and IHDR header)")
+    width, height, bits, colour = struct.unpack(">IIBB", head[16:26])
+    return width, height, bits, colour
+
+
 def read_depth_png(
     path: str | os.PathLike[str], intr: Intrinsics = BIGHAND_INTRINSICS, where: str = ""
 ) -> NDArray[np.uint16]:
-    """A 16-bit depth PNG of the intrinsics' size, else :class:`BigHandFormatError`."""
+    """A 16-bit depth PNG of the intrinsics' size, else :class:`BigHandFormatError`.
+
+    The header is checked before decoding: a small file can declare a huge
+    image (20000x20000 decodes to 2.4 GB).
+    """
     at = f"{where}: " if where else ""
+    try:
+        width, height, bits, colour = png_header(path)
+    except OSError as e:
+        raise BigHandFormatError(f"{at}cannot read depth image {path} ({e})") from None
+    except BigHandFormatError as e:
+        raise BigHandFormatError(f"{at}{e}") from None
+    if bits != 16 or colour != 0:
+        raise BigHandFormatError(
+            f"{at}{path}: expected a single-channel 16-bit PNG (depth in mm), got "
+            f"{bits}-bit {_COLOUR.get(colour, f'colour type {colour}')}"
+        )
+    if (width, height) != (intr.width, intr.height):
+        raise BigHandFormatError(
+            f"{at}{path}: expected {intr.width}x{intr.height}, got {width}x{height}"
+        )
     img = cv2.imread(os.fspath(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise BigHandFormatError(f"{at}cannot read depth image {path}")
-    if img.dtype != np.uint16 or img.ndim != 2:
-        raise BigHandFormatError(
-            f"{at}{path}: expected a single-channel 16-bit PNG (depth in mm), "
-            f"got {img.dtype} with shape {img.shape}"
-        )
-    if img.shape != (intr.height, intr.width):
-        raise BigHandFormatError(
-            f"{at}{path}: expected {intr.width}x{intr.height}, got {img.shape[1]}x{img.shape[0]}"
-        )
+    if img.dtype != np.uint16 or img.shape != (intr.height, intr.width):  # defensive
+        raise BigHandFormatError(f"{at}{path}: decoded as {img.dtype} {img.shape}")
     return img
 
 
@@ -105,20 +132,78 @@ def find_annotation_files(root: str | os.PathLike[str]) -> list[Path]:
     return files
 
 
-def _line_offsets(path: Path) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """Byte offset and 1-based number of every non-empty line, scanning in blocks (~1 GB files)."""
-    starts = [np.zeros(1, np.int64)]
-    base = 0
+# One line rule for the index and the iterator: a line ends at "\n", "\r\n" or
+# a lone "\r"; a line of whitespace only is skipped (but counted).
+_BLOCK = 1 << 24
+_EOL = re.compile(rb"[\r\n]")
+
+
+def _blocks(path: Path) -> Iterator[bytes]:
+    """The file in blocks, CR line ends turned into LF at the same offsets."""
     with open(path, "rb") as f:
-        while block := f.read(1 << 24):
-            nl = np.flatnonzero(np.frombuffer(block, np.uint8) == 10)
-            starts.append(nl.astype(np.int64) + base + 1)
-            base += len(block)
-    offs = np.concatenate(starts)
-    offs = offs[offs < base]
-    ends = np.append(offs[1:], base)
-    keep = ends - offs > 1  # drop blank lines (just "\n")
-    return offs[keep], np.flatnonzero(keep).astype(np.int64) + 1
+        while block := f.read(_BLOCK):
+            while block.endswith(b"\r") and (extra := f.read(1)):
+                block += extra  # "\r\n" split across blocks
+            yield block.replace(b"\r\n", b" \n").replace(b"\r", b"\n") if b"\r" in block else block
+
+
+def _lines(path: Path) -> Iterator[tuple[int, bytes]]:
+    """(1-based line number, bytes) of every non-blank line, streaming."""
+    carry, lineno = b"", 0
+    for block in _blocks(path):
+        parts = (carry + block).split(b"\n")
+        carry = parts.pop()
+        for part in parts:
+            lineno += 1
+            if part.strip():
+                yield lineno, part
+    if carry.strip():
+        yield lineno + 1, carry
+
+
+def _line_offsets(path: Path) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Byte offset and line number of every non-blank line (the rule of :func:`_lines`),
+    vectorised per block (annotation files reach ~1 GB)."""
+    offs, nums, base, lineno = [], [], 0, 0
+    start, inked = 0, False  # the line still open at the end of the last block
+    for block in _blocks(path):
+        a = np.frombuffer(block, np.uint8)
+        nl = np.flatnonzero(a == 10)
+        seg = np.concatenate([[0], nl + 1])
+        seg = seg[seg < len(a)]
+        ink = np.logical_or.reduceat(a > 32, seg)
+        for j in np.flatnonzero(~ink):  # only bytes <= 32: rare, decide exactly
+            ink[j] = bool(block[seg[j] : seg[j + 1] if j + 1 < len(seg) else None].strip())
+        ink[0] |= inked
+        starts = base + seg
+        starts[0] = start
+        closed = len(nl)  # segments ended by a newline in this block
+        keep = np.flatnonzero(ink[:closed])
+        offs.append(starts[keep])
+        nums.append(lineno + 1 + keep)
+        lineno += closed
+        if closed < len(seg):
+            start, inked = int(starts[-1]), bool(ink[-1])
+        else:
+            start, inked = base + len(a), False
+        base += len(a)
+    if inked:
+        offs.append(np.array([start]))
+        nums.append(np.array([lineno + 1]))
+    none = np.zeros(0, np.int64)
+    return np.concatenate([none, *offs]), np.concatenate([none, *nums])
+
+
+def _read_line(f, offset: int) -> bytes:
+    """The line starting at ``offset`` up to its line end."""
+    f.seek(offset)
+    buf = b""
+    while part := f.read(4096):
+        buf += part
+        m = _EOL.search(buf)
+        if m:
+            return buf[: m.start()]
+    return buf
 
 
 class BigHandReader:
@@ -209,6 +294,10 @@ class BigHandReader:
         if (kp[:, 2] <= 0).any():
             j = BIGHAND_JOINTS[int(np.argmax(kp[:, 2] <= 0))]
             raise BigHandFormatError(f"{where}: joint {j} has non-positive depth (mm expected)")
+        if os.path.isabs(tok[0]) or ".." in Path(tok[0]).parts:
+            raise BigHandFormatError(
+                f"{where}: image name {tok[0]!r} leaves the dataset folder (absolute or '..')"
+            )
         img = self._resolve(k, tok[0])
         if self.check_images and not img.is_file():
             raise BigHandFormatError(f"{where}: missing depth image {img}")
@@ -227,14 +316,11 @@ class BigHandReader:
     # -- access ---------------------------------------------------------------
     def __iter__(self) -> Iterator[BigHandFrame]:
         for k, ann in enumerate(self.files):
-            with open(ann, encoding="utf-8", errors="replace") as f:
-                for lineno, text in enumerate(f, 1):
-                    if not text.strip():
-                        continue
-                    try:
-                        yield self._parse(k, lineno, text)
-                    except BigHandFormatError as e:
-                        self._skip(e)
+            for lineno, raw in _lines(ann):
+                try:
+                    yield self._parse(k, lineno, raw.decode("utf-8", "replace"))
+                except BigHandFormatError as e:
+                    self._skip(e)
 
     def iter_with_depth(self) -> Iterator[tuple[BigHandFrame, NDArray[np.uint16]]]:
         """Frames with their validated depth; bad images follow ``errors``."""
@@ -265,8 +351,7 @@ class BigHandReader:
         offs, lines = self._index[k]
         j = int(i - self._cum[k])
         with open(self.files[k], "rb") as f:
-            f.seek(int(offs[j]))
-            raw = f.readline()
+            raw = _read_line(f, int(offs[j]))
         return self._parse(k, int(lines[j]), raw.decode("utf-8", "replace"))
 
     def summary(self) -> str:
