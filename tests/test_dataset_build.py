@@ -86,13 +86,19 @@ def test_bit_identical_whatever_the_worker_count(tmp_path):
     )
 
 
-def _start_build(out: Path, n: int, delay: float) -> subprocess.Popen:
+def _start_build(out: Path, n: int, delay: float, **kwargs) -> subprocess.Popen:
     code = (
         "import sys; from dataset_standin import StandIn; from shadowmap.dataset import build; "
         f"build(sys.argv[1], StandIn({n}, seed=9, delay={delay}), chunk=50, progress=False)"
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), *sys.path])}
-    return subprocess.Popen([sys.executable, "-c", code, str(out)], env=env)
+    return subprocess.Popen([sys.executable, "-c", code, str(out)], env=env, **kwargs)
+
+
+def _wait_for_markers(out: Path, count: int) -> None:
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list((out / "build").glob("chunk-*.json"))) < count:
+        time.sleep(0.02)
 
 
 def test_resume_after_sigkill_gives_the_uninterrupted_result(tmp_path):
@@ -169,3 +175,59 @@ def test_summary_and_figures(tmp_path):
     assert summary["bytes_per_pair"] > 0
     attrs = zarr.open_group(tmp_path / "d" / "pairs.zarr", mode="r").attrs["shadowmap"]
     assert attrs["summary"]["pairs"] == 400 and attrs["seed"] == 0
+
+
+def test_a_second_builder_is_refused_while_the_first_runs(tmp_path):
+    out = tmp_path / "d"
+    proc = _start_build(out, 400, delay=0.3)
+    _wait_for_markers(out, 1)
+    with pytest.raises(StoreError, match=rf"busy.*PID {proc.pid}.*build.lock"):
+        build(out, StandIn(400, seed=9), chunk=50, progress=False)
+    with pytest.raises(StoreError, match="busy"):
+        build(out, StandIn(400, seed=1), chunk=50, progress=False)
+    assert proc.wait(timeout=120) == 0  # its temporary files were left alone
+    assert json.loads((out / "summary.json").read_text())["pairs"] == 400
+    assert build(out, StandIn(400, seed=9), chunk=50, progress=False)["chunks_resumed"] == 8
+    build(out, StandIn(400, seed=9), chunk=50, progress=False)  # the lock was released
+    build(tmp_path / "straight", StandIn(400, seed=9), chunk=50, progress=False)
+    assert_same(out, tmp_path / "straight")
+
+
+def test_racing_builders_on_a_new_out_one_wins(tmp_path):
+    out = tmp_path / "new"
+    procs = [_start_build(out, 400, delay=0.5, stderr=subprocess.PIPE) for _ in range(2)]
+    results = [(p.wait(timeout=120), p.stderr.read().decode()) for p in procs]
+    assert sorted(rc for rc, _ in results) == [0, 1], results
+    loser = next(err for rc, err in results if rc)
+    assert "busy" in loser and str(out) in loser
+    assert not list(tmp_path.glob(".new.creating-*"))
+    build(tmp_path / "straight", StandIn(400, seed=9), chunk=50, progress=False)
+    assert_same(out, tmp_path / "straight")
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_stale_creation_folders_are_removed(tmp_path):
+    import fcntl
+
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        dead, locked = _dead_pid(), _dead_pid()
+        keep = [tmp_path / f".d.creating-{sleeper.pid}", tmp_path / f".other.creating-{dead}"]
+        keep.append(tmp_path / f".d.creating-{locked}")  # e.g. a creator on another host
+        stale = tmp_path / f".d.creating-{dead}"
+        for folder in [stale, *keep]:
+            (folder / "pairs.zarr").mkdir(parents=True)
+            (folder / "build.lock").write_text("")
+        with open(keep[2] / "build.lock") as held:
+            fcntl.flock(held, fcntl.LOCK_EX)
+            build(tmp_path / "d", StandIn(100), chunk=50, progress=False)
+        assert not stale.exists()
+        assert all(folder.is_dir() for folder in keep)
+    finally:
+        sleeper.kill()
+        sleeper.wait()

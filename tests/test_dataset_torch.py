@@ -143,3 +143,20 @@ def test_incomplete_store_is_refused(tmp_path):
     build(tmp_path / "d", StandIn(300), chunk=100, progress=False, max_chunks=1)
     with pytest.raises(StoreError, match="not complete"):
         PairDataset(tmp_path / "d")
+
+
+@pytest.mark.parametrize(
+    ("array", "key", "chunk"), [("robot", "robot/c/1/0/0/0", 1), ("joints", "joints/c/2/0", 2)]
+)
+def test_missing_chunk_is_an_error_not_nan(tmp_path, array, key, chunk):
+    from shadowmap.dataset import PairStore
+    from shadowmap.dataset.reader import ImageReader
+
+    out = tmp_path / "d"
+    build(out, StandIn(300), chunk=100, progress=False)
+    (out / "pairs.zarr" / key).unlink()
+    with pytest.raises(StoreError, match=rf"array '{array}', chunk {chunk}: .* is missing"):
+        PairDataset(out, "train")
+    if array == "robot":
+        with pytest.raises(StoreError, match=r"array 'robot', chunk 1: .* is missing"):
+            ImageReader(PairStore.open(out), "robot").read(150)

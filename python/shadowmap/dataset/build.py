@@ -21,7 +21,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .store import Field, PairStore, StoreError
+from .lock import remove_stale_creations
+from .store import Field, PairStore, StoreError, _Raced
 
 
 @dataclass
@@ -61,20 +62,27 @@ def _diff(old: Any, new: Any, prefix: str = "") -> list[str]:
 
 
 def prepare(out: Path, producer: Producer, chunk: int, compression=None) -> PairStore:
-    """The store at ``out``: created if absent or empty, else opened and
-    checked to be this very build (same spec); anything else is refused."""
+    """The store at ``out``, locked for this builder (release with ``unlock``):
+    created if absent or empty, else opened and checked to be this very build
+    (same spec); a store another builder holds, or anything else, is refused."""
     out = Path(out)
     spec = {**producer.spec(), "chunk": chunk, "n_slots": producer.n_slots}
+    remove_stale_creations(out)
     if not out.exists() or (out.is_dir() and not any(out.iterdir())):
         kwargs = {} if compression is None else {"compression": compression}
-        return PairStore.create(
-            out, producer.fields, producer.n_slots, chunk, spec, producer.attrs(), **kwargs
-        )
+        try:
+            return PairStore.create(
+                out, producer.fields, producer.n_slots, chunk, spec, producer.attrs(), **kwargs
+            )
+        except _Raced:
+            pass  # another builder created it meanwhile: open it like any other
     if not out.is_dir():
         raise StoreError(f"{out}: exists and is not a directory; refusing to overwrite it")
     store = PairStore.open(out)
+    store.lock()
     differences = _diff(store.manifest["spec"], spec)
     if differences:
+        store.unlock()
         raise StoreError(
             f"{out}: holds a different build; refusing to mix them ("
             + "; ".join(differences[:5])
@@ -132,7 +140,21 @@ def build(
         raise ValueError(f"workers must be >= 1, got {workers}")
     t0 = time.perf_counter()
     store = prepare(out, producer, chunk, compression)
-    store.remove_stale()
+    try:
+        return _build_locked(store, producer, workers, progress, max_chunks, t0)
+    finally:
+        store.unlock()
+
+
+def _build_locked(
+    store: PairStore,
+    producer: Producer,
+    workers: int,
+    progress: bool,
+    max_chunks: int | None,
+    t0: float,
+) -> dict[str, Any]:
+    store.remove_stale()  # safe: no other builder writes here (we hold the lock)
     done = store.completed(verify=True)
     todo = [k for k in range(store.n_chunks) if k not in done]
     if max_chunks is not None:

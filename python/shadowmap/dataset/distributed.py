@@ -44,12 +44,21 @@ def build_distributed(
     A task lost with its worker is rerun by Dask (its chunk is rewritten from
     scratch); a build stopped altogether resumes like a local one.
     """
+    t0 = time.perf_counter()
+    store = prepare(out, producer, chunk, compression)
+    try:
+        return _build_locked(store, producer, client, progress, t0)
+    finally:
+        store.unlock()
+
+
+def _build_locked(
+    store: PairStore, producer: Producer, client, progress: bool, t0: float
+) -> dict[str, Any]:
     from dask.base import tokenize
     from distributed import as_completed
 
-    t0 = time.perf_counter()
-    store = prepare(out, producer, chunk, compression)
-    store.remove_stale()
+    store.remove_stale()  # safe: no other builder writes here (we hold the lock)
     done = store.completed(verify=True)
     todo = [k for k in range(store.n_chunks) if k not in done]
     token = tokenize(store.manifest["spec"])

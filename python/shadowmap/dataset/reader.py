@@ -68,13 +68,14 @@ class ImageReader:
         return index
 
     def read(self, pair: int, view: int = 0) -> np.ndarray:
-        """One (H, W) image; NaN where the slot holds no pair."""
+        """One (H, W) image; NaN where the slot holds no pair (``valid`` false)."""
         k, r = divmod(int(pair), self.chunk)
         if not 0 <= view < self.per_pair:
             raise IndexError(f"view {view} out of range 0..{self.per_pair - 1}")
         fd = self._fd(k)
-        if fd < 0:
-            return np.full(self.image_shape, np.nan, dtype=self.field.dtype)
+        if fd < 0:  # a missing shard is damage, not an empty slot
+            path = Path(self.dir, *self._key, str(k), self._zeros)
+            raise StoreError(f"array '{self.field.name}', chunk {k}: {path} is missing")
         offset, nbytes = self._shard_index(k, fd)[r * self.per_pair + view]
         if offset == _EMPTY:
             return np.full(self.image_shape, np.nan, dtype=self.field.dtype)

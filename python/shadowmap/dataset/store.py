@@ -22,6 +22,7 @@ with zarr.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -36,6 +37,8 @@ import numpy as np
 import zarr
 from zarr.codecs import BloscCodec
 
+from . import lock
+
 FORMAT = "shadowmap-pairs"
 FORMAT_VERSION = 1
 MANIFEST = "dataset.json"
@@ -49,6 +52,14 @@ numcodecs.blosc.use_threads = False
 
 class StoreError(RuntimeError):
     """A dataset directory that is foreign, corrupted or inconsistent."""
+
+
+class StoreBusy(StoreError):
+    """Another builder holds the store's lock."""
+
+
+class _Raced(Exception):
+    """Another builder created the store first."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +125,7 @@ class PairStore:
         self.n_chunks = -(-self.n_slots // self.chunk)
         self.compression = Compression(**manifest["compression"])
         self._codec = self.compression.numcodec()
+        self._lock_fd = -1
 
     # -- creation and opening -------------------------------------------------
 
@@ -131,7 +143,8 @@ class PairStore:
         """A new, empty store at ``root`` (absent or an empty directory).
 
         Built in a sibling temporary directory and renamed into place, so a
-        kill during creation leaves no half-made store behind.
+        kill during creation leaves no half-made store behind. The new store
+        is born locked (the lock file moves with the rename); see :meth:`lock`.
         """
         root = Path(root)
         if root.exists() and (not root.is_dir() or any(root.iterdir())):
@@ -150,6 +163,32 @@ class PairStore:
         tmp = root.with_name(f".{root.name}.creating-{os.getpid()}")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
+        fd = lock.acquire(tmp)
+        try:
+            cls._fill(tmp, manifest, fields, n_slots, chunk, attrs, compression)
+            root.parent.mkdir(parents=True, exist_ok=True)
+            os.rename(tmp, root)  # atomically replaces an empty directory only
+        except BaseException as e:
+            os.close(fd)
+            shutil.rmtree(tmp, ignore_errors=True)
+            if isinstance(e, OSError) and e.errno in (errno.ENOTEMPTY, errno.EEXIST):
+                raise _Raced(str(root)) from e
+            raise
+        _fsync_dir(root.parent)
+        store = cls(root, manifest)
+        store._lock_fd = fd
+        return store
+
+    @staticmethod
+    def _fill(
+        tmp: Path,
+        manifest: dict[str, Any],
+        fields: list[Field],
+        n_slots: int,
+        chunk: int,
+        attrs: dict[str, Any],
+        compression: Compression,
+    ) -> None:
         group = zarr.open_group(
             tmp / ZARR_DIR,
             mode="w",
@@ -184,12 +223,6 @@ class PairStore:
                 )
         (tmp / MARKER_DIR).mkdir()
         _atomic_write(tmp / MANIFEST, json.dumps(manifest, indent=1).encode())
-        if root.exists():
-            root.rmdir()  # empty, checked above
-        root.parent.mkdir(parents=True, exist_ok=True)
-        os.rename(tmp, root)
-        _fsync_dir(root.parent)
-        return cls(root, manifest)
 
     @classmethod
     def open(cls, root: Path) -> PairStore:
@@ -219,6 +252,24 @@ class PairStore:
         if not (root / MARKER_DIR).is_dir():
             raise StoreError(f"{root}: '{MARKER_DIR}/' is missing; the store is corrupted")
         return store
+
+    def lock(self) -> None:
+        """Take the builder's lock (``build.lock``, an OS lock the kernel drops
+        when this process dies), else :class:`StoreBusy` naming the holder."""
+        if self._lock_fd < 0:
+            try:
+                self._lock_fd = lock.acquire(self.root)
+            except lock.Busy as e:
+                who = f"PID {e.pid}" if e.pid is not None else "another process"
+                raise StoreBusy(
+                    f"{self.root}: busy, another build ({who}) holds {e.path}; "
+                    "wait for it to finish or stop it, then run the same command again"
+                ) from None
+
+    def unlock(self) -> None:
+        if self._lock_fd >= 0:
+            os.close(self._lock_fd)
+            self._lock_fd = -1
 
     def group(self, mode: str = "r") -> zarr.Group:
         return zarr.open_group(self.root / ZARR_DIR, mode=mode)
@@ -324,6 +375,32 @@ class PairStore:
                 raise StoreError(
                     f"chunk {k}: {path} does not match its marker; the store is corrupted"
                 )
+
+    def check_files(self) -> None:
+        """For a finished store: every chunk is marked and each of its files is
+        present at its recorded size (one stat per file), else :class:`StoreError`
+        naming the array and chunk. zarr would read a missing chunk as its fill
+        value (NaN images) without a word."""
+        done = self.completed(verify=False)
+        for k in range(self.n_chunks):
+            if k not in done:
+                raise StoreError(
+                    f"{self.root}: chunk {k} has no marker {self._marker(k)}; the store is damaged"
+                )
+            for name, field in self.fields.items():
+                key = self.chunk_key(field, k)
+                path = self.root / ZARR_DIR / key
+                want = done[k]["files"].get(key, {}).get("bytes")
+                try:
+                    size = path.stat().st_size
+                except FileNotFoundError:
+                    size = None
+                if size is None or size != want:
+                    what = "is missing" if size is None else f"has {size} bytes, not {want}"
+                    raise StoreError(
+                        f"{self.root}: array '{name}', chunk {k}: {path} {what}; the store is "
+                        "damaged (restore it from a copy or rebuild into a new --out)"
+                    )
 
     def remove_stale(self) -> int:
         """Delete temporary files a killed writer left behind; returns how many."""

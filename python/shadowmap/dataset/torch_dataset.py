@@ -153,6 +153,7 @@ class PairDataset(torch.utils.data.Dataset):
             raise StoreError(
                 f"{root}: the build is not complete; run build-dataset again to finish it"
             )
+        self.store.check_files()
         group = self.store.group()
         subjects, valid = group["subject"][:], group["valid"][:]
         assignment = {k: v["subjects"] for k, v in summary["splits"].items()}
