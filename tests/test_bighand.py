@@ -1,5 +1,6 @@
 """BigHand2.2M reader and writer: round trips, layouts and malformed input."""
 
+import os
 from pathlib import Path
 
 import cv2
@@ -247,3 +248,18 @@ def test_line_rule_on_random_text(tmp_path, monkeypatch):
         with open(path, "rb") as f:
             got = [bighand._read_line(f, int(o)).strip() for o in offs]
         assert got == [lines[n - 1].strip() for n in want], raw
+
+
+def test_fingerprint_sees_annotation_and_image_changes(tmp_path, rng):
+    kp, depth = _frames(rng, 3)
+    write_bighand(tmp_path, kp, depth, layout="single")
+    base, first_two = BigHandReader(tmp_path).fingerprint(), BigHandReader(tmp_path).fingerprint(2)
+    assert base == BigHandReader(tmp_path).fingerprint()
+    assert list(base["annotation_sha256"]) == ["Training_Annotation.txt"]
+    last = tmp_path / "images" / "image_D00000003.png"
+    st = last.stat()
+    os.utime(last, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    assert BigHandReader(tmp_path).fingerprint(2) == first_two  # frame 3 is not used
+    touched = BigHandReader(tmp_path).fingerprint()
+    assert touched["image_size_mtime"] != base["image_size_mtime"]
+    assert touched["annotation_sha256"] == base["annotation_sha256"]

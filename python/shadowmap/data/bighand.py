@@ -12,8 +12,10 @@ Layouts the writer produces (the reader reads both, and any other name):
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
+import stat
 import struct
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -240,6 +242,7 @@ class BigHandReader:
             rel = [Path(p.parent.name) / p.name for p in self.files]
         # Subject ids from folder/file names below the source (Subject_3/...).
         self.file_subjects = [subject_of(r) for r in rel]
+        self.file_labels = [r.as_posix() for r in rel]
         self.intrinsics = intrinsics
         self.image_dir = Path(image_dir) if image_dir is not None else None
         self.errors = errors
@@ -353,6 +356,46 @@ class BigHandReader:
         with open(self.files[k], "rb") as f:
             raw = _read_line(f, int(offs[j]))
         return self._parse(k, int(lines[j]), raw.decode("utf-8", "replace"))
+
+    def fingerprint(self, frames: int | None = None) -> dict[str, dict[str, str]]:
+        """What the first ``frames`` frames (default all) depend on, cheaply:
+        per annotation file, the sha256 of its bytes and a digest of the name,
+        size and mtime of each image of its frames among them. Hashing the
+        images themselves (~1.3 TB for 2.2M frames) would take hours; a stat is
+        microseconds, so an image rewritten in place with the same size and
+        mtime is the one change this does not see."""
+        left = len(self) if frames is None else int(frames)
+        annotations, images = {}, {}
+        for k, ann in enumerate(self.files):
+            h = hashlib.sha256()
+            with open(ann, "rb") as f:
+                while block := f.read(_BLOCK):
+                    h.update(block)
+            g = hashlib.sha256()
+            for _, raw in _lines(ann):  # the index's frames, in its order
+                if left <= 0:
+                    break
+                left -= 1
+                name = raw.decode("utf-8", "replace").split(None, 1)[0]
+                g.update(f"{name}\t{self._stat_image(k, name)}\n".encode())
+            annotations[self.file_labels[k]] = h.hexdigest()[:16]
+            images[self.file_labels[k]] = g.hexdigest()[:16]
+        return {"annotation_sha256": annotations, "image_size_mtime": images}
+
+    def _stat_image(self, k: int, name: str) -> str:
+        if os.path.isabs(name) or ".." in Path(name).parts:
+            return "outside"  # refused when the frame is read
+        bases = self._bases(k)
+        hit = self._base_hit.get(k, 0)
+        for i in [hit] + [j for j in range(len(bases)) if j != hit]:
+            try:
+                st = os.stat(os.path.join(bases[i], name))
+            except OSError:
+                continue
+            if stat.S_ISREG(st.st_mode):
+                self._base_hit[k] = i
+                return f"{st.st_size} {st.st_mtime_ns}"
+        return "missing"
 
     def summary(self) -> str:
         head = f"BigHand: {self.skipped} line(s)/image(s) skipped"

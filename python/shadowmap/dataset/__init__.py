@@ -2,7 +2,7 @@
 
 from .build import ChunkResult, Producer, build
 from .splits import assign_subjects, split_indices
-from .store import Compression, Field, PairStore, StoreError
+from .store import Compression, Field, PairStore, StoreBusy, StoreError
 
 __all__ = [
     "ChunkResult",
@@ -10,6 +10,7 @@ __all__ = [
     "Field",
     "PairStore",
     "Producer",
+    "StoreBusy",
     "StoreError",
     "assign_subjects",
     "build",

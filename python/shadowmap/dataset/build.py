@@ -83,11 +83,14 @@ def prepare(out: Path, producer: Producer, chunk: int, compression=None) -> Pair
     differences = _diff(store.manifest["spec"], spec)
     if differences:
         store.unlock()
+        changed = any(d.startswith("inputs.") for d in differences)
         raise StoreError(
             f"{out}: holds a different build; refusing to mix them ("
             + "; ".join(differences[:5])
             + (" ..." if len(differences) > 5 else "")
-            + "). Use another --out."
+            + ")."
+            + (" The input files changed since this build began." if changed else "")
+            + " Use another --out."
         )
     return store
 

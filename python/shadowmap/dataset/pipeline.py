@@ -100,8 +100,11 @@ class TeachNetPairs:
         if config.source == "synthetic":
             self.n_slots = int(config.n)
         else:
-            n = len(self._get()["reader"])
+            reader = self._get()["reader"]
+            n = len(reader)
             self.n_slots = n if config.n is None else min(n, int(config.n))
+            # In the spec, so a resume refuses inputs changed since (same frame count).
+            self.inputs = reader.fingerprint(self.n_slots)
         self.fields = pair_fields(config.size, len(self._get()["cameras"]))
 
     def __getstate__(self) -> dict[str, Any]:
@@ -140,11 +143,14 @@ class TeachNetPairs:
         import shadowmap
         from shadowmap import _core
 
-        return {
+        spec = {
             **asdict(self.config),
             "hand_sha256": hashlib.sha256(_core.SHADOW_HAND_URDF.encode()).hexdigest(),
             "version": shadowmap.__version__,
         }
+        if self.config.source == "bighand":
+            spec["inputs"] = self.inputs
+        return spec
 
     def attrs(self) -> dict[str, Any]:
         import shadowmap
