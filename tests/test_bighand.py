@@ -263,3 +263,27 @@ def test_fingerprint_sees_annotation_and_image_changes(tmp_path, rng):
     touched = BigHandReader(tmp_path).fingerprint()
     assert touched["image_size_mtime"] != base["image_size_mtime"]
     assert touched["annotation_sha256"] == base["annotation_sha256"]
+
+
+def test_synth_refuses_a_non_empty_out(tmp_path, capsys):
+    from shadowmap.cli import main
+
+    out = tmp_path / "hands"
+    args = ["synth", "--out", str(out), "--subjects", "1", "--noise", "none"]
+    assert main([*args, "--frames", "3"]) == 0
+    ann = out / "Subject_0" / "annotation.txt"
+    before = ann.read_bytes()
+    assert main([*args, "--frames", "1", "--seed", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{out} is not empty" in err and "--overwrite" in err
+    assert ann.read_bytes() == before and len(BigHandReader(out)) == 3
+    assert main([*args, "--frames", "1", "--seed", "1", "--overwrite"]) == 0
+    assert ann.read_bytes() != before
+    assert sorted(p.name for p in (out / "Subject_0").iterdir()) == [
+        "annotation.txt",
+        "image_D00000001.png",
+    ]
+    (out / "Subject_0" / "notes.txt").write_text("mine")
+    assert main([*args, "--frames", "1", "--overwrite"]) == 2
+    assert "Subject_0/notes.txt" in capsys.readouterr().err
+    assert (out / "Subject_0" / "notes.txt").read_text() == "mine"

@@ -32,3 +32,12 @@ def test_summary_text_names_rejects_and_splits(tmp_path):
     assert "300 pairs" in text and "not_collision_free" in text and "train:" in text
     partial = build(tmp_path / "e", StandIn(300), chunk=100, progress=False, max_chunks=1)
     assert "run the same command again" in format_summary(partial, tmp_path / "e")
+
+
+def test_dask_local_listens_on_loopback_only():
+    from shadowmap.cli.build_dataset import local_cluster
+
+    seen = {}
+    local_cluster(lambda **kw: seen.update(kw), 3)
+    assert seen["n_workers"] == 3 and seen["host"] == "127.0.0.1"
+    assert seen["dashboard_address"].startswith("127.0.0.1:")

@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             if args.dask:
                 client = Client(args.dask)
             else:
-                client = Client(LocalCluster(n_workers=args.dask_local, threads_per_worker=1))
+                client = Client(local_cluster(LocalCluster, args.dask_local))
             with client:
                 summary = build_distributed(args.out, producer, client, **kwargs)
         else:
@@ -87,6 +87,14 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(format_summary(summary, args.out))
     return 0
+
+
+def local_cluster(cls, n: int):
+    """``--dask-local``: scheduler and dashboard on loopback only (the dashboard
+    has no authentication; distributed's default binds it on every interface)."""
+    return cls(
+        n_workers=n, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:8787"
+    )
 
 
 def format_summary(s: dict, out: Path) -> str:
