@@ -365,6 +365,9 @@ class BigHandReader:
         microseconds, so an image rewritten in place with the same size and
         mtime is the one change this does not see."""
         left = len(self) if frames is None else int(frames)
+        labels = self.file_labels
+        if len(set(labels)) < len(labels):
+            labels = [str(p) for p in self.files]
         annotations, images = {}, {}
         for k, ann in enumerate(self.files):
             h = hashlib.sha256()
@@ -376,10 +379,11 @@ class BigHandReader:
                 if left <= 0:
                     break
                 left -= 1
-                name = raw.decode("utf-8", "replace").split(None, 1)[0]
-                g.update(f"{name}\t{self._stat_image(k, name)}\n".encode())
-            annotations[self.file_labels[k]] = h.hexdigest()[:16]
-            images[self.file_labels[k]] = g.hexdigest()[:16]
+                tok = raw.decode("utf-8", "replace").split(None, 1)
+                name = tok[0] if tok else ""
+                g.update(f"{name}\t{self._stat_image(k, name) if name else ''}\n".encode())
+            annotations[labels[k]] = h.hexdigest()[:16]
+            images[labels[k]] = g.hexdigest()[:16]
         return {"annotation_sha256": annotations, "image_size_mtime": images}
 
     def _stat_image(self, k: int, name: str) -> str:
