@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from dataset_standin import StandIn
+from shadowmap.cli import UsageError
 from shadowmap.cli.build_dataset import _options, format_summary
 from shadowmap.dataset import build
 from shadowmap.dataset.pipeline import PipelineConfig
@@ -22,7 +23,7 @@ def test_config_and_options_are_checked():
         "mode": "fixed",
         "on": True,
     }
-    with pytest.raises(SystemExit):
+    with pytest.raises(UsageError, match="KEY=VALUE"):
         _options(["novalue"])
 
 

@@ -128,6 +128,7 @@ def test_clamp_bound_with_limit_loss_trains(tmp_path, tiny):  # noqa: F811
 
 
 def test_cli_merges_a_config_file_with_options(tmp_path, tiny):  # noqa: F811
+    from shadowmap.cli import UsageError
     from shadowmap.cli import train as cli_train
 
     parser = argparse.ArgumentParser()
@@ -141,10 +142,9 @@ def test_cli_merges_a_config_file_with_options(tmp_path, tiny):  # noqa: F811
     assert c.epochs == 1 and c.model == tiny and c.data == "fake:64"
     assert args.func(args) == 0
     assert (tmp_path / "r" / "best.pt").is_file()
-    bad = parser.parse_args(
-        ["train", "--data", "fake:8", "--out", str(tmp_path / "x"), "--variant", "no"]
-    )
-    with pytest.raises(SystemExit, match="variant"):
+    conf.write_text(json.dumps({"data": "fake:8", "variant": "no"}))  # --variant has choices
+    bad = parser.parse_args(["train", "--config", str(conf), "--out", str(tmp_path / "x")])
+    with pytest.raises(UsageError, match="variant"):
         cli_train.config_from_args(bad)
 
 

@@ -259,8 +259,7 @@ def test_cli_render_writes_views_and_sheet(tmp_path):
     img = cv2.imread(str(tmp_path / "view0_depth.png"), cv2.IMREAD_UNCHANGED)
     assert img.shape == (100, 100) and img.max() > 0
     assert main(["render", "--q", "FFJ3=1.0", "--out", str(tmp_path / "q")]) == 0
-    with pytest.raises(SystemExit):
-        main(["render", "--q", "FFJ3=9", "--out", str(tmp_path / "bad")])
+    assert main(["render", "--q", "FFJ3=9", "--out", str(tmp_path / "bad")]) == 2  # a usage error
 
 
 @pytest.mark.parametrize(

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
-import sys
 from pathlib import Path
 
 
@@ -41,11 +41,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _options(items: list[str]) -> dict:
+    from shadowmap.cli import UsageError
+
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise SystemExit(f"--retarget expects KEY=VALUE, got {item!r}")
+            raise UsageError(f"--retarget expects KEY=VALUE, got {item!r}")
         try:
             out[key] = json.loads(value)
         except ValueError:
@@ -53,10 +55,36 @@ def _options(items: list[str]) -> dict:
     return out
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """Option errors named by their option, before any work."""
+    from shadowmap.cli import UsageError, need_dir, need_writable
+    from shadowmap.dataset.store import MANIFEST
+    from shadowmap.retarget import RetargetOptions
+
+    if args.source == "bighand" and args.root is None:
+        raise UsageError("--source bighand needs --root (the BigHand2.2M folder)")
+    if args.source == "synthetic" and args.n is None:
+        raise UsageError("--source synthetic needs --n (how many pairs)")
+    for name in ("n", "chunk"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            raise UsageError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    known = [f.name for f in dataclasses.fields(RetargetOptions)]
+    for key in _options(args.retarget):
+        if key not in known:
+            raise UsageError(f"--retarget {key}: unknown key; known: {', '.join(known)}")
+    if args.root is not None and not args.root.is_file():  # an annotation file is fine too
+        need_dir(args.root, "--root")
+    # creating through a symlink fails half-way; resuming through one works
+    if args.out.is_symlink() and not (args.out / MANIFEST).is_file():
+        raise UsageError(f"--out {args.out} is a symlink; give its target: {args.out.resolve()}")
+    need_writable(args.out, "--out")
+
+
 def run(args: argparse.Namespace) -> int:
-    from shadowmap.dataset import StoreError, build
+    from shadowmap.dataset import build
     from shadowmap.dataset.pipeline import PipelineConfig, TeachNetPairs
 
+    check_args(args)
     try:
         config = PipelineConfig(
             source=args.source,
@@ -82,9 +110,10 @@ def run(args: argparse.Namespace) -> int:
                 summary = build_distributed(args.out, producer, client, **kwargs)
         else:
             summary = build(args.out, producer, workers=args.workers, **kwargs)
-    except (StoreError, ValueError, RuntimeError) as e:
-        print(f"build-dataset: {e}", file=sys.stderr)
-        return 2
+    except ModuleNotFoundError as e:  # the rest reaches shadowmap.cli.main's error path
+        if e.name != "distributed":
+            raise
+        raise RuntimeError(f"--dask and --dask-local need dask's distributed ({e})") from e
     print(format_summary(summary, args.out))
     return 0
 

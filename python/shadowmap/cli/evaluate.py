@@ -7,6 +7,8 @@ from pathlib import Path
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    from shadowmap.dataset.splits import SPLITS
+
     p = sub.add_parser(
         "evaluate",
         help="compare trained runs: curves, per-joint errors, table",
@@ -14,7 +16,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("runs", nargs="+", type=Path, help="run folders")
     p.add_argument("--data", required=True, help="dataset folder (or fake:N)")
-    p.add_argument("--split", default="test", help="split to evaluate (default test)")
+    p.add_argument("--split", default="test", choices=SPLITS)
     p.add_argument(
         "--out", type=Path, required=True, help="folder for PNG figures, table.md, metrics.json"
     )
@@ -23,14 +25,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from shadowmap.cli import need_writable
     from shadowmap.learning.study import evaluate_runs
 
-    try:
-        results = evaluate_runs(
-            args.runs, args.data, args.out, split=args.split, batch_size=args.batch_size
-        )
-    except (FileNotFoundError, ValueError, ImportError) as e:
-        raise SystemExit(f"shadowmap evaluate: {e}") from None
+    need_writable(args.out, "--out")
+    results = evaluate_runs(
+        args.runs, args.data, args.out, split=args.split, batch_size=args.batch_size
+    )
     print((args.out / "table.md").read_text(), end="")
     print(f"{len(results)} runs evaluated; figures in {args.out}")
     return 0

@@ -23,15 +23,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from shadowmap.cli import need_writable
     from shadowmap.learning.export import export_run
     from shadowmap.learning.runs import load_run
 
-    try:
-        meta = export_run(
-            load_run(args.run), args.out, args.side, not args.no_onnx, not args.no_torchscript
-        )
-    except (FileNotFoundError, ValueError, RuntimeError) as e:
-        raise SystemExit(f"shadowmap export: {e}") from None
+    need_writable(args.out, "--out")
+    meta = export_run(
+        load_run(args.run), args.out, args.side, not args.no_onnx, not args.no_torchscript
+    )
     for kind, diff in meta["max_abs_diff"].items():
         print(f"{kind}: matches PyTorch within {diff:.2e} rad")
     print(f"wrote {args.out}")

@@ -25,7 +25,11 @@ def describe(hand) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from shadowmap import ShadowHand
+    from shadowmap.cli import need_dir, need_file
 
+    need_file(args.urdf, "--urdf")
+    for d in args.package_path:
+        need_dir(d, "--package-path")
     hand = ShadowHand(args.urdf, package_paths=args.package_path)
     print(describe(hand))
     np.set_printoptions(precision=4, suppress=True)

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from shadowmap.cli import UsageError, need_dir, need_file, need_writable
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     from shadowmap.render import GESTURES
@@ -15,9 +17,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "render", help="write the depth views of a pose as 16-bit PNGs and a contact sheet"
     )
     pose = p.add_mutually_exclusive_group()
-    pose.add_argument(
-        "--gesture", default="zero", help=f"named pose: {', '.join(sorted(GESTURES))}"
-    )
+    pose.add_argument("--gesture", default="zero", choices=sorted(GESTURES), help="named pose")
     pose.add_argument(
         "--q",
         help="joint values in rad, 24 comma-separated (canonical order) or "
@@ -43,13 +43,20 @@ def parse_q(text: str, hand) -> np.ndarray:
         for t in parts:
             name, value = t.split("=", 1)
             if name.strip() not in hand.joint_names:
-                raise ValueError(f"--q: unknown joint {name.strip()!r}")
-            q[hand.joint_names.index(name.strip())] = float(value)
+                raise UsageError(f"--q: unknown joint {name.strip()!r}")
+            q[hand.joint_names.index(name.strip())] = _number(value)
         return q
-    q = np.array([float(t) for t in parts])
+    q = np.array([_number(t) for t in parts])
     if q.shape != (hand.dof,):
-        raise ValueError(f"--q: expected {hand.dof} values or NAME=VALUE pairs, got {len(q)}")
+        raise UsageError(f"--q: expected {hand.dof} values or NAME=VALUE pairs, got {len(q)}")
     return q
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise UsageError(f"--q: {text.strip()!r} is not a number") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,6 +72,11 @@ def run(args: argparse.Namespace) -> int:
         teachnet_views,
     )
 
+    need_file(args.urdf, "--urdf")
+    for d in args.package_path:
+        need_dir(d, "--package-path")
+    need_file(args.views, "--views")
+    need_writable(args.out, "--out")
     hand = ShadowHand(args.urdf, package_paths=args.package_path)
     for w in hand.geometry_warnings:
         print(f"warning: {w}")
@@ -72,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
     outside = (q < hand.lower) | (q > hand.upper)
     if outside.any():
         names = [n for n, o in zip(hand.joint_names, outside, strict=True) if o]
-        raise SystemExit(f"joint values outside the model's limits: {names}")
+        pose = "--q" if args.q else f"--gesture {args.gesture}"
+        raise UsageError(f"{pose}: joint values outside the model's limits: {names}")
     cams = load_cameras(args.views) if args.views else teachnet_views()
     crop = hand_center(hand, q) if args.crop else None
     depth, labels = hand.render_depth(

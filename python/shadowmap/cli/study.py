@@ -45,6 +45,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from shadowmap.cli import need_writable
     from shadowmap.learning.study import run_study
 
     common = {
@@ -64,9 +65,7 @@ def run(args: argparse.Namespace) -> int:
             "device",
         )
     }
-    try:
-        run_study(args.data, args.out, args.variants, **common)
-    except (FileExistsError, FileNotFoundError, ValueError, ImportError) as e:
-        raise SystemExit(f"shadowmap study: {e}") from None
+    need_writable(args.out, "--out")
+    run_study(args.data, args.out, args.variants, **common)  # errors: shadowmap.cli.main
     print((args.out / "eval" / "table.md").read_text(), end="")
     return 0

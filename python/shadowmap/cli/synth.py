@@ -22,11 +22,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from shadowmap.cli import UsageError
     from shadowmap.data.noise import DepthNoise
     from shadowmap.data.synthetic import SyntheticHands
 
     if args.frames < 1:
-        raise SystemExit("--frames must be >= 1")
+        raise UsageError(f"--frames must be >= 1, got {args.frames}")
     noise = None if args.noise == "none" else getattr(DepthNoise, args.noise)()
     gen = SyntheticHands(args.seed, args.subjects, noise=noise, clutter=args.clutter)
     t = time.perf_counter()

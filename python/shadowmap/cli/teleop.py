@@ -65,6 +65,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from shadowmap import ShadowHand
+    from shadowmap.cli import CommandError, message
     from shadowmap.teleop import (
         ConstantPredictor,
         JointErrors,
@@ -90,9 +91,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"[teleop] model {args.model}: {chosen}; using {predictor.name}", file=sys.stderr)
         source = open_source(args.source, args.fps)
         sinks = [open_sink(s, hand) for s in (args.sink or ["jsonl:-"])]
-    except (OSError, ValueError, RuntimeError) as e:
-        print(f"shadowmap teleop: {e}", file=sys.stderr)
-        return 2
+    except (OSError, ValueError, RuntimeError) as e:  # loading the user's model, camera, sinks
+        raise CommandError(message(e)) from e
     recorder = None
     if args.record:
         intr = source.intrinsics

@@ -20,12 +20,26 @@ HELP = {
 }
 
 
+def choices() -> dict[str, tuple[str, ...]]:
+    """The fixed sets among TrainConfig's fields (``model`` is not: tests add sizes)."""
+    from shadowmap.learning.models import Bounded
+    from shadowmap.learning.variants import ALL_VARIANTS
+
+    return {
+        "variant": ALL_VARIANTS,
+        "lr_schedule": ("cosine", "step"),
+        "bound": Bounded.MODES,
+        "amp": ("auto", "off", "bf16", "fp16"),
+    }
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     from shadowmap.learning.train import TrainConfig
 
     p = sub.add_parser("train", help="train a TeachNet variant", description=__doc__)
     p.add_argument("--config", type=Path, help="JSON file of TrainConfig fields")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
+    fixed = choices()
     for f in dataclasses.fields(TrainConfig):
         flag = "--" + f.name.replace("_", "-")
         if f.type in ("bool", bool):
@@ -33,41 +47,48 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         else:
             conv = {"int": int, "float": float, "str": str}[str(f.type)]
             p.add_argument(
-                flag, type=conv, default=None, help=HELP.get(f.name, f"default {f.default}")
+                flag,
+                type=conv,
+                default=None,
+                choices=fixed.get(f.name),
+                help=HELP.get(f.name, f"default {f.default}"),
             )
     p.set_defaults(func=run)
 
 
 def config_from_args(args: argparse.Namespace):
+    from shadowmap.cli import UsageError, message, need_file
     from shadowmap.learning.train import TrainConfig
 
     values = {}
     if args.config is not None:
+        need_file(args.config, "--config")
         try:
             values = json.loads(args.config.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise SystemExit(f"--config {args.config}: {e}") from None
+        except (OSError, ValueError) as e:
+            raise UsageError(f"--config {args.config}: {message(e)}") from None
+        if not isinstance(values, dict):
+            raise UsageError(f"--config {args.config}: expected a JSON object (TrainConfig fields)")
     for f in dataclasses.fields(TrainConfig):
         v = getattr(args, f.name, None)
         if v is not None:
             values[f.name] = v
     missing = [k for k in ("data", "out") if k not in values]
     if missing:
-        raise SystemExit(f"shadowmap train: missing {', '.join('--' + m for m in missing)}")
+        raise UsageError(f"missing {', '.join('--' + m for m in missing)}")
     try:
         cfg = TrainConfig.from_dict(values)
         cfg.validate()
-    except (TypeError, ValueError) as e:
-        raise SystemExit(f"shadowmap train: {e}") from None
+    except (TypeError, ValueError) as e:  # a --config file's values reach here unchecked
+        raise UsageError(str(e)) from None
     return cfg
 
 
 def run(args: argparse.Namespace) -> int:
+    from shadowmap.cli import need_writable
     from shadowmap.learning.train import train
 
     cfg = config_from_args(args)
-    try:
-        train(cfg, resume=args.resume)
-    except (FileExistsError, FileNotFoundError, ValueError) as e:
-        raise SystemExit(f"shadowmap train: {e}") from None
+    need_writable(cfg.out, "--out")
+    train(cfg, resume=args.resume)  # errors: shadowmap.cli.main
     return 0

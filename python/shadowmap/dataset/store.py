@@ -214,8 +214,13 @@ class PairStore:
                 raise StoreError(f"{path}: manifest lacks '{key}'; the store is corrupted")
         store = cls(root, manifest)
         for name in store.fields:
-            if not (root / ZARR_DIR / name / "zarr.json").is_file():
+            meta = root / ZARR_DIR / name / "zarr.json"
+            if not meta.is_file():
                 raise StoreError(f"{root}: array '{name}' is missing; the store is corrupted")
+            try:  # zarr's own error would name no file
+                json.loads(meta.read_bytes())
+            except (OSError, ValueError) as e:
+                raise StoreError(f"{meta}: unreadable ({e}); the store is corrupted") from e
         if not (root / MARKER_DIR).is_dir():
             raise StoreError(f"{root}: '{MARKER_DIR}/' is missing; the store is corrupted")
         return store

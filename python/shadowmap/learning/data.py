@@ -12,6 +12,7 @@ A dataset also tells the joint mapping: `active_joints` (names) and
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,7 +43,25 @@ def open_split(data: str, split: str, train: bool, hand: Any = None) -> Dataset:
         )
     from shadowmap.dataset.torch_dataset import PairDataset  # the zarr store (issue 6)
 
+    check_data(data)
     return PairDataset(data, split=split, view="random" if train else None, augment=train)
+
+
+def check_data(data: str) -> None:
+    """`data` names a dataset folder (or fake:N); the message says what it is instead."""
+    if data.startswith(FAKE_PREFIX):
+        return
+    from shadowmap.dataset.store import MANIFEST, PairStore
+
+    path = Path(data)
+    if not path.is_dir():
+        what = "is a file, not a dataset folder" if path.exists() else "no such folder"
+        raise FileNotFoundError(f"--data {data}: {what}")
+    if not (path / MANIFEST).is_file():
+        parent = (path.parent / MANIFEST).is_file()  # e.g. DIR/pairs.zarr given for DIR
+        hint = f"; did you mean its parent, {path.parent}?" if parent else ""
+        raise FileNotFoundError(f"--data {data} is not a dataset folder (no {MANIFEST}){hint}")
+    PairStore.open(path)  # a foreign or corrupted store says so (StoreError)
 
 
 def joint_space_of(ds: Dataset, hand: Any = None) -> JointSpace:

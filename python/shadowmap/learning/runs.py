@@ -105,7 +105,11 @@ class Run:
 def load_run(path: str | Path, which: str = BEST) -> Run:
     """A trained run (its best checkpoint, else its last) as an eval-mode model on the CPU."""
     path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no training run at {path}")
     ckpt_path = path / which if (path / which).is_file() else path / LAST
+    if path.is_dir() and not ckpt_path.is_file():
+        raise FileNotFoundError(f"{path} is not a training run (no {which} or {LAST})")
     if path.is_file():
         path, ckpt_path = path.parent, path
     ck = load_checkpoint(ckpt_path)
@@ -117,7 +121,11 @@ def load_run(path: str | Path, which: str = BEST) -> Run:
         **{k: tuple(v) if isinstance(v, list) else v for k, v in ck["branch"].items()}
     )
     model = build_model(ck["config"]["variant"], cfg, space, **model_kwargs(ck["config"]))
-    model.load_state_dict(ck["model"])
+    try:
+        model.load_state_dict(ck["model"])
+    except RuntimeError as e:  # torch lists every key; its first line says enough
+        first = str(e).splitlines()[0]
+        raise ValueError(f"{ckpt_path}: weights do not fit its own config ({first})") from e
     model.eval()
     return Run(
         path, ck["config"], space, model, int(ck.get("epoch", -1)), dict(ck.get("metrics", {}))

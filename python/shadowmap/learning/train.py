@@ -27,7 +27,7 @@ from . import losses
 from .align import align_loss
 from .config import TrainConfig, stored_config
 from .crop_keypoints import crop_keypoint_loss
-from .data import batch_to, joint_space_of, make_loader, open_split
+from .data import batch_to, check_data, joint_space_of, make_loader, open_split
 from .joints import JointSpace
 from .metrics import joint_errors, summary
 from .models import branch_config
@@ -407,6 +407,7 @@ class Trainer:
 def train(cfg: TrainConfig, resume: bool = False, hand: Any = None) -> dict[str, float]:
     """Train one run into `cfg.out` (its "auto" teacher first); returns the last epoch's log row."""
     cfg.validate()
+    check_data(cfg.data)  # before the teacher's message and folders
     out = Path(cfg.out)
     try:
         if uses_teacher(cfg) and cfg.teacher == AUTO_TEACHER:

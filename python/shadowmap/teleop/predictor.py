@@ -101,7 +101,10 @@ class OnnxPredictor:
             opts.intra_op_num_threads = threads
         # idle pool threads must not spin: on 2 cores they starve capture and the sinks
         opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        try:
+            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as e:  # noqa: BLE001 (onnxruntime's errors derive from Exception only)
+            raise ValueError(f"not a loadable ONNX model: {path} (onnxruntime said: {e})") from e
         self.input = self.session.get_inputs()[0].name
         self.name = name
         self._x: NDArray[np.float32] | None = None
@@ -159,10 +162,18 @@ def load_predictor(spec: str | Path, backend: str = "auto") -> tuple[Predictor, 
         if want_torch and (path / "policy.pt").is_file():
             cands.append(_torchscript(path / "policy.pt"))
     else:
-        ts = _torchscript(path) if path.is_file() else None
+        try:
+            ts = _torchscript(path) if path.is_file() else None
+        except ValueError:
+            ts = None  # a training checkpoint, or neither (load_run says which)
         if ts is not None:
             cands.append(ts)
         else:
+            if path.is_dir() and not any((path / n).is_file() for n in ("best.pt", "last.pt")):
+                raise FileNotFoundError(
+                    f"{path}: neither an export folder (policy.onnx, policy.pt) "
+                    "nor a training run (best.pt, last.pt)"
+                )
             policy = _run_policy(path)
             if want_torch:
                 cands.append(TorchPredictor(policy, name="torch"))
@@ -173,13 +184,15 @@ def load_predictor(spec: str | Path, backend: str = "auto") -> tuple[Predictor, 
     return fastest(cands)
 
 
-def _torchscript(path: Path) -> TorchPredictor | None:
+def _torchscript(path: Path) -> TorchPredictor:
     import torch
 
     try:
-        return TorchPredictor(torch.jit.load(str(path), map_location="cpu"), name="torchscript")
-    except Exception:  # noqa: BLE001 (not TorchScript, e.g. a training checkpoint)
-        return None
+        module = torch.jit.load(str(path), map_location="cpu")
+    except Exception as e:  # noqa: BLE001 (torch raises RuntimeError, ValueError, pickle errors)
+        said = str(e).split(". ")[0]  # its first sentence; the rest is boilerplate
+        raise ValueError(f"not TorchScript: {path} (torch.jit.load said: {said})") from e
+    return TorchPredictor(module, name="torchscript")
 
 
 def _run_policy(path: Path):
