@@ -107,6 +107,11 @@ CASES = {
     "synth-frames": (["synth", "--out", "s", "--frames", "0"], 2, ["--frames"]),
     "export-run-missing": (["export", "norun", "--out", "e"], 1, ["no training run at norun"]),
     "export-not-a-run": (["export", "real", "--out", "e"], 1, ["real is not a training run"]),
+    "export-junk-checkpoint": (
+        ["export", "afile", "--out", "e"],
+        1,
+        ["afile is not a loadable shadowmap checkpoint"],
+    ),
 }
 
 
@@ -122,7 +127,7 @@ def test_bad_input_gives_a_message_and_an_exit_code(name, world, capsys):
     argv, code, names = CASES[name]
     assert run_main(argv) == code
     err = capsys.readouterr().err
-    assert "Traceback" not in err
+    assert "Traceback" not in err and "weights_only" not in err  # no library boilerplate
     assert "error:" in err
     for text in names:
         assert text in err, f"{text!r} not in {err!r}"

@@ -81,7 +81,10 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # a foreign or corrupted file: say which
-        raise ValueError(f"{path} is not a loadable shadowmap checkpoint: {e}") from e
+        # torch's text is mostly advice (unsafe, for weights_only); keep the reason
+        lines = str(e).split("WeightsUnpickler error:")[-1].strip().splitlines()
+        reason = lines[0].split(". ")[0] if lines else type(e).__name__
+        raise ValueError(f"{path} is not a loadable shadowmap checkpoint ({reason})") from e
 
 
 @dataclass
