@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import re
 import shutil
-import sys
 import time
 from pathlib import Path
 
@@ -72,15 +71,15 @@ def _clear(out: Path, overwrite: bool) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from shadowmap.cli import UsageError
     from shadowmap.data.noise import DepthNoise
     from shadowmap.data.synthetic import SyntheticHands
 
     if args.frames < 1:
-        raise SystemExit("--frames must be >= 1")
+        raise UsageError(f"--frames must be >= 1, got {args.frames}")
     refusal = _clear(args.out, args.overwrite)
     if refusal:
-        print(f"synth: {refusal}", file=sys.stderr)
-        return 2
+        raise UsageError(refusal)
     noise = None if args.noise == "none" else getattr(DepthNoise, args.noise)()
     gen = SyntheticHands(args.seed, args.subjects, noise=noise, clutter=args.clutter)
     t = time.perf_counter()
