@@ -5,6 +5,7 @@ pub mod collision;
 pub mod error;
 pub mod joint_order;
 pub mod kinematics;
+pub mod limits;
 pub mod model;
 pub mod render;
 pub mod retarget;

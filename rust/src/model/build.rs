@@ -4,7 +4,7 @@ use std::collections::HashMap;
 
 use nalgebra::{Unit, Vector3};
 
-use super::geometry::{build_shape, origin_isometry};
+use super::geometry::{build_shape, origin_isometry, ShapeError};
 use super::{Drive, HandModel, Joint, JointKind, Link, LoadOptions};
 use crate::error::{Error, Result};
 use crate::joint_order::{detect_shadow_prefix, SHADOW_JOINTS};
@@ -183,12 +183,16 @@ pub fn from_robot(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<HandMode
         let mut shapes = |items: Vec<(&urdf_rs::Geometry, &urdf_rs::Pose)>, what: &str| {
             let mut out = Vec::new();
             for (g, pose) in items {
+                let at = || format!("link '{}' {what}", l.name);
                 match build_shape(g, origin_isometry(pose), opts) {
                     Ok(s) => out.push(s),
-                    Err(why) => warnings.push(format!("link '{}' {what}: {why}", l.name)),
+                    Err(ShapeError::Skipped(why)) => warnings.push(format!("{}: {why}", at())),
+                    Err(ShapeError::Invalid(why)) => {
+                        return Err(Error::Urdf(format!("{}: {why}", at())))
+                    }
                 }
             }
-            out
+            Ok(out)
         };
         let collision = shapes(
             l.collision
@@ -196,11 +200,11 @@ pub fn from_robot(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<HandMode
                 .map(|c| (&c.geometry, &c.origin))
                 .collect(),
             "collision",
-        );
+        )?;
         let visual = shapes(
             l.visual.iter().map(|v| (&v.geometry, &v.origin)).collect(),
             "visual",
-        );
+        )?;
         links.push(Link {
             name: l.name.clone(),
             parent_joint: parent_joint[i].map(|j| new_index[j]),

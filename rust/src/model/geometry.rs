@@ -31,6 +31,30 @@ pub enum Primitive {
     },
 }
 
+/// Why a URDF shape was not built: `Skipped` (a missing or unreadable
+/// file) leaves the link without it and a warning; `Invalid` (a file that
+/// lies about its content, out-of-range geometry, a path leaving its
+/// package) fails the load.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ShapeError {
+    Skipped(String),
+    Invalid(String),
+}
+
+impl From<String> for ShapeError {
+    fn from(why: String) -> Self {
+        ShapeError::Skipped(why)
+    }
+}
+
+impl std::fmt::Display for ShapeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ShapeError::Skipped(why) | ShapeError::Invalid(why) => f.write_str(why),
+        }
+    }
+}
+
 #[derive(Clone)]
 pub struct LinkShape {
     /// Shape frame in the link frame.
@@ -73,12 +97,14 @@ pub fn build_shape(
     geom: &urdf_rs::Geometry,
     origin: Isometry3<f64>,
     opts: &LoadOptions,
-) -> Result<LinkShape, String> {
+) -> Result<LinkShape, ShapeError> {
     let positive = |v: f64, what: &str| {
         if v.is_finite() && v > 0.0 {
             Ok(v)
         } else {
-            Err(format!("{what} must be positive and finite, got {v}"))
+            Err(ShapeError::Skipped(format!(
+                "{what} must be positive and finite, got {v}"
+            )))
         }
     };
     let (primitive, shape, origin) = match geom {

@@ -10,6 +10,9 @@ use std::time::SystemTime;
 use parry3d::math::Vec3;
 use parry3d::shape::SharedShape;
 
+use super::geometry::ShapeError;
+use crate::limits::MAX_COORD;
+
 /// A loaded mesh: the parry shape and its triangle count.
 #[derive(Clone)]
 pub struct LoadedMesh {
@@ -25,12 +28,12 @@ fn cache() -> &'static Mutex<HashMap<Key, LoadedMesh>> {
 }
 
 /// Loads a mesh file scaled per axis (all of its meshes merged into one).
-pub fn load(path: &Path, scale: [f64; 3]) -> Result<LoadedMesh, String> {
+pub fn load(path: &Path, scale: [f64; 3]) -> Result<LoadedMesh, ShapeError> {
     let name = path.display();
     if scale.iter().any(|s| !s.is_finite() || *s == 0.0) {
-        return Err(format!(
+        return Err(ShapeError::Skipped(format!(
             "mesh '{name}': scale must be finite and non-zero, got {scale:?}"
-        ));
+        )));
     }
     let meta = std::fs::metadata(path).map_err(|e| format!("mesh '{name}': {e}"))?;
     let full = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
@@ -40,21 +43,27 @@ pub fn load(path: &Path, scale: [f64; 3]) -> Result<LoadedMesh, String> {
         meta.len(),
         meta.modified().ok(),
     );
-    if let Some(hit) = cache().lock().map_err(|_| "mesh cache poisoned")?.get(&key) {
+    let lock = || cache().lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(hit) = lock().get(&key) {
         return Ok(hit.clone());
     }
     let loaded = read(path, scale)?;
-    cache()
-        .lock()
-        .map_err(|_| "mesh cache poisoned")?
-        .insert(key, loaded.clone());
+    lock().insert(key, loaded.clone());
     Ok(loaded)
 }
 
-fn read(path: &Path, scale: [f64; 3]) -> Result<LoadedMesh, String> {
+fn read(path: &Path, scale: [f64; 3]) -> Result<LoadedMesh, ShapeError> {
     let name = path.display();
+    let bytes = std::fs::read(path).map_err(|e| format!("mesh '{name}': {e}"))?;
+    let stl = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("stl"));
+    if stl {
+        check_stl_count(&bytes)
+            .map_err(|why| ShapeError::Invalid(format!("mesh '{name}': {why}")))?;
+    }
     let scene = mesh_loader::Loader::default()
-        .load(path)
+        .load_from_slice(&bytes, path)
         .map_err(|e| format!("mesh '{name}': {e}"))?;
     let s = scale.map(|v| v as f32);
     let (mut vertices, mut indices) = (Vec::new(), Vec::new());
@@ -66,24 +75,50 @@ fn read(path: &Path, scale: [f64; 3]) -> Result<LoadedMesh, String> {
                 return Err(format!(
                     "mesh '{name}': face {f:?} indexes past {} vertices",
                     m.vertices.len()
-                ));
+                )
+                .into());
             }
             indices.push([base + f[0], base + f[1], base + f[2]]);
         }
         for v in &m.vertices {
             if !v.iter().all(|c| c.is_finite()) {
-                return Err(format!("mesh '{name}': vertex {v:?} is not finite"));
+                return Err(format!("mesh '{name}': vertex {v:?} is not finite").into());
             }
-            vertices.push(Vec3::new(v[0] * s[0], v[1] * s[1], v[2] * s[2]));
+            // Exact in f64, so the cast rounds like an f32 product would.
+            let p: [f64; 3] = std::array::from_fn(|k| f64::from(v[k]) * f64::from(s[k]));
+            if p.iter().any(|c| c.abs() > MAX_COORD) {
+                return Err(ShapeError::Invalid(format!(
+                    "mesh '{name}': vertex {v:?} scaled by {scale:?} is out of range \
+                     (|x| <= {MAX_COORD:e} m)"
+                )));
+            }
+            vertices.push(Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32));
         }
     }
     if indices.is_empty() {
-        return Err(format!("mesh '{name}' has no triangles"));
+        return Err(format!("mesh '{name}' has no triangles").into());
     }
     let triangles = indices.len();
     let shape =
         SharedShape::trimesh(vertices, indices).map_err(|e| format!("mesh '{name}': {e}"))?;
     Ok(LoadedMesh { shape, triangles })
+}
+
+/// A binary STL must hold the triangles its header counts: mesh-loader goes
+/// by the file size, so a truncated file would load as a smaller mesh.
+fn check_stl_count(bytes: &[u8]) -> Result<(), String> {
+    let ascii = bytes.trim_ascii_start().starts_with(b"solid") && bytes.is_ascii();
+    if ascii || bytes.len() < 84 {
+        return Ok(());
+    }
+    let claimed = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
+    let held = (bytes.len() - 84) / 50;
+    if claimed > held {
+        return Err(format!(
+            "binary STL header claims {claimed} triangles but the file holds {held} (truncated?)"
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -210,7 +245,8 @@ mod tests {
             &*a.shape as *const _ as *const u8,
             &*c.shape as *const _ as *const u8
         ));
-        assert!(load(&p, [0.0, 1.0, 1.0]).err().unwrap().contains("scale"));
+        let zero = load(&p, [0.0, 1.0, 1.0]).err().unwrap();
+        assert!(zero.to_string().contains("scale"));
         assert!(load(&dir.join("missing.stl"), [1.0; 3]).is_err());
         let empty = write(&dir, "e.obj", b"# nothing\n");
         assert!(load(&empty, [1.0; 3]).is_err());

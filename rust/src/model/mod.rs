@@ -4,10 +4,11 @@ mod build;
 pub mod geometry;
 mod mesh;
 mod urdf;
+mod validate;
 
 use nalgebra::{Isometry3, Unit, Vector3};
 
-pub use geometry::{LinkShape, Primitive};
+pub use geometry::{LinkShape, Primitive, ShapeError};
 pub use urdf::LoadOptions;
 
 use crate::error::{Error, Result};
@@ -90,6 +91,7 @@ impl HandModel {
 
     pub fn from_urdf_str(xml: &str, opts: &LoadOptions) -> Result<Self> {
         let robot = urdf::parse(xml)?;
+        validate::robot(&robot)?;
         build::from_robot(&robot, opts)
     }
 
@@ -161,3 +163,6 @@ impl HandModel {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;
