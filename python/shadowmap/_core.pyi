@@ -14,6 +14,12 @@ SHADOW_HAND_URDF: str
 
 class ShadowmapError(ValueError): ...
 
+# Limits (see rust/src/limits.rs): lengths, origins and scales in URDFs and
+# scenes |x| <= 1e6 m; URDF elements nest at most 64 deep; one call's output
+# (render_depth, render_shapes, link_positions/link_poses, retarget,
+# robot_keypoints) at most 2 GiB, else ShadowmapError saying how to split it.
+# Complex values are a TypeError wherever a real number or array is expected.
+
 class HandModel:
     def __new__(
         cls,
@@ -52,6 +58,18 @@ class HandModel:
         axis: tuple[float, float, float] = (0.0, 0.0, 1.0),
         frame: str | None = None,
     ) -> NDArray[np.float64]: ...
+    # Defined in rust/src/py/render.rs.
+    def render_depth(
+        self,
+        q: ArrayLike,
+        cameras: Camera | Sequence[Camera],
+        *,
+        crop: ArrayLike | None = None,
+        cube: float = 0.25,
+        size: int = 100,
+        return_labels: bool = False,
+        units: Literal["m", "mm"] = "m",
+    ) -> NDArray[Any] | tuple[NDArray[Any], NDArray[np.int32]]: ...
 
 BIGHAND_NAMES: list[str]
 
@@ -78,6 +96,7 @@ class Retargeter:
     @previous.setter
     def previous(self, q: ArrayLike | None) -> None: ...
     def reset(self) -> None: ...
+    # One stream: a call while another thread is in one raises RuntimeError.
     def retarget(self, bighand_joints: ArrayLike, return_diagnostics: bool = False) -> Any: ...
     def solve(
         self,
@@ -91,22 +110,11 @@ class Retargeter:
     def make_safe(self, q: ArrayLike) -> tuple[NDArray[np.float64], Any]: ...
     def robot_keypoints(self, q: ArrayLike) -> NDArray[np.float64]: ...
 
-    # Defined in rust/src/py/render.rs.
-    def render_depth(
-        self,
-        q: ArrayLike,
-        cameras: Camera | Sequence[Camera],
-        *,
-        crop: ArrayLike | None = None,
-        cube: float = 0.25,
-        size: int = 100,
-        return_labels: bool = False,
-        units: Literal["m", "mm"] = "m",
-    ) -> NDArray[Any] | tuple[NDArray[Any], NDArray[np.int32]]: ...
-
 TEACHNET_VIEWS_JSON: str
 
 class Camera:
+    # fx, fy in [1e-3, 1e8] px, |cx|, |cy| <= 1e8 px, sides 1..8192 px,
+    # 0 < near < far <= 1e6 m, |position| <= 1e6 m.
     def __new__(
         cls,
         fx: float,
@@ -148,6 +156,7 @@ class Camera:
         far: float = 3.0,
     ) -> Camera: ...
     def crop(self, center: ArrayLike, cube: float = 0.25, size: int = 100) -> Camera: ...
+    # Points at or behind the camera plane (z <= 0) raise ShadowmapError.
     def project(self, points: ArrayLike) -> NDArray[np.float64]: ...
     def back_project(self, uvz: ArrayLike) -> NDArray[np.float64]: ...
     @property

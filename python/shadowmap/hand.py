@@ -24,6 +24,15 @@ KEYPOINT_LINKS: tuple[str, ...] = tuple(f"{f}{link}" for f in FINGERS for _, lin
 _TEACHNET_INDEX = np.array([JOINT_NAMES.index(n) for n in TEACHNET_JOINT_NAMES])
 
 
+def as_real(x: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``x`` as float64; complex input is a TypeError (NumPy's cast would drop
+    the imaginary part with only a warning)."""
+    a = np.asarray(x)
+    if np.iscomplexobj(a):
+        raise TypeError(f"{name}: expected real values, got complex dtype {a.dtype}")
+    return a.astype(np.float64, copy=False)
+
+
 class ShadowHand(CollisionMixin, HandModel):
     """The right Shadow Dexterous Hand.
 
@@ -39,7 +48,7 @@ class ShadowHand(CollisionMixin, HandModel):
 
 def to_teachnet(q: ArrayLike) -> NDArray[np.float64]:
     """Canonical (..., 24) joint vectors to TeachNet's (..., 22) order (wrist dropped)."""
-    q = np.asarray(q, dtype=np.float64)
+    q = as_real(q, "q")
     if q.shape[-1:] != (len(JOINT_NAMES),):
         raise ValueError(f"q: expected last dimension {len(JOINT_NAMES)}, got shape {q.shape}")
     return q[..., _TEACHNET_INDEX]
@@ -47,12 +56,12 @@ def to_teachnet(q: ArrayLike) -> NDArray[np.float64]:
 
 def from_teachnet(q22: ArrayLike, wrist: tuple[float, float] = (0.0, 0.0)) -> NDArray[np.float64]:
     """TeachNet's (..., 22) order to canonical (..., 24); the wrist gets ``wrist``."""
-    q22 = np.asarray(q22, dtype=np.float64)
+    q22 = as_real(q22, "q")
     if q22.shape[-1:] != (len(TEACHNET_JOINT_NAMES),):
         raise ValueError(
             f"q: expected last dimension {len(TEACHNET_JOINT_NAMES)}, got shape {q22.shape}"
         )
     out = np.empty(q22.shape[:-1] + (len(JOINT_NAMES),))
-    out[..., 0], out[..., 1] = wrist
+    out[..., 0], out[..., 1] = as_real(wrist, "wrist")
     out[..., _TEACHNET_INDEX] = q22
     return out

@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._core import Camera, render_shapes
-from .hand import JOINT_NAMES, KEYPOINT_LINKS
+from .hand import JOINT_NAMES, KEYPOINT_LINKS, as_real
 
 __all__ = [
     "GESTURES",
@@ -75,7 +75,7 @@ def cameras_from_dict(data: Mapping[str, Any]) -> list[Camera]:
                 g = view["gazebo"]
                 cams.append(Camera.from_gazebo(g["xyz"], g["rpy"], **kw))
             elif "pose" in view:
-                cams.append(Camera(pose=np.asarray(view["pose"], dtype=np.float64), **kw))
+                cams.append(Camera(pose=as_real(view["pose"], "pose"), **kw))
             else:
                 raise ValueError("needs a 'gazebo' or a 'pose' entry")
         except (KeyError, ValueError, TypeError) as e:
@@ -130,7 +130,7 @@ def look_at(
     ``camera``: Camera arguments (fx, fy, cx, cy, width, height, near, far);
     TeachNet's intrinsics by default.
     """
-    eye, target, up = (np.asarray(a, dtype=np.float64) for a in (eye, target, up))
+    eye, target, up = (as_real(a, n) for a, n in ((eye, "eye"), (target, "target"), (up, "up")))
     z = target - eye
     if not np.isfinite(z).all() or np.linalg.norm(z) < 1e-9:
         raise ValueError(f"look_at: eye {eye} and target {target} must differ and be finite")
@@ -169,7 +169,7 @@ def random_views(
         d[:, 1] = -np.abs(d[:, 1])
     # Uniform in volume between the two radii.
     r = np.cbrt(rng.uniform(lo**3, hi**3, size=n))
-    c = np.asarray(center, dtype=np.float64)
+    c = as_real(center, "center")
     return [look_at(c + ri * di, c, **camera) for ri, di in zip(r, d, strict=True)]
 
 

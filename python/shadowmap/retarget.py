@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from .hand import ShadowHand
+from .hand import ShadowHand, as_real
 
 #: BigHand2.2M joint names, in file order.
 BIGHAND_NAMES: tuple[str, ...] = tuple(_core.BIGHAND_NAMES)
@@ -226,14 +226,14 @@ class Retargeter:
         weights: list[float] = []
 
         def add(link: str, kind: int, value: Any, weight: Any) -> None:
-            v = np.asarray(value, dtype=np.float64)
+            what = "direction" if kind else "position"
+            v = as_real(value, f"targets[{link!r}] {what}")
             if v.shape != (3,):
-                what = "direction" if kind else "position"
                 raise ValueError(f"targets[{link!r}]: {what} must have shape (3,), got {v.shape}")
             links.append(link)
             kinds.append(kind)
             points.append(v)
-            weights.append(float(weight))
+            weights.append(float(as_real(weight, f"targets[{link!r}] weight")))
 
         for link, t in targets.items():
             if isinstance(t, Mapping):

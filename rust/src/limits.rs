@@ -19,7 +19,7 @@ pub fn in_range(values: &[f64]) -> bool {
 pub fn check_coords(what: &str, values: &[f64]) -> Result<()> {
     match values.iter().find(|x| !in_range(&[**x])) {
         Some(x) => Err(Error::Invalid(format!(
-            "{what} must be finite with |x| <= {MAX_COORD:e} m, got {x:e}"
+            "{what} must be finite with |x| <= {MAX_COORD:e} m, got {x:?}"
         ))),
         None => Ok(()),
     }
@@ -28,25 +28,20 @@ pub fn check_coords(what: &str, values: &[f64]) -> Result<()> {
 /// Checks that `rows` items of `row_bytes` each fit in [`MAX_OUTPUT_BYTES`];
 /// the error says how to split the batch. `what` names the call, `row` one item.
 pub fn check_output(what: &str, rows: usize, row_bytes: usize, row: &str) -> Result<()> {
-    let total = rows.checked_mul(row_bytes).unwrap_or(usize::MAX);
+    let total = rows.saturating_mul(row_bytes);
     if total <= MAX_OUTPUT_BYTES {
         return Ok(());
     }
-    let gib = |b: usize| b as f64 / (1u64 << 30) as f64;
     let fit = MAX_OUTPUT_BYTES / row_bytes.max(1);
     let advice = if fit == 0 {
-        format!(
-            "one {row} alone takes {:.2} GiB: make it smaller",
-            gib(row_bytes)
-        )
+        format!("one {row} alone is too large: make it smaller")
     } else {
-        format!("split the batch into calls of at most {fit} {row}s")
+        let s = if fit == 1 { "" } else { "s" };
+        format!("split the batch into calls of at most {fit} {row}{s}")
     };
     Err(Error::Invalid(format!(
-        "{what}: the output would take {:.2} GiB ({rows} {row}s x {row_bytes} bytes), over \
-         the {:.0} GiB limit per call; {advice}",
-        gib(total),
-        gib(MAX_OUTPUT_BYTES)
+        "{what}: the output would take {total} bytes ({rows} {row}s x {row_bytes} bytes), \
+         over the limit of {MAX_OUTPUT_BYTES} bytes (2 GiB) per call; {advice}"
     )))
 }
 
@@ -68,7 +63,7 @@ mod tests {
         let e = check_output("render_depth", 2, 9 * 8192 * 8192 * 4, "configuration")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("one configuration alone"), "{e}");
+        assert!(e.contains("one configuration alone is too large"), "{e}");
         let e = check_output("fk", 1 << 30, 24, "configuration")
             .unwrap_err()
             .to_string();

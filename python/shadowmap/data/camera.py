@@ -7,6 +7,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+#: Accepted focal lengths and largest |cx|, |cy| (pixels), as the Rust Camera.
+FOCAL_RANGE = (1e-3, 1e8)
+MAX_PRINCIPAL = 1e8
+
+
+def _real(x: ArrayLike, what: str) -> NDArray[np.float64]:
+    p = np.asarray(x)
+    if np.iscomplexobj(p):
+        raise TypeError(f"{what}: expected real values, got complex dtype {p.dtype}")
+    return p.astype(np.float64, copy=False)
+
 
 @dataclass(frozen=True)
 class Intrinsics:
@@ -20,26 +31,37 @@ class Intrinsics:
     height: int
 
     def __post_init__(self) -> None:
-        for name in ("fx", "fy"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"Intrinsics.{name} must be positive and finite, got {v}")
-        if not (np.isfinite(self.cx) and np.isfinite(self.cy)):
-            raise ValueError("Intrinsics.cx/cy must be finite")
+        lo, hi = FOCAL_RANGE
+        for name in ("fx", "fy", "cx", "cy"):
+            v = float(_real(getattr(self, name), f"Intrinsics.{name}"))
+            if name in ("fx", "fy") and not lo <= v <= hi:
+                raise ValueError(f"Intrinsics.{name} must be between {lo:g} and {hi:g}, got {v}")
+            if name in ("cx", "cy") and not abs(v) <= MAX_PRINCIPAL:
+                raise ValueError(f"Intrinsics.{name} must be finite, |{name}| <= 1e8, got {v}")
         if not (0 < self.width <= 16384 and 0 < self.height <= 16384):
             raise ValueError(f"Intrinsics: bad image size {self.width}x{self.height}")
 
     def project(self, xyz: ArrayLike) -> NDArray[np.float64]:
-        """Camera-frame points (..., 3) to pixel coordinates and depth (..., 3) = (u, v, z)."""
-        p = np.asarray(xyz, dtype=np.float64)
+        """Camera-frame points (..., 3) to pixel coordinates and depth (..., 3) = (u, v, z).
+
+        A point at or behind the camera plane (z <= 0) has no image: ValueError.
+        NaN points give NaN (no hand found upstream).
+        """
+        p = _real(xyz, "Intrinsics.project")
         z = p[..., 2]
+        behind = np.argwhere(z <= 0)
+        if len(behind):
+            i = tuple(behind[0])
+            raise ValueError(
+                f"Intrinsics.project: point {i} is at or behind the camera plane (z = {z[i]})"
+            )
         return np.stack(
             [self.cx + self.fx * p[..., 0] / z, self.cy + self.fy * p[..., 1] / z, z], -1
         )
 
     def backproject(self, uvz: ArrayLike) -> NDArray[np.float64]:
         """Pixel coordinates and depth (..., 3) back to camera-frame points (..., 3)."""
-        p = np.asarray(uvz, dtype=np.float64)
+        p = _real(uvz, "Intrinsics.backproject")
         z = p[..., 2]
         return np.stack(
             [(p[..., 0] - self.cx) * z / self.fx, (p[..., 1] - self.cy) * z / self.fy, z], -1

@@ -4,7 +4,7 @@ use std::sync::Arc;
 use pyo3::prelude::*;
 use rayon::prelude::*;
 
-use super::convert::{detached, err, f64_array, rows_of, to_numpy, value_err, F64Array};
+use super::convert::{detached, err, f64_array, rows_of, to_numpy, value_err, F64Array, Real};
 use super::hand::HandModel;
 use crate::collision::SelfCollision as Core;
 use crate::kinematics::Data;
@@ -92,8 +92,9 @@ impl SelfCollision {
     }
 
     /// Pairs closer than `margin` at q (dof,): (link, link, distance), closest first.
-    #[pyo3(signature = (q, margin=0.0))]
-    fn contacts(&self, q: &Bound<'_, PyAny>, margin: f64) -> PyResult<Vec<(String, String, f64)>> {
+    #[pyo3(signature = (q, margin=Real(0.0)))]
+    fn contacts(&self, q: &Bound<'_, PyAny>, margin: Real) -> PyResult<Vec<(String, String, f64)>> {
+        let margin = margin.0;
         if !margin.is_finite() {
             return Err(value_err(format!("margin must be finite, got {margin}")));
         }

@@ -1,8 +1,9 @@
 //! NumPy input checking and output building shared by every binding.
 use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyRuntimeError, PyTypeError};
+use pyo3::exceptions::{PyMemoryError, PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
+use pyo3::types::{PyComplex, PyFloat};
 
 use super::ShadowmapError;
 use crate::error::Error;
@@ -22,6 +23,48 @@ pub fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> T + Send) -> PyResu
         .map_err(|_| {
             PyRuntimeError::new_err("internal error in shadowmap core (a bug: please report it)")
         })
+}
+
+/// A real number argument. Plain `f64` extraction goes through `__float__`,
+/// which for NumPy complex scalars drops the imaginary part with only a
+/// warning; here any complex value is a TypeError.
+#[derive(Debug, Clone, Copy)]
+pub struct Real(pub f64);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Real {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        if let Ok(f) = obj.cast::<PyFloat>() {
+            return Ok(Real(f.value()));
+        }
+        let complex = obj.is_instance_of::<PyComplex>()
+            || obj
+                .getattr("dtype")
+                .and_then(|d| d.getattr("kind")?.extract::<String>())
+                .is_ok_and(|k| k == "c");
+        if complex {
+            return Err(PyTypeError::new_err(format!(
+                "expected a real number, got the complex value {}",
+                obj.repr()?
+            )));
+        }
+        obj.extract::<f64>().map(Real)
+    }
+}
+
+/// A vector of `n` copies of `value`, or a MemoryError: an abort is what
+/// `vec!` does when the allocation fails. Sizes are capped before this.
+pub fn filled<T: Clone>(n: usize, value: T) -> PyResult<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| {
+        PyMemoryError::new_err(format!(
+            "cannot allocate {n} x {} bytes for the output",
+            std::mem::size_of::<T>()
+        ))
+    })?;
+    v.resize(n, value);
+    Ok(v)
 }
 
 /// A float64, C-contiguous copy-free view of any real array-like, with its shape.

@@ -7,7 +7,9 @@ use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use pyo3::types::PyString;
 
-use super::convert::{detached, err, f64_array, rows_of, to_numpy, value_err, F64Array};
+use super::convert::{
+    detached, err, f64_array, filled, rows_of, to_numpy, value_err, F64Array, Real,
+};
 use crate::kinematics::{Data, Frame};
 use crate::model::{HandModel as Model, LoadOptions};
 
@@ -181,15 +183,16 @@ impl HandModel {
 
     /// Jacobian (3, dof) of the link-fixed unit direction `axis` (in the
     /// link's own frame, default its z axis) as seen in `frame`.
-    #[pyo3(signature = (q, link, axis=(0.0, 0.0, 1.0), frame=None))]
+    #[pyo3(signature = (q, link, axis=(Real(0.0), Real(0.0), Real(1.0)), frame=None))]
     fn direction_jacobian<'py>(
         &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         link: &str,
-        axis: (f64, f64, f64),
+        axis: (Real, Real, Real),
         frame: Option<&str>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let axis = (axis.0 .0, axis.1 .0, axis.2 .0);
         let a = Vector3::new(axis.0, axis.1, axis.2);
         if !a.iter().all(|v| v.is_finite()) || a.norm() < 1e-12 {
             return Err(value_err(format!(
@@ -247,9 +250,11 @@ impl HandModel {
         let qs = arr.slice()?;
         let rows: usize = lead.iter().product();
         let width = ids.len() * item.iter().product::<usize>();
+        let what = "link_positions/link_poses";
+        crate::limits::check_output(what, rows, width * 8, "configuration").map_err(err)?;
+        let mut out = filled(rows * width, 0.0)?;
         let model = &self.model;
         let out = detached(py, || {
-            let mut out = vec![0.0; rows * width];
             kernel(model, qs, &ids, frame, &mut out);
             out
         })?;

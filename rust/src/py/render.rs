@@ -7,10 +7,10 @@ use parry3d::shape::SharedShape;
 use pyo3::prelude::*;
 use pyo3::types::{PyAny, PySequence};
 
-use super::convert::{detached, err, f64_array, to_numpy, value_err};
+use super::convert::{detached, err, f64_array, filled, to_numpy, unravel, value_err, Real};
 use super::hand::HandModel;
 use crate::render::camera::rotation_from_matrix;
-use crate::render::{self as r, CropSpec, Intrinsics, Scene};
+use crate::render::{self as r, output_size, CropSpec, Intrinsics, Scene};
 
 /// A pinhole depth camera, OpenCV axes (x right, y down, z forward).
 #[pyclass(module = "shadowmap._core", frozen, from_py_object)]
@@ -51,7 +51,8 @@ fn vec3(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f64; 3]> {
     }
 }
 
-fn intrinsics(fx: f64, fy: f64, cx: f64, cy: f64, width: i64, height: i64) -> PyResult<Intrinsics> {
+fn intrinsics(k: [Real; 4], width: i64, height: i64) -> PyResult<Intrinsics> {
+    let [fx, fy, cx, cy] = k.map(|v| v.0);
     let side = |v: i64, what: &str| {
         usize::try_from(v)
             .map_err(|_| value_err(format!("camera {what} must be positive, got {v}")))
@@ -71,48 +72,49 @@ fn intrinsics(fx: f64, fy: f64, cx: f64, cy: f64, width: i64, height: i64) -> Py
 impl Camera {
     /// `pose`: 4x4 camera-to-root transform (OpenCV axes); identity if None.
     #[new]
-    #[pyo3(signature = (fx, fy, cx, cy, width, height, pose=None, near=0.05, far=3.0))]
+    #[pyo3(signature = (fx, fy, cx, cy, width, height, pose=None, near=Real(0.05), far=Real(3.0)))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        fx: f64,
-        fy: f64,
-        cx: f64,
-        cy: f64,
+        fx: Real,
+        fy: Real,
+        cx: Real,
+        cy: Real,
         width: i64,
         height: i64,
         pose: Option<&Bound<'_, PyAny>>,
-        near: f64,
-        far: f64,
+        near: Real,
+        far: Real,
     ) -> PyResult<Self> {
-        let k = intrinsics(fx, fy, cx, cy, width, height)?;
+        let k = intrinsics([fx, fy, cx, cy], width, height)?;
         let pose = match pose {
             Some(p) => isometry(p, "pose")?,
             None => Isometry3::identity(),
         };
         Ok(Camera {
-            cam: r::Camera::new(k, pose, near, far).map_err(err)?,
+            cam: r::Camera::new(k, pose, near.0, far.0).map_err(err)?,
         })
     }
 
     /// From a Gazebo-style pose: position `xyz`, fixed-axis `rpy`, looking along its +x.
     #[classmethod]
-    #[pyo3(signature = (xyz, rpy, fx=554.255, fy=554.255, cx=320.5, cy=240.5, width=640, height=480, near=0.05, far=3.0))]
+    #[pyo3(signature = (xyz, rpy, fx=Real(554.255), fy=Real(554.255), cx=Real(320.5), cy=Real(240.5), width=640, height=480, near=Real(0.05), far=Real(3.0)))]
     #[allow(clippy::too_many_arguments)]
     fn from_gazebo(
         _cls: &Bound<'_, pyo3::types::PyType>,
         xyz: &Bound<'_, PyAny>,
         rpy: &Bound<'_, PyAny>,
-        fx: f64,
-        fy: f64,
-        cx: f64,
-        cy: f64,
+        fx: Real,
+        fy: Real,
+        cx: Real,
+        cy: Real,
         width: i64,
         height: i64,
-        near: f64,
-        far: f64,
+        near: Real,
+        far: Real,
     ) -> PyResult<Self> {
-        let k = intrinsics(fx, fy, cx, cy, width, height)?;
-        let cam = r::Camera::from_gazebo(vec3(xyz, "xyz")?, vec3(rpy, "rpy")?, k, near, far);
+        let k = intrinsics([fx, fy, cx, cy], width, height)?;
+        let (xyz, rpy) = (vec3(xyz, "xyz")?, vec3(rpy, "rpy")?);
+        let cam = r::Camera::from_gazebo(xyz, rpy, k, near.0, far.0);
         Ok(Camera {
             cam: cam.map_err(err)?,
         })
@@ -120,22 +122,22 @@ impl Camera {
 
     /// From OpenCV extrinsics, `x_cam = R @ x_root + t`.
     #[classmethod]
-    #[pyo3(signature = (r, t, fx, fy, cx, cy, width, height, near=0.05, far=3.0))]
+    #[pyo3(signature = (r, t, fx, fy, cx, cy, width, height, near=Real(0.05), far=Real(3.0)))]
     #[allow(clippy::too_many_arguments)]
     fn from_opencv(
         _cls: &Bound<'_, pyo3::types::PyType>,
         r: &Bound<'_, PyAny>,
         t: &Bound<'_, PyAny>,
-        fx: f64,
-        fy: f64,
-        cx: f64,
-        cy: f64,
+        fx: Real,
+        fy: Real,
+        cx: Real,
+        cy: Real,
         width: i64,
         height: i64,
-        near: f64,
-        far: f64,
+        near: Real,
+        far: Real,
     ) -> PyResult<Self> {
-        let k = intrinsics(fx, fy, cx, cy, width, height)?;
+        let k = intrinsics([fx, fy, cx, cy], width, height)?;
         let ra = f64_array(r, "R")?;
         if ra.shape != [3, 3] {
             return Err(value_err(format!(
@@ -146,39 +148,47 @@ impl Camera {
         let rm = Matrix3::from_row_slice(ra.slice()?);
         let tv = Vector3::from(vec3(t, "t")?);
         Ok(Camera {
-            cam: r::Camera::from_opencv(&rm, &tv, k, near, far).map_err(err)?,
+            cam: r::Camera::from_opencv(&rm, &tv, k, near.0, far.0).map_err(err)?,
         })
     }
 
     /// The virtual camera of a DeepPrior++ crop: `size` x `size` pixels covering
     /// the metric `cube` (m) around root-frame point `center`.
-    #[pyo3(signature = (center, cube=0.25, size=100))]
-    fn crop(&self, center: &Bound<'_, PyAny>, cube: f64, size: i64) -> PyResult<Self> {
+    #[pyo3(signature = (center, cube=Real(0.25), size=100))]
+    fn crop(&self, center: &Bound<'_, PyAny>, cube: Real, size: i64) -> PyResult<Self> {
         let c = Point3::from(vec3(center, "center")?);
-        let size = crop_size(size)?;
+        let spec = CropSpec::new(vec![c], cube.0, crop_size(size)?).map_err(err)?;
         Ok(Camera {
-            cam: self.cam.crop(&c, cube, size).map_err(err)?,
+            cam: self.cam.crop(&c, spec.cube, spec.size).map_err(err)?,
         })
     }
 
-    /// Root-frame points (..., 3) to (..., 3) = (u, v, z); z <= 0 is behind.
+    /// Root-frame points (..., 3) to (..., 3) = (u, v, z). A point at or
+    /// behind the camera plane (z <= 0) has no image: an error naming it.
     fn project<'py>(
         &self,
         py: Python<'py>,
         points: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let a = f64_array(points, "points")?;
-        if a.shape.last() != Some(&3) {
+        let Some((3, lead)) = a.shape.split_last() else {
             return Err(value_err(format!(
                 "points: expected shape (..., 3), got {:?}",
                 a.shape
             )));
-        }
-        let k = &self.cam.intrinsics;
+        };
         let mut out = Vec::with_capacity(a.slice()?.len());
-        for p in a.slice()?.chunks(3) {
-            let c = self.cam.to_camera(&Point3::new(p[0], p[1], p[2]));
-            out.extend([k.cx + k.fx * c.x / c.z, k.cy + k.fy * c.y / c.z, c.z]);
+        for (i, p) in a.slice()?.chunks(3).enumerate() {
+            let p = Point3::new(p[0], p[1], p[2]);
+            let (u, v, z) = self.cam.project(&p).ok_or_else(|| {
+                value_err(format!(
+                    "points{:?} is at or behind the camera plane (camera z = {:?} m): \
+                     it has no image",
+                    unravel(i, lead),
+                    self.cam.to_camera(&p).z
+                ))
+            })?;
+            out.extend([u, v, z]);
         }
         to_numpy(py, out, &a.shape)
     }
@@ -338,6 +348,11 @@ fn outputs<'py>(
     }
 }
 
+/// Output bytes per pixel: f32 depth, i32 labels, u16 millimetres.
+fn pixel_bytes(labels: bool, units: &str) -> usize {
+    4 + if labels { 4 } else { 0 } + if units == "mm" { 2 } else { 0 }
+}
+
 fn check_units(units: &str) -> PyResult<()> {
     match units {
         "m" | "mm" => Ok(()),
@@ -355,7 +370,7 @@ impl HandModel {
     /// (N, 3), of a `cube` (m) rendered at `size` x `size` by each camera's
     /// crop camera. `units`: "m" float32 or "mm" uint16, 0 = no hit.
     /// `return_labels`: also the int32 link index per pixel (-1 = none).
-    #[pyo3(signature = (q, cameras, *, crop=None, cube=0.25, size=100, return_labels=false, units="m"))]
+    #[pyo3(signature = (q, cameras, *, crop=None, cube=Real(0.25), size=100, return_labels=false, units="m"))]
     #[allow(clippy::too_many_arguments)]
     fn render_depth<'py>(
         &self,
@@ -363,7 +378,7 @@ impl HandModel {
         q: &Bound<'py, PyAny>,
         cameras: &Bound<'py, PyAny>,
         crop: Option<&Bound<'py, PyAny>>,
-        cube: f64,
+        cube: Real,
         size: i64,
         return_labels: bool,
         units: &str,
@@ -383,22 +398,16 @@ impl HandModel {
                     [m, 3] if *m == n && !lead.is_empty() => flat.chunks(3).map(|p| Point3::new(p[0], p[1], p[2])).collect(),
                     s => return Err(value_err(format!("crop: expected centre(s) of shape (3,) or (N, 3) with N = {n} configurations, got {s:?}"))),
                 };
-                Some(CropSpec {
-                    centers: centres,
-                    cube,
-                    size: crop_size(size)?,
-                })
+                Some(CropSpec::new(centres, cube.0, crop_size(size)?).map_err(err)?)
             }
         };
-        let (w, h) = match &spec {
-            Some(s) => (s.size, s.size),
-            None => (cams[0].intrinsics.width, cams[0].intrinsics.height),
-        };
+        let bpp = pixel_bytes(return_labels, units);
+        let (w, h) = output_size(n, &cams, spec.as_ref(), bpp).map_err(err)?;
         let total = n * cams.len() * w * h;
+        let mut depth = filled(total, 0.0f32)?;
+        let mut labels = return_labels.then(|| filled(total, -1i32)).transpose()?;
         let model = &self.model;
         let (depth, labels) = detached(py, || -> crate::Result<_> {
-            let mut depth = vec![0.0f32; total];
-            let mut labels = return_labels.then(|| vec![-1i32; total]);
             r::render_hand(
                 model,
                 qs,
@@ -438,6 +447,7 @@ fn shape_of(item: &Bound<'_, PyAny>, i: usize) -> PyResult<(SharedShape, Isometr
             a.shape
         ))
     };
+    crate::limits::check_coords(&format!("shapes[{i}] {kind} size"), v).map_err(err)?;
     if kind != "convex" && v.iter().any(|&x| x <= 0.0) {
         return Err(value_err(format!(
             "shapes[{i}] {kind}: sizes must be positive, got {v:?}"
@@ -500,11 +510,12 @@ pub fn render_shapes<'py>(
         let (s, pose, label) = shape_of(&item?, i)?;
         scene.push(s, pose, label).map_err(err)?;
     }
-    let (w, h) = (cams[0].intrinsics.width, cams[0].intrinsics.height);
+    let bpp = pixel_bytes(return_labels, units);
+    let (w, h) = output_size(1, &cams, None, bpp).map_err(err)?;
     let total = cams.len() * w * h;
+    let mut depth = filled(total, 0.0f32)?;
+    let mut labels = return_labels.then(|| filled(total, -1i32)).transpose()?;
     let (depth, labels) = detached(py, || -> crate::Result<_> {
-        let mut depth = vec![0.0f32; total];
-        let mut labels = return_labels.then(|| vec![-1i32; total]);
         r::render_scene(&scene, &cams, &mut depth, labels.as_deref_mut())?;
         Ok((depth, labels))
     })?

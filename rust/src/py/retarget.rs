@@ -1,12 +1,13 @@
 //! `Retargeter`: BigHand keypoints or robot-frame goals to joint angles.
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
 
 use nalgebra::Vector3;
+use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use super::collision::{configs, SelfCollision};
-use super::convert::{detached, err, f64_array, to_numpy, value_err};
+use super::convert::{detached, err, f64_array, filled, to_numpy, value_err, Real};
 use super::hand::HandModel;
 use crate::model::HandModel as Model;
 use crate::retarget::{
@@ -19,8 +20,9 @@ fn parse_options(opts: Option<&Bound<'_, PyDict>>) -> PyResult<RetargetOptions> 
     for (k, v) in opts.iter() {
         let key: String = k.extract()?;
         let f = |v: &Bound<'_, PyAny>| -> PyResult<f64> {
-            v.extract::<f64>()
-                .map_err(|_| value_err(format!("option {key}: expected a number")))
+            v.extract::<Real>()
+                .map(|r| r.0)
+                .map_err(|e| value_err(format!("option {key}: expected a real number ({e})")))
         };
         let u = |v: &Bound<'_, PyAny>| -> PyResult<usize> {
             v.extract::<usize>()
@@ -60,10 +62,10 @@ fn parse_options(opts: Option<&Bound<'_, PyDict>>) -> PyResult<RetargetOptions> 
             "distal_angle" => o.distal_angle = f(&v)?,
             "coupling_ratio" => o.coupling_ratio = f(&v)?,
             "wrist" => {
-                let w: (f64, f64) = v
-                    .extract()
-                    .map_err(|_| value_err("option wrist: expected two numbers (WRJ2, WRJ1)"))?;
-                o.wrist = [w.0, w.1];
+                let w: (Real, Real) = v.extract().map_err(|_| {
+                    value_err("option wrist: expected two real numbers (WRJ2, WRJ1)")
+                })?;
+                o.wrist = [w.0 .0, w.1 .0];
             }
             "tip_weight" => o.weights.tip = f(&v)?,
             "pip_weight" => o.weights.pip = f(&v)?,
@@ -124,13 +126,46 @@ pub fn retarget_defaults<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     Ok(d)
 }
 
-/// A stateful retargeting solver (warm start across calls).
-#[pyclass(module = "shadowmap._core")]
+/// A stateful retargeting solver (warm start across calls). One stream:
+/// calls from two threads at once are an error naming it, not a race.
+#[pyclass(module = "shadowmap._core", frozen)]
 pub struct Retargeter {
     engine: Arc<Engine>,
+    stream: Mutex<Stream>,
+}
+
+/// What each call changes: the warm start, and the last `solve` goal
+/// structure with its problem, reused when unchanged.
+struct Stream {
     state: State,
-    /// The last `solve` goal structure and its problem, reused when unchanged.
     custom: Option<(Vec<Goal>, Problem)>,
+}
+
+impl Retargeter {
+    fn of(engine: Arc<Engine>) -> Self {
+        let state = engine.state();
+        Retargeter {
+            engine,
+            stream: Mutex::new(Stream {
+                state,
+                custom: None,
+            }),
+        }
+    }
+
+    /// The stream, or an error if another thread is in a call on it.
+    fn stream(&self) -> PyResult<MutexGuard<'_, Stream>> {
+        match self.stream.try_lock() {
+            Ok(s) => Ok(s),
+            // Panics are caught inside calls: the state is still whole.
+            Err(TryLockError::Poisoned(p)) => Ok(p.into_inner()),
+            Err(TryLockError::WouldBlock) => Err(PyRuntimeError::new_err(
+                "Retargeter is in use by another thread: a Retargeter is one stream (each \
+                 call warm-starts from the last) and is not shareable across threads \
+                 concurrently; give each thread its own Retargeter",
+            )),
+        }
+    }
 }
 
 /// Diagnostics as a dict of arrays with the batch's leading shape.
@@ -202,21 +237,12 @@ impl Retargeter {
         let opts = parse_options(options)?;
         let (model, sc) = (hand.model.clone(), collision.sc.clone());
         let engine = detached(py, || Engine::new(model, sc, opts))?.map_err(err)?;
-        let state = engine.state();
-        Ok(Retargeter {
-            engine: Arc::new(engine),
-            state,
-            custom: None,
-        })
+        Ok(Retargeter::of(Arc::new(engine)))
     }
 
     /// A new solver sharing this one's model and options, with no warm start.
     fn fresh(&self) -> Self {
-        Retargeter {
-            engine: self.engine.clone(),
-            state: self.engine.state(),
-            custom: None,
-        }
+        Retargeter::of(self.engine.clone())
     }
 
     #[getter]
@@ -231,16 +257,13 @@ impl Retargeter {
         py: Python<'py>,
     ) -> PyResult<Option<Bound<'py, numpy::PyArrayDyn<f64>>>> {
         let n = self.engine.model.dof();
-        self.state
-            .previous
-            .clone()
-            .map(|p| to_numpy(py, p, &[n]))
-            .transpose()
+        let previous = self.stream()?.state.previous.clone();
+        previous.map(|p| to_numpy(py, p, &[n])).transpose()
     }
 
     #[setter]
-    fn set_previous(&mut self, q: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
-        self.state.previous = match q {
+    fn set_previous(&self, q: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let previous = match q {
             None => None,
             Some(q) => {
                 let (lead, arr) = configs(&self.engine.model, q)?;
@@ -254,18 +277,20 @@ impl Retargeter {
                 Some(v)
             }
         };
+        self.stream()?.state.previous = previous;
         Ok(())
     }
 
-    fn reset(&mut self) {
-        self.state.previous = None;
+    fn reset(&self) -> PyResult<()> {
+        self.stream()?.state.previous = None;
+        Ok(())
     }
 
     /// BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame -> joint
     /// angles (24,) or (N, 24), plus a diagnostics dict if asked.
     #[pyo3(signature = (bighand_joints, return_diagnostics=false))]
     fn retarget<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         bighand_joints: &Bound<'py, PyAny>,
         return_diagnostics: bool,
@@ -287,18 +312,21 @@ impl Retargeter {
             }
         };
         let flat = arr.slice()?;
+        let n = flat.len() / 63;
+        let (dof, ng) = (self.engine.model.dof(), self.engine.goal_names().len());
+        let frame = 63 * 8 + (dof + ng) * 8 + std::mem::size_of::<Diagnostics>();
+        crate::limits::check_output("retarget", n, frame, "frame").map_err(err)?;
         let frames: Vec<[[f64; 3]; 21]> = flat
             .chunks(63)
             .map(|c| std::array::from_fn(|i| [c[3 * i], c[3 * i + 1], c[3 * i + 2]]))
             .collect();
-        let n = frames.len();
-        let (dof, ng) = (self.engine.model.dof(), self.engine.goal_names().len());
+        let mut q = filled(n * dof, 0.0)?;
+        let mut diags = filled(n, Diagnostics::default())?;
+        let mut res = filled(n * ng, 0.0)?;
         let engine = self.engine.clone();
-        let state = &mut self.state;
+        let mut stream = self.stream()?;
+        let state = &mut stream.state;
         let (q, diags, res) = detached(py, move || -> crate::Result<_> {
-            let mut q = vec![0.0; n * dof];
-            let mut diags = vec![Diagnostics::default(); n];
-            let mut res = vec![0.0; n * ng];
             if n == 1 {
                 diags[0] = engine.retarget(&frames[0], state, &mut q)?;
                 res.copy_from_slice(state.residuals());
@@ -331,16 +359,17 @@ impl Retargeter {
     #[pyo3(signature = (links, kinds, targets, weights, frame="palm", return_diagnostics=false))]
     #[allow(clippy::too_many_arguments)]
     fn solve<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         links: Vec<String>,
         kinds: Vec<u8>,
         targets: &Bound<'py, PyAny>,
-        weights: Vec<f64>,
+        weights: Vec<Real>,
         frame: &str,
         return_diagnostics: bool,
     ) -> PyResult<Py<PyAny>> {
         let model = &self.engine.model;
+        let weights: Vec<f64> = weights.iter().map(|w| w.0).collect();
         let g = links.len();
         let t = f64_array(targets, "targets")?;
         if t.shape != [g, 3] || kinds.len() != g || weights.len() != g {
@@ -399,12 +428,14 @@ impl Retargeter {
                 weight: weights[i],
             });
         }
-        if self.custom.as_ref().is_none_or(|(gs, _)| *gs != goals) {
+        let mut stream = self.stream()?;
+        let s = &mut *stream;
+        if s.custom.as_ref().is_none_or(|(gs, _)| *gs != goals) {
             let p = self.engine.problem_for(goals.clone());
-            self.custom = Some((goals, p));
+            s.custom = Some((goals, p));
         }
         let engine = self.engine.clone();
-        let (state, custom) = (&mut self.state, &self.custom);
+        let (state, custom) = (&mut s.state, &s.custom);
         let dof = model.dof();
         let (q, d, res) = detached(py, move || {
             let p = &custom.as_ref().expect("set above").1;
@@ -433,7 +464,7 @@ impl Retargeter {
 
     /// Nearest pose within limits free of self-collision: (q_safe, ok) for
     /// q (dof,), or arrays for (N, dof).
-    fn make_safe<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
+    fn make_safe<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
         let (lead, arr) = configs(&self.engine.model, q)?;
         let mut qs = arr.slice()?.to_vec();
         let engine = self.engine.clone();
@@ -462,16 +493,18 @@ impl Retargeter {
         let (lead, arr) = configs(model, q)?;
         let qs = arr.slice()?;
         let palm = self.engine.palm;
+        let rows = qs.len() / model.dof();
+        crate::limits::check_output("robot_keypoints", rows, 63 * 8, "configuration")
+            .map_err(err)?;
+        let mut out = filled(rows * 63, 0.0)?;
         let out = detached(py, || -> crate::Result<Vec<f64>> {
             let mut data = crate::Data::new(model);
-            let mut out = Vec::with_capacity(qs.len() / model.dof() * 63);
-            for q in qs.chunks(model.dof()) {
+            for (q, o) in qs.chunks(model.dof()).zip(out.chunks_mut(63)) {
                 model.forward(q, &mut data);
-                out.extend(
-                    mapping::robot_keypoints(model, palm, &data)?
-                        .iter()
-                        .flatten(),
-                );
+                let kp = mapping::robot_keypoints(model, palm, &data)?;
+                o.iter_mut()
+                    .zip(kp.iter().flatten())
+                    .for_each(|(o, v)| *o = *v);
             }
             Ok(out)
         })?

@@ -3,11 +3,12 @@
 use nalgebra::Point3;
 use rayon::prelude::*;
 
-use super::camera::Camera;
+use super::camera::{Camera, MAX_SIDE};
 use super::raster::{render_with, Workspace};
 use super::scene::{HandScene, Scene};
 use crate::error::{Error, Result};
 use crate::kinematics::Data;
+use crate::limits::{check_coords, check_output, MAX_COORD};
 use crate::model::HandModel;
 
 /// Crop every image around a root-frame centre, one per configuration.
@@ -16,6 +17,73 @@ pub struct CropSpec {
     pub centers: Vec<Point3<f64>>,
     pub cube: f64,
     pub size: usize,
+}
+
+impl CropSpec {
+    /// Checks the crop before any camera or image exists.
+    pub fn new(centers: Vec<Point3<f64>>, cube: f64, size: usize) -> Result<Self> {
+        if size == 0 || size > MAX_SIDE {
+            return Err(Error::Invalid(format!(
+                "crop size must be between 1 and {MAX_SIDE} pixels, got {size}"
+            )));
+        }
+        if !(cube > 0.0 && cube <= MAX_COORD) {
+            return Err(Error::Invalid(format!(
+                "crop cube must be positive and at most {MAX_COORD:e} m, got {cube}"
+            )));
+        }
+        for (i, c) in centers.iter().enumerate() {
+            check_coords(&format!("crop centre {i}"), c.coords.as_slice())?;
+        }
+        Ok(CropSpec {
+            centers,
+            cube,
+            size,
+        })
+    }
+}
+
+/// Validates a render of `n` configurations (1 for a scene) from `cameras`
+/// before any buffer exists: one resolution, and the images at
+/// `bytes_per_pixel` within the output cap. Returns the image (width, height).
+pub fn output_size(
+    n: usize,
+    cameras: &[Camera],
+    crop: Option<&CropSpec>,
+    bytes_per_pixel: usize,
+) -> Result<(usize, usize)> {
+    let (w, h) = resolution(cameras, crop)?;
+    // Sides are at most MAX_SIDE: no overflow. Each image also has a camera.
+    let image = w * h * bytes_per_pixel + std::mem::size_of::<Camera>();
+    check_output("render", cameras.len(), image, "view")?;
+    check_output(
+        "render",
+        n,
+        cameras.len().saturating_mul(image),
+        "configuration",
+    )?;
+    Ok((w, h))
+}
+
+/// The one (width, height) of every output image.
+fn resolution(cameras: &[Camera], crop: Option<&CropSpec>) -> Result<(usize, usize)> {
+    let Some(first) = cameras.first() else {
+        return Err(Error::Invalid("no cameras given".into()));
+    };
+    if let Some(c) = crop {
+        return Ok((c.size, c.size));
+    }
+    let (w, h) = (first.intrinsics.width, first.intrinsics.height);
+    match cameras
+        .iter()
+        .position(|c| (c.intrinsics.width, c.intrinsics.height) != (w, h))
+    {
+        Some(v) => Err(Error::Invalid(format!(
+            "camera {v} is {}x{} but camera 0 is {w}x{h}: one call renders one resolution",
+            cameras[v].intrinsics.width, cameras[v].intrinsics.height
+        ))),
+        None => Ok((w, h)),
+    }
 }
 
 /// The camera of each output image, `n * V + v`; all of one resolution.
@@ -45,18 +113,7 @@ pub fn image_cameras(n: usize, cameras: &[Camera], crop: Option<&CropSpec>) -> R
             out
         }
     };
-    let (w, h) = (cameras[0].intrinsics.width, cameras[0].intrinsics.height);
-    if let Some(v) = cameras
-        .iter()
-        .position(|c| (c.intrinsics.width, c.intrinsics.height) != (w, h))
-    {
-        if crop.is_none() {
-            return Err(Error::Invalid(format!(
-                "camera {v} is {}x{} but camera 0 is {w}x{h}: one call renders one resolution",
-                cameras[v].intrinsics.width, cameras[v].intrinsics.height
-            )));
-        }
-    }
+    resolution(cameras, crop)?;
     Ok(out)
 }
 

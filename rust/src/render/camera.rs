@@ -4,9 +4,15 @@
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 use crate::error::{Error, Result};
+use crate::limits::MAX_COORD;
 
 /// Largest accepted image side, in pixels.
 pub const MAX_SIDE: usize = 8192;
+/// Accepted focal lengths (pixels): beyond them rays degenerate in f32
+/// (fx = 1e-300 rendered all-NaN depth).
+pub const FOCAL_RANGE: (f64, f64) = (1e-3, 1e8);
+/// Largest accepted principal point offset |cx|, |cy| (pixels).
+pub const MAX_PRINCIPAL: f64 = 1e8;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intrinsics {
@@ -20,17 +26,18 @@ pub struct Intrinsics {
 
 impl Intrinsics {
     pub fn new(fx: f64, fy: f64, cx: f64, cy: f64, width: usize, height: usize) -> Result<Self> {
+        let (lo, hi) = FOCAL_RANGE;
         for (name, v) in [("fx", fx), ("fy", fy)] {
-            if !(v.is_finite() && v > 0.0) {
+            if !(v >= lo && v <= hi) {
                 return Err(Error::Invalid(format!(
-                    "camera {name} must be positive and finite, got {v}"
+                    "camera {name} must be between {lo:e} and {hi:e} pixels, got {v:?}"
                 )));
             }
         }
         for (name, v) in [("cx", cx), ("cy", cy)] {
-            if !v.is_finite() {
+            if v.is_nan() || v.abs() > MAX_PRINCIPAL {
                 return Err(Error::Invalid(format!(
-                    "camera {name} must be finite, got {v}"
+                    "camera {name} must be finite with |{name}| <= {MAX_PRINCIPAL:e} pixels, got {v:?}"
                 )));
             }
         }
@@ -95,9 +102,10 @@ impl Camera {
                 "camera pose contains a non-finite value (NaN or inf)".into(),
             ));
         }
-        if !(near.is_finite() && far.is_finite() && near > 0.0 && near < far) {
+        crate::limits::check_coords("camera position", t.as_slice())?;
+        if !(near > 0.0 && near < far && far <= MAX_COORD) {
             return Err(Error::Invalid(format!(
-                "camera clip planes need 0 < near < far (finite), got near={near}, far={far}"
+                "camera clip planes need 0 < near < far <= {MAX_COORD:e} m, got near={near}, far={far}"
             )));
         }
         Ok(Camera {
@@ -145,14 +153,17 @@ impl Camera {
         self.pose.inverse_transform_point(p)
     }
 
-    /// Image coordinates `(u, v)` and z-depth of a root-frame point; `None` behind the camera.
+    /// Image coordinates `(u, v)` and z-depth of a root-frame point; `None`
+    /// for points with no image: at or behind the camera plane (z <= 0), or
+    /// so close to it that u or v overflow.
     pub fn project(&self, p: &Point3<f64>) -> Option<(f64, f64, f64)> {
         let c = self.to_camera(p);
         if c.z <= 0.0 {
             return None;
         }
         let k = &self.intrinsics;
-        Some((k.cx + k.fx * c.x / c.z, k.cy + k.fy * c.y / c.z, c.z))
+        let (u, v) = (k.cx + k.fx * c.x / c.z, k.cy + k.fy * c.y / c.z);
+        (u.is_finite() && v.is_finite()).then_some((u, v, c.z))
     }
 
     /// Root-frame point seen at image coordinates `(u, v)` with z-depth `z`.
@@ -273,12 +284,25 @@ mod tests {
     }
 
     #[test]
+    fn points_at_or_behind_the_camera_plane_have_no_projection() {
+        let cam = Camera::new(Intrinsics::teachnet(), Isometry3::identity(), 0.05, 3.0).unwrap();
+        assert!(cam.project(&Point3::new(0.1, 0.0, 0.0)).is_none());
+        assert!(cam.project(&Point3::new(0.1, 0.0, -1.0)).is_none());
+        assert!(cam.project(&Point3::new(1.0, 0.0, 1e-320)).is_none());
+        assert!(cam.project(&Point3::new(0.1, 0.0, 1e-6)).is_some());
+    }
+
+    #[test]
     fn rejects_bad_input() {
         assert!(Intrinsics::new(0.0, 1.0, 0.0, 0.0, 10, 10).is_err());
         assert!(Intrinsics::new(-5.0, 1.0, 0.0, 0.0, 10, 10).is_err());
         assert!(Intrinsics::new(1.0, 1.0, f64::NAN, 0.0, 10, 10).is_err());
         assert!(Intrinsics::new(1.0, 1.0, 0.0, 0.0, 0, 10).is_err());
         assert!(Intrinsics::new(1.0, 1.0, 0.0, 0.0, 10, 100_000).is_err());
+        // Positive and finite is not enough: the rays must stay finite in f32.
+        assert!(Intrinsics::new(1e-300, 1.0, 0.0, 0.0, 10, 10).is_err());
+        assert!(Intrinsics::new(1.0, 1e300, 0.0, 0.0, 10, 10).is_err());
+        assert!(Intrinsics::new(1.0, 1.0, 1e300, 0.0, 10, 10).is_err());
         let k = Intrinsics::teachnet();
         assert!(Camera::from_gazebo([f64::NAN, 0.0, 0.0], [0.0; 3], k, 0.05, 3.0).is_err());
         assert!(Camera::from_gazebo([0.0; 3], [0.0; 3], k, 0.5, 0.1).is_err());
@@ -287,6 +311,8 @@ mod tests {
         assert!(Camera::from_opencv(&skew, &Vector3::zeros(), k, 0.05, 3.0).is_err());
         let mirror = Matrix3::new(-1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
         assert!(Camera::from_opencv(&mirror, &Vector3::zeros(), k, 0.05, 3.0).is_err());
+        assert!(Camera::from_gazebo([1e39, 0.0, 0.0], [0.0; 3], k, 0.05, 3.0).is_err());
+        assert!(Camera::from_gazebo([0.0; 3], [0.0; 3], k, 0.05, 1e300).is_err());
         let cam = Camera::new(k, Isometry3::identity(), 0.05, 3.0).unwrap();
         assert!(cam.crop(&Point3::new(0.0, 0.0, -1.0), 0.25, 100).is_err());
         assert!(cam.crop(&Point3::new(0.0, 0.0, 1.0), 0.0, 100).is_err());

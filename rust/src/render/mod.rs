@@ -10,7 +10,7 @@ pub mod raster;
 pub mod rays;
 pub mod scene;
 
-pub use batch::{render_hand, render_scene, CropSpec};
+pub use batch::{output_size, render_hand, render_scene, CropSpec};
 pub use camera::{Camera, Intrinsics};
 pub use raster::{render, render_with, Workspace};
 pub use scene::{HandScene, Scene, SceneShape};

@@ -41,6 +41,7 @@ impl Scene {
                 index: self.shapes.len(),
             });
         }
+        crate::limits::check_coords("scene shape position", t.as_slice())?;
         if label < 0 {
             return Err(Error::Invalid(format!(
                 "scene label must be >= 0, got {label}"

@@ -394,3 +394,49 @@ fn mesh_links_from_urdf_render() {
     assert_eq!(d[0], 0.0);
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn oversized_requests_are_refused_before_allocating() {
+    let c = cam(8192, 8192, 500.0);
+    // 2 poses x 9 views at 8192^2: 4.5 GiB of f32 depth.
+    let e = output_size(2, &[c; 9], None, 4).unwrap_err().to_string();
+    assert!(
+        e.contains("9 views") && e.contains("at most 7 views"),
+        "{e}"
+    );
+    let e = output_size(2, &[c; 4], None, 4).unwrap_err().to_string();
+    assert!(
+        e.contains("at most 1 configuration") && !e.contains("most 1 configurations"),
+        "{e}"
+    );
+    assert!(output_size(1, &[c; 4], None, 4).is_ok());
+    let e = output_size(1, &[c; 9], None, 8).unwrap_err().to_string();
+    assert!(e.contains("at most 3 views"), "{e}");
+    let small = cam(64, 48, 50.0);
+    let e = output_size(1, &[small, c], None, 4)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("one resolution"), "{e}");
+    assert!(output_size(1, &[], None, 4).is_err());
+    // Crops: the size is checked before any camera or image exists.
+    let centre = vec![Point3::new(0.0, 0.0, 0.3)];
+    let e = CropSpec::new(centre.clone(), 0.25, 100_000)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("crop size") && e.contains("8192"), "{e}");
+    assert!(CropSpec::new(centre.clone(), 0.0, 100).is_err());
+    assert!(CropSpec::new(vec![Point3::new(0.0, 0.0, 1e39)], 0.25, 100).is_err());
+    let crop = CropSpec::new(centre, 0.25, 4096).unwrap();
+    assert_eq!(
+        output_size(1, &[small; 9], Some(&crop), 4).unwrap(),
+        (4096, 4096)
+    );
+    assert!(output_size(10, &[small; 9], Some(&crop), 4).is_err());
+}
+
+#[test]
+fn shapes_out_of_f32_range_are_refused() {
+    let mut s = Scene::new();
+    let far = Isometry3::translation(1e39, 0.0, 0.0);
+    assert!(s.push(SharedShape::ball(0.1), far, 0).is_err());
+}

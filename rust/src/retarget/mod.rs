@@ -149,6 +149,18 @@ fn check_options(o: &RetargetOptions) -> Result<()> {
             )));
         }
     }
+    // Negative values flip these into rewards or make "collision-free" stricter than touching.
+    for (n, v) in [
+        ("collision_margin", o.solver.collision_margin),
+        ("collision_weight", o.solver.collision_weight),
+        ("penetration_tolerance", o.solver.penetration_tolerance),
+        ("restart_threshold", o.solver.restart_threshold),
+        ("smoothness", o.solver.smoothness),
+    ] {
+        if v < 0.0 {
+            return Err(Error::Invalid(format!("option {n} must be >= 0, got {v}")));
+        }
+    }
     if !(o.coupling_ratio > 0.0 && o.coupling_ratio <= 1.0) {
         return Err(Error::Invalid(format!(
             "coupling_ratio must be in (0, 1] so that J1 <= J2, got {}",

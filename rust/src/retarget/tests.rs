@@ -297,6 +297,35 @@ fn bad_keypoints_are_named() {
 }
 
 #[test]
+fn negative_solver_options_are_refused_by_name() {
+    let model = Arc::new(HandModel::shadow_hand());
+    let sc = Arc::new(SelfCollision::new(&model).unwrap());
+    for name in [
+        "collision_margin",
+        "collision_weight",
+        "penetration_tolerance",
+        "restart_threshold",
+        "smoothness",
+    ] {
+        let mut o = RetargetOptions::default();
+        let s = &mut o.solver;
+        *match name {
+            "collision_margin" => &mut s.collision_margin,
+            "collision_weight" => &mut s.collision_weight,
+            "penetration_tolerance" => &mut s.penetration_tolerance,
+            "restart_threshold" => &mut s.restart_threshold,
+            _ => &mut s.smoothness,
+        } = -1e-3;
+        let e = Engine::new(model.clone(), sc.clone(), o).err().unwrap();
+        assert!(
+            e.to_string()
+                .contains(&format!("option {name} must be >= 0")),
+            "{e}"
+        );
+    }
+}
+
+#[test]
 fn batches_are_deterministic_whatever_the_threads() {
     let e = engine(RetargetOptions::default());
     let mut rng = Rng(21);
