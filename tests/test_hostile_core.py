@@ -68,6 +68,14 @@ def test_render_batch_over_the_output_cap_says_how_to_split():
     )
 
 
+def test_camera_lists_are_bounded_like_outputs():
+    raises_in_subprocess(
+        "c = shadowmap.Camera(500, 500, 0.5, 0.5, 1, 1)\n"
+        "shadowmap.render_shapes([], [c] * 20_000_000)",
+        "cameras: .* at most \\d+ cameras",
+    )
+
+
 def test_fk_batch_over_the_output_cap_says_how_to_split():
     raises_in_subprocess(
         "h = shadowmap.ShadowHand()\nh.link_poses(np.zeros((100000, 24)), ['palm'] * 10000)",

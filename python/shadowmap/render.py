@@ -3,7 +3,8 @@
 Rendering itself is ``hand.render_depth(q, cameras, ...)`` (Rust, parallel,
 GIL released). Cameras are OpenCV-style (x right, y down, z forward) with
 poses camera-to-root in the hand's root frame; depth is z along the optical
-axis in metres, 0 where nothing is hit.
+axis in metres, 0 where nothing is hit. One call returns at most 2 GiB of
+images; a larger batch raises ShadowmapError saying how to split it.
 
 Camera-set files are JSON (see ``assets/cameras/teachnet.json``)::
 

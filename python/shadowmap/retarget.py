@@ -147,6 +147,8 @@ class Retargeter:
 
     ``Retargeter(hand=None, options=None, **overrides)``: ``hand`` defaults to
     the bundled Shadow hand; ``overrides`` are :class:`RetargetOptions` fields.
+    One stream is one thread's: a call while another thread is in one raises
+    RuntimeError (give each thread its own Retargeter).
     """
 
     def __init__(

@@ -21,7 +21,10 @@ def _real(x: ArrayLike, what: str) -> NDArray[np.float64]:
 
 @dataclass(frozen=True)
 class Intrinsics:
-    """Pinhole intrinsics: ``u = cx + fx * x / z``, ``v = cy + fy * y / z``."""
+    """Pinhole intrinsics: ``u = cx + fx * x / z``, ``v = cy + fy * y / z``.
+
+    fx, fy within ``FOCAL_RANGE``, |cx|, |cy| <= ``MAX_PRINCIPAL`` (pixels).
+    """
 
     fx: float
     fy: float

@@ -20,18 +20,19 @@ pub struct HandModel {
 }
 
 impl HandModel {
+    /// Link indices of a name or a sequence of names, without copying the
+    /// names (a list of one name repeated is small; its copies need not be).
     pub fn links_of(&self, links: &Bound<'_, PyAny>) -> PyResult<Vec<usize>> {
-        let names: Vec<String> = if links.is_instance_of::<PyString>() {
-            vec![links.extract()?]
-        } else {
-            links
-                .extract()
-                .map_err(|_| value_err("links: expected a link name or a sequence of link names"))?
+        let bad = || value_err("links: expected a link name or a sequence of link names");
+        let index = |item: &Bound<'_, PyAny>| -> PyResult<usize> {
+            let name = item.cast::<PyString>().map_err(|_| bad())?.to_cow()?;
+            self.model.link_index(&name).map_err(err)
         };
-        names
-            .iter()
-            .map(|n| self.model.link_index(n).map_err(err))
-            .collect()
+        if links.is_instance_of::<PyString>() {
+            return Ok(vec![index(links)?]);
+        }
+        let items: Vec<Bound<'_, PyAny>> = links.extract().map_err(|_| bad())?;
+        items.iter().map(index).collect()
     }
 
     pub fn frame_of(&self, frame: Option<&str>) -> PyResult<Frame> {

@@ -299,7 +299,11 @@ fn cameras_of(obj: &Bound<'_, PyAny>) -> PyResult<(Vec<r::Camera>, bool)> {
     let seq = obj
         .cast::<PySequence>()
         .map_err(|_| value_err("cameras: expected a Camera or a sequence of Cameras"))?;
-    let mut out = Vec::new();
+    // A camera is ~20 times its list entry: bounded like an output.
+    let len = seq.len()?;
+    let camera = std::mem::size_of::<r::Camera>();
+    crate::limits::check_output("cameras", len, camera, "camera").map_err(err)?;
+    let mut out = Vec::with_capacity(len);
     for (i, item) in seq.try_iter()?.enumerate() {
         let item = item?;
         let c = item

@@ -8,7 +8,7 @@ use super::raster::{render_with, Workspace};
 use super::scene::{HandScene, Scene};
 use crate::error::{Error, Result};
 use crate::kinematics::Data;
-use crate::limits::{check_coords, check_output, MAX_COORD};
+use crate::limits::{check_coords, check_output, in_range, MAX_COORD};
 use crate::model::HandModel;
 
 /// Crop every image around a root-frame centre, one per configuration.
@@ -32,8 +32,8 @@ impl CropSpec {
                 "crop cube must be positive and at most {MAX_COORD:e} m, got {cube}"
             )));
         }
-        for (i, c) in centers.iter().enumerate() {
-            check_coords(&format!("crop centre {i}"), c.coords.as_slice())?;
+        if let Some(i) = centers.iter().position(|c| !in_range(c.coords.as_slice())) {
+            check_coords(&format!("crop centre {i}"), centers[i].coords.as_slice())?;
         }
         Ok(CropSpec {
             centers,
