@@ -242,7 +242,7 @@ def test_negative_solver_options_are_refused_by_name(hand, name):
 
 def test_one_retargeter_from_two_threads_names_it(hand):
     r = Retargeter(hand)
-    frames = np.repeat(_frame(r)[None], 300, axis=0)
+    frames = np.repeat(_frame(r)[None], 1000, axis=0)
     errors: list[Exception] = []
     done = threading.Event()
 
