@@ -269,3 +269,52 @@ def test_batches_do_not_depend_on_thread_count(hand, rng, tmp_path):
         outs.append(np.load(path))
     assert kp.shape[0] > 256  # spans several chunks
     np.testing.assert_array_equal(outs[0], outs[1])
+
+
+def test_fitted_palm_frame_maps_the_robot_onto_itself(hand, r, rng):
+    truth = random_free(hand, rng, 20)
+    palm = r.robot_keypoints(truth)
+    for frame in ("fit", "paper"):
+        got = Retargeter(palm_frame=frame).palm_keypoints(to_camera(palm))
+        # Same points, wrist at the origin; the palm frame is the robot's own.
+        fingers = [2, 3, 4]  # IMCP, MMCP, RMCP are rigid with the palm
+        np.testing.assert_allclose(got[:, fingers], palm[:, fingers], atol=1e-6)
+        np.testing.assert_allclose(got, palm, atol=1e-6)
+
+
+def test_fitted_palm_frame_is_far_less_noise_sensitive_than_the_papers(hand):
+    from shadowmap.data.synthetic import SyntheticHands
+
+    kp = SyntheticHands(seed=5, noise=None).ground_truth(0, 300).keypoints
+    noisy = kp + np.random.default_rng(0).normal(0.0, 0.5, kp.shape)
+    moved = {}
+    for frame in ("fit", "paper"):
+        rt = Retargeter(palm_frame=frame)
+        q0, q1 = rt.retarget(kp, independent=True), rt.retarget(noisy, independent=True)
+        moved[frame] = (np.abs(q1 - q0).max(axis=1) > 0.1).mean()
+    # Measured on 1,500 frames (bench/label_stability.py): 4.7 % against 18.7 %.
+    assert moved["fit"] < 0.5 * moved["paper"], moved
+
+
+def test_independent_labels_depend_on_their_own_frame_only(hand):
+    from shadowmap.data.synthetic import SyntheticHands
+
+    kp = SyntheticHands(seed=2, noise=None).ground_truth(0, 40).keypoints
+    r = Retargeter()
+    q = r.retarget(kp, independent=True)
+    perm = np.random.default_rng(1).permutation(len(kp))
+    np.testing.assert_array_equal(r.retarget(kp[perm], independent=True), q[perm])
+    # Each equals a cold solve of that frame alone, and the stream keeps its warm start.
+    r.previous = q[3]
+    for i in (0, 17):
+        np.testing.assert_array_equal(r.retarget(kp[i : i + 1], independent=True)[0], q[i])
+        np.testing.assert_array_equal(r.retarget(kp[i], independent=True), q[i])
+    np.testing.assert_array_equal(r.previous, q[3])
+    cold = Retargeter()
+    np.testing.assert_array_equal(cold.retarget(kp[5]), q[5])
+
+
+def test_palm_frame_option_is_checked():
+    assert RetargetOptions().palm_frame == "fit"
+    with pytest.raises(ShadowmapError, match="palm_frame"):
+        Retargeter(palm_frame="wrist")

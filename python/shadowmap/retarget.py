@@ -48,6 +48,11 @@ class RetargetOptions:
             robot's knuckle (LF: the point of its LFJ5 circle the human
             wrist->MCP ray hits); ``"wrist"`` is the paper's
             wrist->MCP direction at the robot's length.
+        palm_frame: ``"fit"`` turns the human hand by the rotation that best
+            aligns its wrist and four finger MCPs with the robot's (least
+            squares); ``"paper"`` is TeachNet's frame from the wrist, middle
+            and ring MCPs, which swings with millimetres of keypoint noise
+            (docs/mapping.md).
         mirror: mirror camera x first (left hand in, right Shadow hand out).
     Solver:
         collision: separate self-colliding results (coupled re-solve with
@@ -72,6 +77,7 @@ class RetargetOptions:
     mcp_weight: float = _D["mcp_weight"]
     direction_weight: float = _D["direction_weight"]
     anchor: Literal["knuckle", "wrist"] = _D["anchor"]
+    palm_frame: Literal["fit", "paper"] = _D["palm_frame"]
     replace_lengths: bool = _D["replace_lengths"]
     mirror: bool = _D["mirror"]
     collision: bool = _D["collision"]
@@ -188,23 +194,40 @@ class Retargeter:
         self._core.reset()
 
     @overload
-    def retarget(self, bighand_joints: ArrayLike) -> NDArray[np.float64]: ...
+    def retarget(
+        self, bighand_joints: ArrayLike, *, independent: bool = ...
+    ) -> NDArray[np.float64]: ...
     @overload
     def retarget(
-        self, bighand_joints: ArrayLike, return_diagnostics: Literal[True]
+        self,
+        bighand_joints: ArrayLike,
+        return_diagnostics: Literal[True],
+        *,
+        independent: bool = ...,
     ) -> tuple[NDArray[np.float64], RetargetDiagnostics]: ...
-    def retarget(self, bighand_joints: ArrayLike, return_diagnostics: bool = False) -> Any:
+    def retarget(
+        self, bighand_joints: ArrayLike, return_diagnostics: bool = False, *, independent: bool = False
+    ) -> Any:
         """BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame -> (24,) or (N, 24).
 
         A batch runs in parallel in fixed chunks of 256 frames, each
         warm-started along the sequence (the first from the stream's warm
         start), so results do not depend on the number of threads.
+        ``independent=True`` solves every frame cold and alone (restarts, no
+        warm start, the stream's warm start untouched): each result depends
+        on its own keypoints only, as dataset labels must.
         """
-        out = self._core.retarget(bighand_joints, return_diagnostics)
+        out = self._core.retarget(bighand_joints, return_diagnostics, independent)
         if return_diagnostics:
             q, d = out
             return q, RetargetDiagnostics._of(d)
         return out
+
+    def palm_keypoints(self, bighand_joints: ArrayLike) -> NDArray[np.float64]:
+        """BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame, in this
+        mapping's human palm frame (``palm_frame`` option): mm, wrist at the
+        origin, fingers along +z, palm facing -y as on the robot."""
+        return self._core.palm_keypoints(bighand_joints)
 
     def solve(
         self,

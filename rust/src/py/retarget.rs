@@ -10,7 +10,8 @@ use super::convert::{detached, err, f64_array, to_numpy, value_err};
 use super::hand::HandModel;
 use crate::model::HandModel as Model;
 use crate::retarget::{
-    mapping, Anchor, Diagnostics, Distal, Engine, Goal, GoalKind, Problem, RetargetOptions, State,
+    mapping, Anchor, Diagnostics, Distal, Engine, Goal, GoalKind, PalmFrame, Problem,
+    RetargetOptions, State,
 };
 
 fn parse_options(opts: Option<&Bound<'_, PyDict>>) -> PyResult<RetargetOptions> {
@@ -53,6 +54,18 @@ fn parse_options(opts: Option<&Bound<'_, PyDict>>) -> PyResult<RetargetOptions> 
                     _ => {
                         return Err(value_err(format!(
                             "option anchor: expected 'knuckle' or 'wrist', got {m:?}"
+                        )))
+                    }
+                }
+            }
+            "palm_frame" => {
+                let m: String = v.extract()?;
+                o.palm_frame = match m.as_str() {
+                    "fit" => PalmFrame::Fit,
+                    "paper" => PalmFrame::Paper,
+                    _ => {
+                        return Err(value_err(format!(
+                            "option palm_frame: expected 'fit' or 'paper', got {m:?}"
                         )))
                     }
                 }
@@ -110,6 +123,11 @@ pub fn retarget_defaults<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("mcp_weight", o.weights.mcp)?;
     d.set_item("direction_weight", o.weights.direction)?;
     d.set_item("anchor", anchor)?;
+    let frame = match o.palm_frame {
+        PalmFrame::Fit => "fit",
+        PalmFrame::Paper => "paper",
+    };
+    d.set_item("palm_frame", frame)?;
     d.set_item("replace_lengths", o.replace_lengths)?;
     d.set_item("mirror", o.mirror)?;
     let s = &o.solver;
@@ -167,6 +185,34 @@ fn diag_dict<'py>(
         to_numpy(py, d.iter().map(|x| x.collision_free).collect(), lead)?,
     )?;
     Ok(out)
+}
+
+/// BigHand keypoints (21, 3) or (N, 21, 3) as frames, with the lead shape.
+fn keypoint_frames(
+    bighand_joints: &Bound<'_, PyAny>,
+) -> PyResult<(Vec<usize>, Vec<[[f64; 3]; 21]>)> {
+    let arr = f64_array(bighand_joints, "bighand_joints")?;
+    let lead: Vec<usize> = match arr.shape.as_slice() {
+        [21, 3] => vec![],
+        [n, 21, 3] => vec![*n],
+        [.., p, 3] if *p != 21 => {
+            return Err(value_err(format!(
+                "bighand_joints: expected 21 keypoints (BigHand order), got {p} (shape {:?})",
+                arr.shape
+            )))
+        }
+        s => {
+            return Err(value_err(format!(
+                "bighand_joints: expected shape (21, 3) or (N, 21, 3), got {s:?}"
+            )))
+        }
+    };
+    let flat = arr.slice()?;
+    let frames: Vec<[[f64; 3]; 21]> = flat
+        .chunks(63)
+        .map(|c| std::array::from_fn(|i| [c[3 * i], c[3 * i + 1], c[3 * i + 2]]))
+        .collect();
+    Ok((lead, frames))
 }
 
 /// Link "length" for direction goals: the farthest child joint origin.
@@ -261,36 +307,39 @@ impl Retargeter {
         self.state.previous = None;
     }
 
+    /// BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame, in the
+    /// mapping's human palm frame (mm, wrist at the origin), same shape.
+    fn palm_keypoints<'py>(
+        &self,
+        py: Python<'py>,
+        bighand_joints: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, numpy::PyArrayDyn<f64>>> {
+        let (lead, frames) = keypoint_frames(bighand_joints)?;
+        let mut out = Vec::with_capacity(frames.len() * 63);
+        for (i, kp) in frames.iter().enumerate() {
+            let p = self
+                .engine
+                .palm_keypoints(kp)
+                .map_err(|e| err(crate::retarget::in_frame(i, e)))?;
+            out.extend(p.iter().flatten());
+        }
+        let mut shape = lead;
+        shape.extend([21, 3]);
+        to_numpy(py, out, &shape)
+    }
+
     /// BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame -> joint
     /// angles (24,) or (N, 24), plus a diagnostics dict if asked.
-    #[pyo3(signature = (bighand_joints, return_diagnostics=false))]
+    /// `independent`: every frame solved cold, alone; the warm start is kept.
+    #[pyo3(signature = (bighand_joints, return_diagnostics=false, independent=false))]
     fn retarget<'py>(
         &mut self,
         py: Python<'py>,
         bighand_joints: &Bound<'py, PyAny>,
         return_diagnostics: bool,
+        independent: bool,
     ) -> PyResult<Py<PyAny>> {
-        let arr = f64_array(bighand_joints, "bighand_joints")?;
-        let lead: Vec<usize> = match arr.shape.as_slice() {
-            [21, 3] => vec![],
-            [n, 21, 3] => vec![*n],
-            [.., p, 3] if *p != 21 => {
-                return Err(value_err(format!(
-                    "bighand_joints: expected 21 keypoints (BigHand order), got {p} (shape {:?})",
-                    arr.shape
-                )))
-            }
-            s => {
-                return Err(value_err(format!(
-                    "bighand_joints: expected shape (21, 3) or (N, 21, 3), got {s:?}"
-                )))
-            }
-        };
-        let flat = arr.slice()?;
-        let frames: Vec<[[f64; 3]; 21]> = flat
-            .chunks(63)
-            .map(|c| std::array::from_fn(|i| [c[3 * i], c[3 * i + 1], c[3 * i + 2]]))
-            .collect();
+        let (lead, frames) = keypoint_frames(bighand_joints)?;
         let n = frames.len();
         let (dof, ng) = (self.engine.model.dof(), self.engine.goal_names().len());
         let engine = self.engine.clone();
@@ -299,7 +348,9 @@ impl Retargeter {
             let mut q = vec![0.0; n * dof];
             let mut diags = vec![Diagnostics::default(); n];
             let mut res = vec![0.0; n * ng];
-            if n == 1 {
+            if independent {
+                engine.retarget_each(&frames, &mut q, &mut diags, &mut res)?;
+            } else if n == 1 {
                 diags[0] = engine.retarget(&frames[0], state, &mut q)?;
                 res.copy_from_slice(state.residuals());
             } else if n > 1 {

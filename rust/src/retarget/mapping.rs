@@ -24,6 +24,18 @@ pub const BIGHAND_OF_FINGER: [[usize; 4]; 5] = [
     [1, 6, 7, 8],    // th: thumb (CMC, MCP, IP, tip)
 ];
 
+/// How the human palm frame is built from the keypoints (docs/mapping.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PalmFrame {
+    /// The rotation that best aligns the human wrist and index, middle and
+    /// ring MCPs with the robot's (least squares, Kabsch): a 44 mm baseline
+    /// across the palm instead of 18 mm.
+    Fit,
+    /// The paper's: z to the middle of MMCP and RMCP, y normal to the plane
+    /// of the wrist and those two points (only 18 mm apart: ill-conditioned).
+    Paper,
+}
+
 /// Where a finger's chain of targets starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Anchor {
@@ -78,7 +90,16 @@ pub struct Mapping {
     replace_lengths: bool,
     fixed_distal: bool,
     mirror: bool,
+    frame: PalmFrame,
+    /// The robot's wrist and FF/MF/RF knuckles (palm frame, m), centred.
+    palm_ref: [Vector3<f64>; 4],
 }
+
+/// BigHand indices of the points the fitted palm frame aligns: the wrist
+/// and the index, middle and ring MCPs. The thumb's base moves with the
+/// thumb and the little finger's with its metacarpal (LFJ5 on the robot,
+/// the mobile fifth CMC joint on a human), so neither is rigid with the palm.
+const PALM_POINTS: [usize; 4] = [0, 2, 3, 4];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Slot {
@@ -96,6 +117,7 @@ pub struct MappingOptions {
     pub replace_lengths: bool,
     pub fixed_distal: bool,
     pub mirror: bool,
+    pub frame: PalmFrame,
 }
 
 impl Mapping {
@@ -218,6 +240,12 @@ impl Mapping {
                 len,
             });
         }
+        let mut palm_ref = [Vector3::zeros(); 4];
+        for (k, f) in FINGERS[..3].iter().enumerate() {
+            palm_ref[k + 1] = at(model.link_index(&format!("{f}proximal"))?);
+        }
+        let mean = palm_ref.iter().sum::<Vector3<f64>>() / 4.0;
+        let palm_ref = palm_ref.map(|p| p - mean);
         Ok(Mapping {
             fingers,
             goals,
@@ -227,13 +255,24 @@ impl Mapping {
             replace_lengths: opts.replace_lengths,
             fixed_distal: opts.fixed_distal,
             mirror: opts.mirror,
+            frame: opts.frame,
+            palm_ref,
         })
+    }
+
+    /// The human keypoints (m) in this mapping's palm frame, wrist at the
+    /// origin: what the targets are built from.
+    pub fn palm_keypoints(&self, kp: &[[f64; 3]; 21]) -> [Vector3<f64>; 21] {
+        match self.frame {
+            PalmFrame::Paper => human_frame(kp, self.mirror),
+            PalmFrame::Fit => fitted_frame(kp, self.mirror, &self.palm_ref),
+        }
     }
 
     /// Goal targets (palm frame, m) for one frame of keypoints (mm), which
     /// must have passed [`check_keypoints`].
     pub fn targets(&self, kp: &[[f64; 3]; 21], out: &mut [Vector3<f64>]) {
-        let h = human_frame(kp, self.mirror);
+        let h = self.palm_keypoints(kp);
         let unit = |a: &Vector3<f64>, b: &Vector3<f64>| (b - a).normalize();
         for (fi, f) in self.fingers.iter().enumerate() {
             let [mcp, pip, dip, tip] = BIGHAND_OF_FINGER[fi].map(|i| h[i]);
@@ -345,14 +384,40 @@ fn on_circle(c: &Knuckle, mcp: &Vector3<f64>) -> Vector3<f64> {
     centre + (e1 * theta.cos() + e2 * theta.sin()) * radial.norm()
 }
 
-/// The 21 keypoints in the human wrist frame (REFERENCE section 2), metres.
+/// Keypoints in metres, camera x mirrored for a left hand.
+fn metres(kp: &[[f64; 3]; 21], mirror: bool) -> [Vector3<f64>; 21] {
+    kp.map(|k| Vector3::new(if mirror { -k[0] } else { k[0] }, k[1], k[2]) * 1e-3)
+}
+
+/// The 21 keypoints in the paper's human wrist frame (docs/mapping.md), metres.
 pub fn human_frame(kp: &[[f64; 3]; 21], mirror: bool) -> [Vector3<f64>; 21] {
-    let p = kp.map(|k| Vector3::new(if mirror { -k[0] } else { k[0] }, k[1], k[2]) * 1e-3);
+    let p = metres(kp, mirror);
     let (m, r) = (p[3] - p[0], p[4] - p[0]);
     let z = (m + r).normalize();
     let y = r.cross(&m).normalize();
     let x = y.cross(&z);
     let rt = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
+    p.map(|v| rt * (v - p[0]))
+}
+
+/// The 21 keypoints, wrist at the origin, turned by the rotation that best
+/// aligns the wrist and FF/MF/RF MCPs with `palm_ref` (centred robot points):
+/// Kabsch, with the sign fixed so that the result is a proper rotation.
+pub fn fitted_frame(
+    kp: &[[f64; 3]; 21],
+    mirror: bool,
+    palm_ref: &[Vector3<f64>; 4],
+) -> [Vector3<f64>; 21] {
+    let p = metres(kp, mirror);
+    let mean = PALM_POINTS.iter().map(|&i| p[i]).sum::<Vector3<f64>>() / 4.0;
+    let mut h = Matrix3::zeros();
+    for (k, &i) in PALM_POINTS.iter().enumerate() {
+        h += (p[i] - mean) * palm_ref[k].transpose();
+    }
+    let svd = h.svd(true, true);
+    let (u, v_t) = (svd.u.unwrap(), svd.v_t.unwrap());
+    let d = (v_t.transpose() * u.transpose()).determinant().signum();
+    let rt = v_t.transpose() * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
     p.map(|v| rt * (v - p[0]))
 }
 

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use crate::collision::SelfCollision;
 use crate::error::{Error, Result};
 use crate::model::HandModel;
-pub use mapping::{check_keypoints, Anchor, Weights, BIGHAND_JOINTS, BIGHAND_NAMES};
+pub use mapping::{check_keypoints, Anchor, PalmFrame, Weights, BIGHAND_JOINTS, BIGHAND_NAMES};
 pub use problem::{Goal, GoalKind, Problem};
 pub use solver::{Report, SolverSettings};
 use solver::{Scratch, Solver};
@@ -42,6 +42,7 @@ pub struct RetargetOptions {
     pub wrist: [f64; 2],
     pub weights: Weights,
     pub anchor: Anchor,
+    pub palm_frame: PalmFrame,
     pub replace_lengths: bool,
     /// Mirror camera x first (a left hand in, a right Shadow hand out).
     pub mirror: bool,
@@ -63,6 +64,7 @@ impl Default for RetargetOptions {
                 direction: 0.2,
             },
             anchor: Anchor::Knuckle,
+            palm_frame: PalmFrame::Fit,
             replace_lengths: true,
             mirror: false,
             solver: SolverSettings {
@@ -213,6 +215,7 @@ impl Engine {
             replace_lengths: opts.replace_lengths,
             fixed_distal: opts.distal == Distal::Fixed,
             mirror: opts.mirror,
+            frame: opts.palm_frame,
         };
         let mapping = mapping::Mapping::new(m, palm, &q_ref, &mopts)?;
         let problem = Problem::new(m, mapping.goals.clone(), &free, &ties);
@@ -279,6 +282,13 @@ impl Engine {
         let d = self.run(&self.problem, &targets, st, q);
         st.targets = targets;
         Ok(d)
+    }
+
+    /// One frame of BigHand keypoints (mm, camera frame) in the mapping's
+    /// human palm frame (mm, wrist at the origin).
+    pub fn palm_keypoints(&self, kp: &[[f64; 3]; 21]) -> Result<[[f64; 3]; 21]> {
+        check_keypoints(kp)?;
+        Ok(self.mapping.palm_keypoints(kp).map(|v| (v * 1e3).into()))
     }
 
     /// Solves `problem` (built on this engine's fixed dofs) for `targets`.
@@ -403,6 +413,37 @@ impl Engine {
         self.retarget_chunked(kps, previous, out, diags, residuals, BATCH_CHUNK)
     }
 
+    /// A batch with every frame solved cold and alone (deterministic
+    /// restarts, no warm start), so that each result depends on its own
+    /// keypoints only: what dataset labels need. Same outputs as
+    /// [`Engine::retarget_batch`].
+    pub fn retarget_each(
+        &self,
+        kps: &[[[f64; 3]; 21]],
+        out: &mut [f64],
+        diags: &mut [Diagnostics],
+        residuals: &mut [f64],
+    ) -> Result<()> {
+        for (i, kp) in kps.iter().enumerate() {
+            check_keypoints(kp).map_err(|e| in_frame(i, e))?;
+        }
+        let (n, ng) = (self.model.dof(), self.problem.goals.len());
+        kps.par_iter()
+            .zip(out.par_chunks_mut(n))
+            .zip(diags.par_iter_mut())
+            .zip(residuals.par_chunks_mut(ng))
+            .enumerate()
+            .try_for_each_init(
+                || self.state(),
+                |st, (i, (((kp, q), dg), res))| {
+                    st.previous = None;
+                    *dg = self.retarget(kp, st, q).map_err(|e| in_frame(i, e))?;
+                    res.copy_from_slice(&st.residuals);
+                    Ok(())
+                },
+            )
+    }
+
     fn retarget_chunked(
         &self,
         kps: &[[[f64; 3]; 21]],
@@ -438,7 +479,7 @@ impl Engine {
 }
 
 /// The error of frame `i` of a batch, saying so.
-fn in_frame(i: usize, e: Error) -> Error {
+pub(crate) fn in_frame(i: usize, e: Error) -> Error {
     match e {
         Error::Invalid(m) => Error::Invalid(format!("frame {i}: {m}")),
         other => Error::Invalid(format!("frame {i}: {other}")),
