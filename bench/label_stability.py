@@ -63,7 +63,10 @@ def main() -> None:
     ap.add_argument("--sigma", type=float, nargs="+", default=[0.1, 0.5, 1.0], help="mm per axis")
     ap.add_argument("--mappings", nargs="+", default=["fit", "paper"])
     ap.add_argument(
-        "--set", nargs="*", default=[], metavar="KEY=VALUE",
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
         help="retargeting options for every mapping, e.g. distal=coupled",
     )
     ap.add_argument("--json", type=Path, help="write the figures here")
@@ -104,7 +107,8 @@ def main() -> None:
         print(f"| {name} | {s} | {a:.1f} % | {b:.1f} % |")
     print("\nPer joint, % of frames moved > 0.1 rad (joints over 0.5 % shown):")
     for (name, s), pj in per_joint.items():
-        top = ", ".join(f"{k} {v:.1f}" for k, v in sorted(pj.items(), key=lambda x: -x[1]) if v > 0.5)
+        ranked = sorted(pj.items(), key=lambda x: -x[1])
+        top = ", ".join(f"{k} {v:.1f}" for k, v in ranked if v > 0.5)
         print(f"- {name}, {s} mm: {top or 'none'}")
     if args.json:
         args.json.write_text(

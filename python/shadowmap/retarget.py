@@ -206,7 +206,11 @@ class Retargeter:
         independent: bool = ...,
     ) -> tuple[NDArray[np.float64], RetargetDiagnostics]: ...
     def retarget(
-        self, bighand_joints: ArrayLike, return_diagnostics: bool = False, *, independent: bool = False
+        self,
+        bighand_joints: ArrayLike,
+        return_diagnostics: bool = False,
+        *,
+        independent: bool = False,
     ) -> Any:
         """BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame -> (24,) or (N, 24).
 

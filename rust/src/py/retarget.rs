@@ -187,10 +187,11 @@ fn diag_dict<'py>(
     Ok(out)
 }
 
+/// One frame of BigHand keypoints (mm).
+type Frame = [[f64; 3]; 21];
+
 /// BigHand keypoints (21, 3) or (N, 21, 3) as frames, with the lead shape.
-fn keypoint_frames(
-    bighand_joints: &Bound<'_, PyAny>,
-) -> PyResult<(Vec<usize>, Vec<[[f64; 3]; 21]>)> {
+fn keypoint_frames(bighand_joints: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, Vec<Frame>)> {
     let arr = f64_array(bighand_joints, "bighand_joints")?;
     let lead: Vec<usize> = match arr.shape.as_slice() {
         [21, 3] => vec![],
@@ -208,7 +209,7 @@ fn keypoint_frames(
         }
     };
     let flat = arr.slice()?;
-    let frames: Vec<[[f64; 3]; 21]> = flat
+    let frames: Vec<Frame> = flat
         .chunks(63)
         .map(|c| std::array::from_fn(|i| [c[3 * i], c[3 * i + 1], c[3 * i + 2]]))
         .collect();
