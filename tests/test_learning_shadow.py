@@ -71,3 +71,26 @@ def test_inferred_mapping_fixes_constant_joints(store, hand):
     ds.joints[:, i] = 0.25
     sp = joint_space_of(ds, hand)
     assert "WRJ1" not in sp.active_names and sp.fixed[i] == pytest.approx(0.25)
+
+
+def test_coupled_j1_follows_j2_and_is_not_predicted(hand):
+    from shadowmap.learning.models import Branch, branch_config
+    from shadowmap.learning.variants import Bounded, JointPolicy
+
+    opts = shadowmap.RetargetOptions()
+    active, fixed = opts.joint_roles()
+    sp = JointSpace.from_hand(active, fixed, hand, opts.tied_joints())
+    assert sp.n_active == 18 and not any(n in sp.active_names for n in ("FFJ1", "LFJ1"))
+    q = sp.expand(torch.rand(5, sp.n_active))
+    i = shadowmap.JOINT_NAMES.index
+    for f in ("FF", "MF", "RF", "LF"):
+        assert torch.equal(q[:, i(f + "J1")], q[:, i(f + "J2")])
+    assert JointSpace.from_dict(sp.to_dict()) == sp
+    lo, hi = sp.active_limits()
+    policy = JointPolicy(Branch(branch_config("light"), sp.n_active), Bounded(lo, hi), sp).eval()
+    with torch.no_grad():
+        out = policy(torch.zeros(2, 1, 100, 100))
+    assert out.shape == (2, 24)
+    assert torch.equal(out[:, i("RFJ1")], out[:, i("RFJ2")])
+    with pytest.raises(ValueError, match="tied"):
+        JointSpace.from_hand(active + ["FFJ1"], fixed, hand, opts.tied_joints())

@@ -21,13 +21,17 @@ def r():
     return Retargeter()
 
 
-def random_free(hand, rng, n, distal=0.3491):
-    """Random configurations (wrist 0, J1 fixed) clear of collision by 1 mm."""
+def random_free(hand, rng, n, distal=None):
+    """Random configurations (wrist 0) clear of collision by 1 mm: FF-LF J1 = J2 as the
+    default coupled mapping has them, or every J1 held at ``distal``."""
     out = []
     while len(out) < n:
         q = rng.uniform(hand.lower, hand.upper)
         q[WRIST] = 0.0
-        q[J1] = distal
+        if distal is None:
+            q[J1[:4]] = q[J2[:4]]
+        else:
+            q[J1] = distal
         if hand.min_distance(q) > 1e-3:
             out.append(q)
     return np.array(out)
@@ -76,8 +80,8 @@ def test_cold_round_trip_on_reachable_targets(hand, r, rng):
     assert errs.mean() < 5e-4 and errs.max() < 2e-3, (errs.mean(), errs.max())
 
 
-def smooth_trajectory(hand, rng, keys=4, per=30):
-    k = random_free(hand, rng, keys)
+def smooth_trajectory(hand, rng, keys=4, per=30, distal=None):
+    k = random_free(hand, rng, keys, distal)
     t = np.linspace(0, 1, per, endpoint=False)[:, None]
     return np.concatenate([a + t * (b - a) for a, b in zip(k[:-1], k[1:], strict=True)])
 
@@ -133,16 +137,14 @@ def humanlike(hand, r, truth, rng, noise=0.0):
 
 def test_humanlike_input_is_safe_and_stable(hand, rng):
     r = Retargeter()
-    truth = smooth_trajectory(hand, rng, keys=5)
+    truth = smooth_trajectory(hand, rng, keys=5, distal=0.3491)
     q = r.retarget(humanlike(hand, r, truth, rng))
     assert np.all(np.isfinite(q)) and np.all((q >= hand.lower) & (q <= hand.upper))
     assert np.all(hand.min_distance(q) >= -5e-4)
     # No jumps between neighbouring frames beyond what the input itself does.
     step_in = np.abs(np.diff(truth, axis=0)).max()
     assert np.abs(np.diff(q, axis=0)).max() < 3 * step_in + 0.02
-    # Half a millimetre of sensor noise moves the answer a little. (The paper's
-    # wrist frame takes its y axis from the nearly parallel wrist->middle and
-    # wrist->ring MCP vectors, which amplifies noise about threefold.)
+    # Half a millimetre of sensor noise moves the answer a little.
     r.reset()
     noisy = r.retarget(humanlike(hand, r, truth, rng, noise=0.5))
     assert np.median(np.abs(noisy - q)) < 0.02
@@ -187,7 +189,7 @@ def test_distal_modes(hand, rng):
 
 def test_options_are_typed_and_checked():
     o = RetargetOptions()
-    assert o.distal == "fixed" and o.distal_angle == pytest.approx(0.3491)
+    assert o.distal == "coupled" and o.distal_angle == pytest.approx(0.3491)
     assert o.tip_weight == 1.0 and o.pip_weight == 0.2 and o.direction_weight == 0.2
     with pytest.raises(TypeError, match="unknown retargeting option"):
         Retargeter(tip_wieght=1.0)

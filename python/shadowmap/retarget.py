@@ -90,10 +90,12 @@ class RetargetOptions:
     smoothness: float = _D["smoothness"]
 
     def joint_roles(self) -> tuple[list[str], dict[str, float]]:
-        """Joints this mapping solves (canonical order) and those it holds fixed.
+        """Independent joints this mapping solves (canonical order), and those it holds fixed.
 
         The wrist is always held; ``distal="fixed"`` also holds every J1 (the
-        paper's 17 active joints). Coupled J1s count as active: they move.
+        paper's 17 active joints). Coupled J1s are neither: they follow their
+        J2 (:meth:`tied_joints`), so the default mapping has 18 independent
+        joints (the paper's 17 and THJ1).
         """
         from .hand import JOINT_NAMES
 
@@ -102,7 +104,14 @@ class RetargetOptions:
             fixed.update(
                 {f"{f}J1": float(self.distal_angle) for f in ("FF", "MF", "RF", "LF", "TH")}
             )
-        return [n for n in JOINT_NAMES if n not in fixed], fixed
+        tied = self.tied_joints()
+        return [n for n in JOINT_NAMES if n not in fixed and n not in tied], fixed
+
+    def tied_joints(self) -> dict[str, tuple[str, float]]:
+        """Joints that follow another: ``{joint: (source, ratio)}``, ``q[joint] = ratio * q[source]``."""
+        if self.distal != "coupled":
+            return {}
+        return {f"{f}J1": (f"{f}J2", float(self.coupling_ratio)) for f in ("FF", "MF", "RF", "LF")}
 
     @classmethod
     def of(cls, options: RetargetOptions | None = None, **overrides: Any) -> RetargetOptions:

@@ -161,6 +161,7 @@ class TeachNetPairs:
                 **asdict(options),
                 "active_joints": active,
                 "fixed_joints": fixed,
+                "tied_joints": {k: list(v) for k, v in options.tied_joints().items()},
             },
             "joint_names": list(shadowmap.JOINT_NAMES),
             "keypoint_names": list(shadowmap.KEYPOINT_NAMES),
@@ -218,10 +219,9 @@ class TeachNetPairs:
         reason[few | ~found] = REJECTS.index("empty_human_crop")
         ok = np.flatnonzero(reason < 0)
         kp = np.asarray(keypoints, np.float64)
-        # Cold start per batch: a warm start from another chunk's frames would
-        # make results depend on which worker built what.
-        state["retargeter"].reset()
-        q, diag = state["retargeter"].retarget(kp[ok], return_diagnostics=True)
+        # Every label solved cold and alone: it depends on its own keypoints
+        # only, not on the frames before it or on which worker built what.
+        q, diag = state["retargeter"].retarget(kp[ok], return_diagnostics=True, independent=True)
         q = np.asarray(q, np.float64)
         bad = ~np.asarray(_diag(diag, "collision_free"), bool)
         reason[ok[bad]] = REJECTS.index("not_collision_free")

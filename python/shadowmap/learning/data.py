@@ -56,15 +56,17 @@ def joint_space_of(ds: Dataset, hand: Any = None) -> JointSpace:
     if isinstance(space, JointSpace):
         return space
     active, fixed = getattr(ds, "active_joints", None), getattr(ds, "fixed_joints", None)
+    tied = getattr(ds, "tied_joints", None)
     if active is None or fixed is None:
         opts = _store_attrs(ds).get("retarget_options") or {}
         active, fixed = opts.get("active_joints"), opts.get("fixed_joints")
+        tied = opts.get("tied_joints")
     if active is None or fixed is None:
         joints = getattr(ds, "joints", None)
         if joints is None:
             raise ValueError(f"{type(ds).__name__} tells neither its active joints nor its joints")
         return _inferred_space(np.asarray(joints, np.float64), hand)
-    return JointSpace.from_hand(list(active), fixed, hand)
+    return JointSpace.from_hand(list(active), fixed, hand, tied)
 
 
 def _store_attrs(ds: Dataset) -> dict[str, Any]:

@@ -23,6 +23,9 @@ class JointSpace:
     upper: tuple[float, ...]
     active: tuple[int, ...]  # indices of the predicted joints, ascending
     fixed: tuple[float, ...]  # value of every joint when not predicted
+    # (joint, source, ratio): q[joint] = ratio * q[source], source active (the J1 of a
+    # coupled finger follows its J2); such a joint is neither predicted nor scored.
+    tied: tuple[tuple[int, int, float], ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -52,6 +55,12 @@ class JointSpace:
         ]
         if bad.size:
             raise ValueError(f"fixed values outside the limits for {[self.names[i] for i in bad]}")
+        for j, s, r in self.tied:
+            if j in self.active or s not in self.active or not np.isfinite(r):
+                raise ValueError(
+                    f"JointSpace.tied: {self.names[j]} must be inactive and follow an active "
+                    f"joint by a finite ratio, got source {self.names[s]}, ratio {r}"
+                )
 
     @classmethod
     def build(
@@ -61,8 +70,10 @@ class JointSpace:
         upper: Sequence[float],
         active_names: Sequence[str],
         fixed: Mapping[str, float] | Sequence[float],
+        tied: Mapping[str, Sequence[Any]] | None = None,
     ) -> JointSpace:
         names = tuple(names)
+        tied = dict(tied or {})
         unknown = [a for a in active_names if a not in names]
         if unknown:
             raise ValueError(
@@ -70,7 +81,11 @@ class JointSpace:
             )
         active = tuple(sorted(names.index(a) for a in set(active_names)))
         if isinstance(fixed, Mapping):
-            missing = [n for i, n in enumerate(names) if i not in active and n not in fixed]
+            missing = [
+                n
+                for i, n in enumerate(names)
+                if i not in active and n not in fixed and n not in tied
+            ]
             if missing:
                 raise ValueError(f"no fixed value given for the inactive joints {missing}")
             vals = [
@@ -79,7 +94,13 @@ class JointSpace:
             ]
         else:
             vals = [float(v) for v in fixed]
-        return cls(names, tuple(map(float, lower)), tuple(map(float, upper)), active, tuple(vals))
+        for n in tied:  # a placeholder within limits; expand overwrites it
+            i = names.index(n)
+            vals[i] = float(np.clip(0.0, lower[i], upper[i]))
+        links = tuple((names.index(n), names.index(s), float(r)) for n, (s, r) in tied.items())
+        return cls(
+            names, tuple(map(float, lower)), tuple(map(float, upper)), active, tuple(vals), links
+        )
 
     @classmethod
     def from_hand(
@@ -87,6 +108,7 @@ class JointSpace:
         active_names: Sequence[str],
         fixed: Mapping[str, float] | Sequence[float],
         hand: Any = None,
+        tied: Mapping[str, Sequence[Any]] | None = None,
     ) -> JointSpace:
         """Limits from shadowmap's hand model (ShadowHand() unless one is given)."""
         import shadowmap
@@ -95,7 +117,9 @@ class JointSpace:
         names = list(getattr(hand, "joint_names", shadowmap.JOINT_NAMES))
         lower, upper = np.asarray(hand.lower, float), np.asarray(hand.upper, float)
         order = [names.index(n) for n in shadowmap.JOINT_NAMES]
-        return cls.build(shadowmap.JOINT_NAMES, lower[order], upper[order], active_names, fixed)
+        return cls.build(
+            shadowmap.JOINT_NAMES, lower[order], upper[order], active_names, fixed, tied
+        )
 
     @property
     def active_names(self) -> list[str]:
@@ -123,7 +147,15 @@ class JointSpace:
         full = torch.tensor(self.fixed, dtype=q_active.dtype, device=q_active.device)
         full = full.expand(*q_active.shape[:-1], len(self.names)).clone()
         full[..., list(self.active)] = q_active
-        return full
+        return self.fill_tied(full)
+
+    def fill_tied(self, full: torch.Tensor) -> torch.Tensor:
+        """(..., 24) with every tied joint set from its source (index ops: exports to ONNX)."""
+        if not self.tied:
+            return full
+        dst, src, ratio = zip(*self.tied, strict=True)
+        r = torch.tensor(ratio, dtype=full.dtype, device=full.device)
+        return full.index_copy(-1, torch.tensor(dst, device=full.device), full[..., list(src)] * r)
 
     def select(self, q_full: torch.Tensor) -> torch.Tensor:
         """(N, 24) -> (N, A)."""
@@ -140,6 +172,7 @@ class JointSpace:
             "upper": list(self.upper),
             "active": list(self.active),
             "fixed": list(self.fixed),
+            "tied": [list(t) for t in self.tied],
         }
 
     @classmethod
@@ -151,6 +184,7 @@ class JointSpace:
                 tuple(map(float, d["upper"])),
                 tuple(map(int, d["active"])),
                 tuple(map(float, d["fixed"])),
+                tuple((int(j), int(s), float(r)) for j, s, r in d.get("tied", ())),
             )
         except KeyError as e:
             raise ValueError(f"joint space record lacks the field {e}") from None

@@ -152,11 +152,20 @@ class JointPolicy(nn.Module):
         self.branch, self.bound = branch, bound
         self.register_buffer("fixed", torch.tensor(space.fixed, dtype=torch.float32))
         self.register_buffer("active", torch.tensor(space.active, dtype=torch.long))
+        dst, src, ratio = zip(*space.tied, strict=True) if space.tied else ((), (), ())
+        self.register_buffer("tied", torch.tensor(dst, dtype=torch.long))
+        self.register_buffer("tied_source", torch.tensor(src, dtype=torch.long))
+        self.register_buffer("tied_ratio", torch.tensor(ratio, dtype=torch.float32))
+        self.has_tied = bool(space.tied)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         q = self.bound(self.branch(x))
-        full = self.fixed.unsqueeze(0).repeat(x.shape[0], 1)
-        return full.index_copy(1, self.active, q)
+        full = self.fixed.unsqueeze(0).repeat(x.shape[0], 1).index_copy(1, self.active, q)
+        if self.has_tied:  # coupled J1 = ratio * J2
+            full = full.index_copy(
+                1, self.tied, full.index_select(1, self.tied_source) * self.tied_ratio
+            )
+        return full
 
 
 class KeypointNet(nn.Module):

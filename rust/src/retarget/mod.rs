@@ -52,7 +52,8 @@ pub struct RetargetOptions {
 impl Default for RetargetOptions {
     fn default() -> Self {
         RetargetOptions {
-            distal: Distal::Fixed,
+            // The real hand's coupling (J1 <= J2; docs/mapping.md), not TeachNet's stiff J1.
+            distal: Distal::Coupled,
             distal_angle: 0.3491,
             coupling_ratio: 1.0,
             wrist: [0.0, 0.0],
