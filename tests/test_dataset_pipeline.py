@@ -37,10 +37,10 @@ def test_pairs_are_valid_robot_commands(built):
     assert q.shape == (48, 24) and np.isfinite(q).all()
     assert (q >= hand.lower - 1e-6).all() and (q <= hand.upper + 1e-6).all()
     assert (hand.min_distance(q) > -0.0005).all()
-    # The default mapping: 18 independent joints (the paper's 17 and THJ1), wrist
-    # held, FF-LF J1 = J2 as the real hand's tendon couples them (J1 <= J2).
+    # The default mapping: the paper's 17 independent joints, wrist and THJ1 held,
+    # FF-LF J1 = J2 as the real hand's tendon couples them (J1 <= J2).
     opts = attrs["retarget_options"]
-    assert len(opts["active_joints"]) == 18 and "THJ1" in opts["active_joints"]
+    assert len(opts["active_joints"]) == 17 and "THJ1" in opts["fixed_joints"]
     for name, value in opts["fixed_joints"].items():
         np.testing.assert_allclose(q[:, shadowmap.JOINT_NAMES.index(name)], value, atol=1e-6)
     assert sorted(opts["tied_joints"]) == ["FFJ1", "LFJ1", "MFJ1", "RFJ1"]

@@ -80,7 +80,7 @@ def test_coupled_j1_follows_j2_and_is_not_predicted(hand):
     opts = shadowmap.RetargetOptions()
     active, fixed = opts.joint_roles()
     sp = JointSpace.from_hand(active, fixed, hand, opts.tied_joints())
-    assert sp.n_active == 18 and not any(n in sp.active_names for n in ("FFJ1", "LFJ1"))
+    assert sp.n_active == 17 and not any(n in sp.active_names for n in ("FFJ1", "LFJ1"))
     q = sp.expand(torch.rand(5, sp.n_active))
     i = shadowmap.JOINT_NAMES.index
     for f in ("FF", "MF", "RF", "LF"):

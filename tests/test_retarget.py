@@ -22,14 +22,15 @@ def r():
 
 
 def random_free(hand, rng, n, distal=None):
-    """Random configurations (wrist 0) clear of collision by 1 mm: FF-LF J1 = J2 as the
-    default coupled mapping has them, or every J1 held at ``distal``."""
+    """Random configurations (wrist 0) clear of collision by 1 mm: FF-LF J1 = J2 and
+    THJ1 0.3491 as the default coupled mapping has them, or every J1 at ``distal``."""
     out = []
     while len(out) < n:
         q = rng.uniform(hand.lower, hand.upper)
         q[WRIST] = 0.0
         if distal is None:
             q[J1[:4]] = q[J2[:4]]
+            q[J1[4]] = 0.3491
         else:
             q[J1] = distal
         if hand.min_distance(q) > 1e-3:
@@ -179,11 +180,13 @@ def test_distal_modes(hand, rng):
             t[:, J1] = 0.2
         elif mode == "coupled":
             t[:, J1[:4]] = t[:, J2[:4]]
+            t[:, J1[4]] = 0.2
         q = r.retarget(to_camera(r.robot_keypoints(t)))
         if mode == "fixed":
             np.testing.assert_array_equal(q[:, J1], 0.2)
         if mode == "coupled":
             np.testing.assert_allclose(q[:, J1[:4]], q[:, J2[:4]], atol=1e-12)
+            np.testing.assert_array_equal(q[:, J1[4]], 0.2)
         assert tip_error(hand, q, t).max() < 2e-3, mode
 
 

@@ -32,8 +32,9 @@ class RetargetOptions:
     Mapping:
         distal: ``"fixed"`` holds every J1 (thumb too) at ``distal_angle``
             (TeachNet's stiff fingertips); ``"coupled"`` ties FF/MF/RF/LF
-            ``J1 = coupling_ratio * J2`` (one tendon; J1 <= J2 as ratio <= 1),
-            thumb J1 free; ``"free"`` solves every J1.
+            ``J1 = coupling_ratio * J2`` (one tendon; J1 <= J2 as ratio <= 1)
+            and holds THJ1 at ``distal_angle`` (the default: what the real hand
+            accepts; docs/mapping.md); ``"free"`` solves every J1.
         wrist: (WRJ2, WRJ1) held, rad.
         tip_weight, pip_weight, dip_weight, mcp_weight, direction_weight:
             weights multiplying squared goal errors: fingertip and PIP/DIP
@@ -93,22 +94,19 @@ class RetargetOptions:
         """Independent joints this mapping solves (canonical order), and those it holds fixed.
 
         The wrist is always held; ``distal="fixed"`` also holds every J1 (the
-        paper's 17 active joints). Coupled J1s are neither: they follow their
-        J2 (:meth:`tied_joints`), so the default mapping has 18 independent
-        joints (the paper's 17 and THJ1).
+        paper's 17 active joints). ``"coupled"`` holds THJ1; the other J1s
+        follow their J2 (:meth:`tied_joints`), so it has the same 17.
         """
         from .hand import JOINT_NAMES
 
         fixed = {"WRJ2": float(self.wrist[0]), "WRJ1": float(self.wrist[1])}
-        if self.distal == "fixed":
-            fixed.update(
-                {f"{f}J1": float(self.distal_angle) for f in ("FF", "MF", "RF", "LF", "TH")}
-            )
+        held = {"fixed": ("FF", "MF", "RF", "LF", "TH"), "coupled": ("TH",)}.get(self.distal, ())
+        fixed.update({f"{f}J1": float(self.distal_angle) for f in held})
         tied = self.tied_joints()
         return [n for n in JOINT_NAMES if n not in fixed and n not in tied], fixed
 
     def tied_joints(self) -> dict[str, tuple[str, float]]:
-        """Joints that follow another: ``{joint: (source, ratio)}``, ``q[joint] = ratio * q[source]``."""
+        """Joints that follow another: ``{joint: (source, ratio)}``, q[joint] = ratio * q[source]."""
         if self.distal != "coupled":
             return {}
         return {f"{f}J1": (f"{f}J2", float(self.coupling_ratio)) for f in ("FF", "MF", "RF", "LF")}

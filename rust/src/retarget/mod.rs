@@ -28,7 +28,8 @@ pub enum Distal {
     /// Held at `distal_angle` (TeachNet's stiff BioTac fingertips), thumb too.
     Fixed,
     /// FF/MF/RF/LF: `J1 = coupling_ratio * J2` (one tendon, J1 <= J2 for a
-    /// ratio <= 1); the thumb's J1 is free.
+    /// ratio <= 1); THJ1 held at `distal_angle` as in TeachNet: from the short
+    /// distal segment its label is the least stable of all (docs/mapping.md).
     Coupled,
     Free,
 }
@@ -183,16 +184,16 @@ impl Engine {
         }
         for (j1, j2) in DISTAL {
             let (d1, d2) = (m.dof_index(j1)?, m.dof_index(j2)?);
-            match opts.distal {
-                Distal::Fixed => {
+            match (opts.distal, j1) {
+                (Distal::Fixed, _) | (Distal::Coupled, "THJ1") => {
                     base[d1] = opts.distal_angle;
                     free[d1] = false;
                 }
-                Distal::Coupled if j1 != "THJ1" => {
+                (Distal::Coupled, _) => {
                     free[d1] = false;
                     ties.push((d1, d2, opts.coupling_ratio));
                 }
-                _ => {}
+                (Distal::Free, _) => {}
             }
         }
         for d in 0..m.dof() {
@@ -346,13 +347,13 @@ impl Engine {
         }
         for (j1, j2) in DISTAL {
             if let (Ok(d1), Ok(d2)) = (m.dof_index(j1), m.dof_index(j2)) {
-                match self.opts.distal {
-                    Distal::Fixed => free[d1] = false,
-                    Distal::Coupled if j1 != "THJ1" => {
+                match (self.opts.distal, j1) {
+                    (Distal::Fixed, _) | (Distal::Coupled, "THJ1") => free[d1] = false,
+                    (Distal::Coupled, _) => {
                         free[d1] = false;
                         ties.push((d1, d2, self.opts.coupling_ratio));
                     }
-                    _ => {}
+                    (Distal::Free, _) => {}
                 }
             }
         }
