@@ -106,7 +106,7 @@ class RetargetOptions:
         return [n for n in JOINT_NAMES if n not in fixed and n not in tied], fixed
 
     def tied_joints(self) -> dict[str, tuple[str, float]]:
-        """Joints that follow another: ``{joint: (source, ratio)}``, q[joint] = ratio * q[source]."""
+        """Joints that follow another: ``{joint: (source, ratio)}``, q[joint] = ratio * q[src]."""
         if self.distal != "coupled":
             return {}
         return {f"{f}J1": (f"{f}J2", float(self.coupling_ratio)) for f in ("FF", "MF", "RF", "LF")}
