@@ -2,7 +2,8 @@
 
 Items are dicts: ``human`` (1, H, W) float32, ``robot`` (1, H, W) float32
 (or (V, H, W) with ``view="all"``), ``joints`` (24,) float32, canonical
-order, ``human_keypoints`` (21, 3) float32 mm camera frame,
+order, ``human_keypoints`` (21, 3) float32 mm camera frame, ``human_center``
+(3,) float32 the crop centre, mm camera frame,
 ``human_crop_keypoints`` (21, 2) float32 the same in crop pixels (u, v),
 ``human_crop_depth`` (21,) float32 their depths in the crop's encoding,
 ``robot_keypoints`` (20, 3) float32 m palm frame, plus ``view`` and
@@ -232,6 +233,7 @@ class PairDataset(torch.utils.data.Dataset):
             "robot": robot_t,
             "joints": torch.from_numpy(self.joints[items]),
             "human_keypoints": torch.from_numpy(hkp),
+            "human_center": torch.from_numpy(self.center[items].astype(np.float32)),
             "human_crop_keypoints": torch.from_numpy(
                 crop_pixels(hkp, self.center[items], self.cube_xy_mm, w)
             ),

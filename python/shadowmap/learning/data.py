@@ -191,6 +191,7 @@ class FakePairs(Dataset):
             "robot": torch.from_numpy(self._render(u, "robot", rng)),
             "joints": torch.from_numpy(q.astype(np.float32)),
             "human_keypoints": torch.from_numpy(kp.astype(np.float32) + 500),
+            "human_center": torch.full((3,), 500.0),
             "robot_keypoints": torch.from_numpy((u @ self._kp_r).reshape(20, 3).astype(np.float32)),
             "human_crop_keypoints": torch.from_numpy((50.0 + kp[:, :2] / 8.0).astype(np.float32)),
             "human_crop_depth": torch.from_numpy((kp[:, 2] / 125.0).astype(np.float32)),

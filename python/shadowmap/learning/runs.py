@@ -22,7 +22,7 @@ from shadowmap.data.bighand import BIGHAND_JOINTS
 
 from .joints import JointSpace
 from .models import BranchConfig, branch_config
-from .variants import HANDIK, KeypointNet, TeachNet, get_variant
+from .variants import HANDIK, KEYPOSE, KeypointNet, TeachNet, get_variant
 
 CONFIG_FILE, LOG_FILE, LAST, BEST = "config.json", "log.csv", "last.pt", "best.pt"
 DONE_FILE = "done.json"  # written when training ended normally (epochs, patience or budget)
@@ -38,6 +38,10 @@ def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw
     cfg = branch_config(model) if isinstance(model, str) else model
     if variant == HANDIK:
         return KeypointNet(cfg, scale_mm=kw.get("keypoint_scale_mm", 125.0))
+    if variant == KEYPOSE:
+        from .keypose import Keypose
+
+        return Keypose(space, upright=kw.get("upright", True))
     return TeachNet(
         get_variant(variant),
         cfg,

@@ -17,14 +17,14 @@ from pathlib import Path
 from .config import TrainConfig
 from .joints import JointSpace
 from .runs import TEACHER_DIR, load_run
-from .variants import HANDIK, TeachNet, get_variant
+from .variants import VARIANTS, TeachNet, get_variant
 
 AUTO_TEACHER = "auto"  # `teacher` value: train one first, into the run's TEACHER_DIR
 
 
 def uses_teacher(cfg: TrainConfig) -> bool:
     """A frozen teacher is used by two-branch variants whenever `teacher` is set."""
-    if not cfg.teacher or cfg.variant == HANDIK:
+    if not cfg.teacher or cfg.variant not in VARIANTS:  # HandIK, Keypose: no robot branch
         return False
     if get_variant(cfg.variant).two_branch:
         return True

@@ -181,6 +181,8 @@ class Trainer:
         return torch.optim.lr_scheduler.LambdaLR(self.opt, factor)
 
     def _input_keys(self) -> list[str]:
+        if hasattr(self.model, "input_keys"):  # a family that owns its losses
+            return list(self.model.input_keys)
         if self.cfg.variant == HANDIK:
             return ["human", "human_keypoints"]
         v = self.model.variant
@@ -195,6 +197,8 @@ class Trainer:
     # -- one optimisation step ---------------------------------------------------------
     def _losses(self, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         cfg = self.cfg
+        if hasattr(self.model, "losses"):
+            return self.model.losses(self.net(b["human"]), b)
         if cfg.variant == HANDIK:
             m = self.model
             pred = self.net(b["human"]) / m.scale_mm

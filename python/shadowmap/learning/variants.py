@@ -50,8 +50,9 @@ VARIANTS: dict[str, Variant] = {
     )
 }
 HANDIK = "handik"
+KEYPOSE = "keypose"  # dense keypoints, then a learned joint head (learning/keypose.py)
 SINGLE_ROBOT = "single-robot"  # the teacher
-ALL_VARIANTS = (*VARIANTS, HANDIK)
+ALL_VARIANTS = (*VARIANTS, HANDIK, KEYPOSE)
 
 
 def get_variant(name: str) -> Variant:

@@ -1,0 +1,179 @@
+"""Keypose: a dense 3-D keypoint estimator, then a learned keypoint-to-joint head.
+
+Why two stages: the robot joint labels are a smooth function of the 21 human
+keypoints in the palm frame (an MLP on exact keypoints scores 91 % of frames
+within 0.1 rad), and retargeting noisy keypoints by IK throws most of that
+away (docs/mapping.md); so the network estimates keypoints, and a head that
+was trained on the estimator's own predictions maps them to joints.
+
+- :class:`DenseKeypoints`: the crop is turned hand-up (:class:`Upright`), a
+  small residual CNN gives a 25x25 feature map, and every feature pixel votes
+  for every keypoint: a weight and a 3-D offset from the pixel's own position
+  (its crop coordinates and depth). A keypoint is the softmax-weighted mean of
+  the votes (the A2J / AWR family: translation-equivariant, no fully
+  connected regressor to learn the geometry). Output: keypoints relative to
+  the crop centre, in half-cube units (mm / 125), turned back to the crop's
+  axes (x right, y down, z away from the camera).
+- :class:`JointHead`: the keypoints in a palm frame built in the graph
+  (wrist; index, middle and ring MCPs), an MLP, joints squashed into limits.
+- :class:`Keypose`: both, with the TeachNet-run interface (``human``,
+  ``policy("human")``) so evaluation, export and teleop treat it as any run.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from shadowmap.data.bighand import BIGHAND_JOINTS
+from shadowmap.data.crop import DEFAULT_CROP
+
+from .joints import JointSpace
+from .models import CROP, Bounded, ResidualBlock
+from .upright import Upright, warp
+from .variants import JointPolicy
+
+KEYPOINTS = len(BIGHAND_JOINTS)
+HALF_CUBE_MM = DEFAULT_CROP.cube[2] / 2.0  # keypoint unit: the crop's depth encoding
+STRIDE = 4  # crop pixels per feature pixel
+# the fitted palm frame's points (rust/src/retarget/mapping.rs, PALM_POINTS)
+WRIST, IMCP, MMCP, RMCP = (BIGHAND_JOINTS.index(n) for n in ("Wrist", "IMCP", "MMCP", "RMCP"))
+
+
+class DenseKeypoints(nn.Module):
+    """(N, 1, 100, 100) normalised crops -> (N, 21, 3) keypoints, crop centre at 0, mm / 125."""
+
+    def __init__(self, width: int = 32, upright: bool = True) -> None:
+        super().__init__()
+        w = width
+        self.stem = nn.Sequential(
+            nn.Conv2d(1, w // 2, 5, stride=2, padding=2, bias=False),  # 50 x 50
+            nn.BatchNorm2d(w // 2),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(w // 2, w, 3, stride=2, padding=1, bias=False),  # 25 x 25
+            nn.BatchNorm2d(w),
+            nn.ReLU(inplace=True),
+        )
+        self.body = nn.Sequential(
+            ResidualBlock(w, w),
+            ResidualBlock(w, 2 * w),
+            Dilated(2 * w, 2),
+            Dilated(2 * w, 4),
+        )
+        self.votes = nn.Conv2d(2 * w, KEYPOINTS * 4, 1)
+        self.upright = Upright(CROP) if upright else None
+        n = CROP // STRIDE
+        c = (n - 1) / 2.0
+        ax = (torch.arange(n, dtype=torch.float32) - c) / c * ((CROP - STRIDE) / CROP)
+        v, u = torch.meshgrid(ax, ax, indexing="ij")
+        # feature pixel centres in half-cube units (the crop spans -1..1)
+        self.register_buffer("uv", torch.stack([u.reshape(-1), v.reshape(-1)], 0), persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n = x.shape[0]
+        if self.upright is not None:
+            r = self.upright.rotation(x)  # R h = up; the turned crop shows input pixel R^T p'
+            x = warp(x, self.upright.grid, r)
+        f = self.votes(self.body(self.stem(x)))  # (N, 84, 25, 25)
+        f = f.reshape(n, KEYPOINTS, 4, -1).float()
+        w = torch.softmax(f[:, :, 0], dim=-1)  # (N, 21, P)
+        depth = F.avg_pool2d(x.float(), STRIDE).reshape(n, 1, -1)  # (N, 1, P), background 1
+        pos = torch.cat([self.uv.expand(n, 2, -1), depth], 1)  # (N, 3, P)
+        kp = ((pos[:, None] + f[:, :, 1:]) * w[:, :, None]).sum(-1)  # (N, 21, 3)
+        if self.upright is not None:  # back to the crop's axes: p = R^T p'
+            kp = torch.cat([kp[..., :2] @ r, kp[..., 2:]], -1)
+        return kp
+
+
+class Dilated(nn.Module):
+    """A residual dilated 3x3 conv: context across the hand at 25x25."""
+
+    def __init__(self, c: int, d: int) -> None:
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(c, c, 3, padding=d, dilation=d, bias=False),
+            nn.BatchNorm2d(c),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.relu(x + self.body(x))
+
+
+def palm_frame(kp: torch.Tensor) -> torch.Tensor:
+    """(N, 21, 3) keypoints -> the same in a palm frame: wrist at 0, z to the mean of
+    the index, middle and ring MCPs, x from ring to index MCP (Gram-Schmidt: plain
+    tensor ops, so it exports). Well conditioned: a 44 mm baseline across the palm."""
+    w = kp[:, WRIST]
+    z = kp[:, [IMCP, MMCP, RMCP]].mean(1) - w
+    z = z / torch.linalg.vector_norm(z, dim=-1, keepdim=True).clamp_min(1e-6)
+    a = kp[:, IMCP] - kp[:, RMCP]
+    x = a - (a * z).sum(-1, keepdim=True) * z
+    x = x / torch.linalg.vector_norm(x, dim=-1, keepdim=True).clamp_min(1e-6)
+    y = torch.cross(z, x, dim=-1)
+    rot = torch.stack([x, y, z], 1)  # rows: the frame's axes
+    return (kp - w[:, None]) @ rot.transpose(1, 2)
+
+
+class JointHead(nn.Module):
+    """(N, 21, 3) keypoints (mm / 125) -> (N, A) active joints within limits."""
+
+    def __init__(self, space: JointSpace, hidden: int = 512, layers: int = 3) -> None:
+        super().__init__()
+        mods: list[nn.Module] = []
+        d = 3 * KEYPOINTS
+        for _ in range(layers):
+            mods += [nn.Linear(d, hidden), nn.LayerNorm(hidden), nn.GELU()]
+            d = hidden
+        mods.append(nn.Linear(d, space.n_active))
+        self.mlp = nn.Sequential(*mods)
+        self.bound = Bounded(*space.active_limits())
+
+    def forward(self, kp: torch.Tensor) -> torch.Tensor:
+        return self.bound(self.mlp(palm_frame(kp).reshape(kp.shape[0], -1) * 4.0))
+
+
+class _Chain(nn.Module):
+    """crop -> keypoints -> active joints (the ``branch`` a JointPolicy wraps)."""
+
+    def __init__(self, keypoints: DenseKeypoints, head: JointHead) -> None:
+        super().__init__()
+        self.keypoints, self.head = keypoints, head
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head.mlp(palm_frame(self.keypoints(x)).reshape(x.shape[0], -1) * 4.0)
+
+
+class Keypose(nn.Module):
+    """The model of the ``keypose`` variant; one human branch, no robot branch.
+
+    Trained with both losses at once: the estimator on the true keypoints, the
+    head on the estimator's current predictions (detached), so the head learns
+    the error the estimator really makes.
+    """
+
+    robot = None
+    input_keys = ("human", "joints", "human_keypoints", "human_center")
+
+    def __init__(self, space: JointSpace, width: int = 32, upright: bool = True) -> None:
+        super().__init__()
+        self.space = space
+        self.keypoints = DenseKeypoints(width, upright)
+        self.head = JointHead(space)
+        self.human = _Chain(self.keypoints, self.head)
+
+    def forward(self, human: torch.Tensor, robot: torch.Tensor | None = None) -> dict:
+        kp = self.keypoints(human)
+        return {"keypoints": kp, "q_human": self.head(kp.detach())}
+
+    def losses(self, out: dict, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        target = (b["human_keypoints"] - b["human_center"][:, None]) / HALF_CUBE_MM
+        return {
+            "keypoints": F.smooth_l1_loss(out["keypoints"], target.float(), beta=0.02),
+            "joints": F.mse_loss(out["q_human"], self.space.select(b["joints"]).float()),
+        }
+
+    def policy(self, side: str = "human") -> JointPolicy:
+        if side != "human":
+            raise ValueError("keypose has only a human branch")
+        return JointPolicy(self.human, self.head.bound, self.space)
