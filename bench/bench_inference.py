@@ -1,6 +1,6 @@
 """Inference latency of the deployable human branch at batch 1 (CPU; GPU when present).
 
-    PYTHONPATH=python python bench/bench_inference.py [--threads 1 2] [--models light faithful]
+    PYTHONPATH=python python bench/bench_inference.py [--threads 1 2] [--models keypose light]
 
 Reports median and 90th-percentile milliseconds per frame for PyTorch eager
 (NCHW and channels_last) and ONNX Runtime, on untrained weights (latency does
@@ -19,6 +19,7 @@ import torch
 
 from shadowmap.learning.data import toy_space
 from shadowmap.learning.export import export_onnx
+from shadowmap.learning.keypose import Keypose
 from shadowmap.learning.models import branch_config, count_params
 from shadowmap.learning.variants import TeachNet, get_variant
 
@@ -37,7 +38,11 @@ def timeit(fn, warmup: int, reps: int) -> tuple[float, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--models", nargs="+", default=["light", "faithful"])
+    ap.add_argument(
+        "--models", nargs="+", default=["light", "faithful", "keypose"],
+        choices=["light", "faithful", "keypose"],
+        help="TeachNet branch sizes, or keypose (learning/keypose.py)",
+    )  # fmt: skip
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--reps", type=int, default=200)
     ap.add_argument(
@@ -49,13 +54,16 @@ def main() -> None:
     print(f"torch {torch.__version__}, {torch.get_num_threads()} default threads")
     for name in args.models:
         torch.manual_seed(0)
-        policy = TeachNet(
-            get_variant("single-human"), branch_config(name), toy_space(), upright=args.upright
-        ).policy()
+        if name == "keypose":
+            policy = Keypose(toy_space(), upright=args.upright).policy()
+        else:
+            policy = TeachNet(
+                get_variant("single-human"), branch_config(name), toy_space(), upright=args.upright
+            ).policy()
         policy.eval()
         turn = "with Upright" if args.upright else "no Upright"
         print(f"\n{name} ({turn}): {count_params(policy) / 1e6:.2f} M parameters")
-        reps = args.reps if name == "light" else max(args.reps // 5, 20)
+        reps = args.reps if name != "faithful" else max(args.reps // 5, 20)
         onnx_path = Path(tempfile.mkdtemp()) / "p.onnx"
         export_onnx(policy, onnx_path)
         for th in args.threads:
