@@ -21,13 +21,18 @@ def r():
     return Retargeter()
 
 
-def random_free(hand, rng, n, distal=0.3491):
-    """Random configurations (wrist 0, J1 fixed) clear of collision by 1 mm."""
+def random_free(hand, rng, n, distal=None):
+    """Random configurations (wrist 0) clear of collision by 1 mm: FF-LF J1 = J2 and
+    THJ1 0.3491 as the default coupled mapping has them, or every J1 at ``distal``."""
     out = []
     while len(out) < n:
         q = rng.uniform(hand.lower, hand.upper)
         q[WRIST] = 0.0
-        q[J1] = distal
+        if distal is None:
+            q[J1[:4]] = q[J2[:4]]
+            q[J1[4]] = 0.3491
+        else:
+            q[J1] = distal
         if hand.min_distance(q) > 1e-3:
             out.append(q)
     return np.array(out)
@@ -76,8 +81,8 @@ def test_cold_round_trip_on_reachable_targets(hand, r, rng):
     assert errs.mean() < 5e-4 and errs.max() < 2e-3, (errs.mean(), errs.max())
 
 
-def smooth_trajectory(hand, rng, keys=4, per=30):
-    k = random_free(hand, rng, keys)
+def smooth_trajectory(hand, rng, keys=4, per=30, distal=None):
+    k = random_free(hand, rng, keys, distal)
     t = np.linspace(0, 1, per, endpoint=False)[:, None]
     return np.concatenate([a + t * (b - a) for a, b in zip(k[:-1], k[1:], strict=True)])
 
@@ -133,16 +138,14 @@ def humanlike(hand, r, truth, rng, noise=0.0):
 
 def test_humanlike_input_is_safe_and_stable(hand, rng):
     r = Retargeter()
-    truth = smooth_trajectory(hand, rng, keys=5)
+    truth = smooth_trajectory(hand, rng, keys=5, distal=0.3491)
     q = r.retarget(humanlike(hand, r, truth, rng))
     assert np.all(np.isfinite(q)) and np.all((q >= hand.lower) & (q <= hand.upper))
     assert np.all(hand.min_distance(q) >= -5e-4)
     # No jumps between neighbouring frames beyond what the input itself does.
     step_in = np.abs(np.diff(truth, axis=0)).max()
     assert np.abs(np.diff(q, axis=0)).max() < 3 * step_in + 0.02
-    # Half a millimetre of sensor noise moves the answer a little. (The paper's
-    # wrist frame takes its y axis from the nearly parallel wrist->middle and
-    # wrist->ring MCP vectors, which amplifies noise about threefold.)
+    # Half a millimetre of sensor noise moves the answer a little.
     r.reset()
     noisy = r.retarget(humanlike(hand, r, truth, rng, noise=0.5))
     assert np.median(np.abs(noisy - q)) < 0.02
@@ -177,17 +180,19 @@ def test_distal_modes(hand, rng):
             t[:, J1] = 0.2
         elif mode == "coupled":
             t[:, J1[:4]] = t[:, J2[:4]]
+            t[:, J1[4]] = 0.2
         q = r.retarget(to_camera(r.robot_keypoints(t)))
         if mode == "fixed":
             np.testing.assert_array_equal(q[:, J1], 0.2)
         if mode == "coupled":
             np.testing.assert_allclose(q[:, J1[:4]], q[:, J2[:4]], atol=1e-12)
+            np.testing.assert_array_equal(q[:, J1[4]], 0.2)
         assert tip_error(hand, q, t).max() < 2e-3, mode
 
 
 def test_options_are_typed_and_checked():
     o = RetargetOptions()
-    assert o.distal == "fixed" and o.distal_angle == pytest.approx(0.3491)
+    assert o.distal == "coupled" and o.distal_angle == pytest.approx(0.3491)
     assert o.tip_weight == 1.0 and o.pip_weight == 0.2 and o.direction_weight == 0.2
     with pytest.raises(TypeError, match="unknown retargeting option"):
         Retargeter(tip_wieght=1.0)
@@ -269,3 +274,52 @@ def test_batches_do_not_depend_on_thread_count(hand, rng, tmp_path):
         outs.append(np.load(path))
     assert kp.shape[0] > 256  # spans several chunks
     np.testing.assert_array_equal(outs[0], outs[1])
+
+
+def test_fitted_palm_frame_maps_the_robot_onto_itself(hand, r, rng):
+    truth = random_free(hand, rng, 20)
+    palm = r.robot_keypoints(truth)
+    for frame in ("fit", "paper"):
+        got = Retargeter(palm_frame=frame).palm_keypoints(to_camera(palm))
+        # Same points, wrist at the origin; the palm frame is the robot's own.
+        fingers = [2, 3, 4]  # IMCP, MMCP, RMCP are rigid with the palm
+        np.testing.assert_allclose(got[:, fingers], palm[:, fingers], atol=1e-6)
+        np.testing.assert_allclose(got, palm, atol=1e-6)
+
+
+def test_fitted_palm_frame_is_far_less_noise_sensitive_than_the_papers(hand):
+    from shadowmap.data.synthetic import SyntheticHands
+
+    kp = SyntheticHands(seed=5, noise=None).ground_truth(0, 300).keypoints
+    noisy = kp + np.random.default_rng(0).normal(0.0, 0.5, kp.shape)
+    moved = {}
+    for frame in ("fit", "paper"):
+        rt = Retargeter(palm_frame=frame)
+        q0, q1 = rt.retarget(kp, independent=True), rt.retarget(noisy, independent=True)
+        moved[frame] = (np.abs(q1 - q0).max(axis=1) > 0.1).mean()
+    # Measured on 1,500 frames (bench/label_stability.py): 4.7 % against 18.7 %.
+    assert moved["fit"] < 0.5 * moved["paper"], moved
+
+
+def test_independent_labels_depend_on_their_own_frame_only(hand):
+    from shadowmap.data.synthetic import SyntheticHands
+
+    kp = SyntheticHands(seed=2, noise=None).ground_truth(0, 40).keypoints
+    r = Retargeter()
+    q = r.retarget(kp, independent=True)
+    perm = np.random.default_rng(1).permutation(len(kp))
+    np.testing.assert_array_equal(r.retarget(kp[perm], independent=True), q[perm])
+    # Each equals a cold solve of that frame alone, and the stream keeps its warm start.
+    r.previous = q[3]
+    for i in (0, 17):
+        np.testing.assert_array_equal(r.retarget(kp[i : i + 1], independent=True)[0], q[i])
+        np.testing.assert_array_equal(r.retarget(kp[i], independent=True), q[i])
+    np.testing.assert_array_equal(r.previous, q[3])
+    cold = Retargeter()
+    np.testing.assert_array_equal(cold.retarget(kp[5]), q[5])
+
+
+def test_palm_frame_option_is_checked():
+    assert RetargetOptions().palm_frame == "fit"
+    with pytest.raises(ShadowmapError, match="palm_frame"):
+        Retargeter(palm_frame="wrist")

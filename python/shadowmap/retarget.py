@@ -32,8 +32,9 @@ class RetargetOptions:
     Mapping:
         distal: ``"fixed"`` holds every J1 (thumb too) at ``distal_angle``
             (TeachNet's stiff fingertips); ``"coupled"`` ties FF/MF/RF/LF
-            ``J1 = coupling_ratio * J2`` (one tendon; J1 <= J2 as ratio <= 1),
-            thumb J1 free; ``"free"`` solves every J1.
+            ``J1 = coupling_ratio * J2`` (one tendon; J1 <= J2 as ratio <= 1)
+            and holds THJ1 at ``distal_angle`` (the default: what the real hand
+            accepts; docs/mapping.md); ``"free"`` solves every J1.
         wrist: (WRJ2, WRJ1) held, rad.
         tip_weight, pip_weight, dip_weight, mcp_weight, direction_weight:
             weights multiplying squared goal errors: fingertip and PIP/DIP
@@ -48,6 +49,11 @@ class RetargetOptions:
             robot's knuckle (LF: the point of its LFJ5 circle the human
             wrist->MCP ray hits); ``"wrist"`` is the paper's
             wrist->MCP direction at the robot's length.
+        palm_frame: ``"fit"`` turns the human hand by the rotation that best
+            aligns its wrist and four finger MCPs with the robot's (least
+            squares); ``"paper"`` is TeachNet's frame from the wrist, middle
+            and ring MCPs, which swings with millimetres of keypoint noise
+            (docs/mapping.md).
         mirror: mirror camera x first (left hand in, right Shadow hand out).
     Solver:
         collision: separate self-colliding results (coupled re-solve with
@@ -72,6 +78,7 @@ class RetargetOptions:
     mcp_weight: float = _D["mcp_weight"]
     direction_weight: float = _D["direction_weight"]
     anchor: Literal["knuckle", "wrist"] = _D["anchor"]
+    palm_frame: Literal["fit", "paper"] = _D["palm_frame"]
     replace_lengths: bool = _D["replace_lengths"]
     mirror: bool = _D["mirror"]
     collision: bool = _D["collision"]
@@ -84,19 +91,25 @@ class RetargetOptions:
     smoothness: float = _D["smoothness"]
 
     def joint_roles(self) -> tuple[list[str], dict[str, float]]:
-        """Joints this mapping solves (canonical order) and those it holds fixed.
+        """Independent joints this mapping solves (canonical order), and those it holds fixed.
 
         The wrist is always held; ``distal="fixed"`` also holds every J1 (the
-        paper's 17 active joints). Coupled J1s count as active: they move.
+        paper's 17 active joints). ``"coupled"`` holds THJ1; the other J1s
+        follow their J2 (:meth:`tied_joints`), so it has the same 17.
         """
         from .hand import JOINT_NAMES
 
         fixed = {"WRJ2": float(self.wrist[0]), "WRJ1": float(self.wrist[1])}
-        if self.distal == "fixed":
-            fixed.update(
-                {f"{f}J1": float(self.distal_angle) for f in ("FF", "MF", "RF", "LF", "TH")}
-            )
-        return [n for n in JOINT_NAMES if n not in fixed], fixed
+        held = {"fixed": ("FF", "MF", "RF", "LF", "TH"), "coupled": ("TH",)}.get(self.distal, ())
+        fixed.update({f"{f}J1": float(self.distal_angle) for f in held})
+        tied = self.tied_joints()
+        return [n for n in JOINT_NAMES if n not in fixed and n not in tied], fixed
+
+    def tied_joints(self) -> dict[str, tuple[str, float]]:
+        """Joints that follow another: ``{joint: (source, ratio)}``, q[joint] = ratio * q[src]."""
+        if self.distal != "coupled":
+            return {}
+        return {f"{f}J1": (f"{f}J2", float(self.coupling_ratio)) for f in ("FF", "MF", "RF", "LF")}
 
     @classmethod
     def of(cls, options: RetargetOptions | None = None, **overrides: Any) -> RetargetOptions:
@@ -190,23 +203,44 @@ class Retargeter:
         self._core.reset()
 
     @overload
-    def retarget(self, bighand_joints: ArrayLike) -> NDArray[np.float64]: ...
+    def retarget(
+        self, bighand_joints: ArrayLike, *, independent: bool = ...
+    ) -> NDArray[np.float64]: ...
     @overload
     def retarget(
-        self, bighand_joints: ArrayLike, return_diagnostics: Literal[True]
+        self,
+        bighand_joints: ArrayLike,
+        return_diagnostics: Literal[True],
+        *,
+        independent: bool = ...,
     ) -> tuple[NDArray[np.float64], RetargetDiagnostics]: ...
-    def retarget(self, bighand_joints: ArrayLike, return_diagnostics: bool = False) -> Any:
+    def retarget(
+        self,
+        bighand_joints: ArrayLike,
+        return_diagnostics: bool = False,
+        *,
+        independent: bool = False,
+    ) -> Any:
         """BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame -> (24,) or (N, 24).
 
         A batch runs in parallel in fixed chunks of 256 frames, each
         warm-started along the sequence (the first from the stream's warm
         start), so results do not depend on the number of threads.
+        ``independent=True`` solves every frame cold and alone (restarts, no
+        warm start, the stream's warm start untouched): each result depends
+        on its own keypoints only, as dataset labels must.
         """
-        out = self._core.retarget(bighand_joints, return_diagnostics)
+        out = self._core.retarget(bighand_joints, return_diagnostics, independent)
         if return_diagnostics:
             q, d = out
             return q, RetargetDiagnostics._of(d)
         return out
+
+    def palm_keypoints(self, bighand_joints: ArrayLike) -> NDArray[np.float64]:
+        """BigHand keypoints (21, 3) or (N, 21, 3), mm, camera frame, in this
+        mapping's human palm frame (``palm_frame`` option): mm, wrist at the
+        origin, fingers along +z, palm facing -y as on the robot."""
+        return self._core.palm_keypoints(bighand_joints)
 
     def solve(
         self,

@@ -75,15 +75,17 @@ def joint_space_of(ds: Dataset, hand: Any = None) -> JointSpace:
     if isinstance(space, JointSpace):
         return space
     active, fixed = getattr(ds, "active_joints", None), getattr(ds, "fixed_joints", None)
+    tied = getattr(ds, "tied_joints", None)
     if active is None or fixed is None:
         opts = _store_attrs(ds).get("retarget_options") or {}
         active, fixed = opts.get("active_joints"), opts.get("fixed_joints")
+        tied = opts.get("tied_joints")
     if active is None or fixed is None:
         joints = getattr(ds, "joints", None)
         if joints is None:
             raise ValueError(f"{type(ds).__name__} tells neither its active joints nor its joints")
         return _inferred_space(np.asarray(joints, np.float64), hand)
-    return JointSpace.from_hand(list(active), fixed, hand)
+    return JointSpace.from_hand(list(active), fixed, hand, tied)
 
 
 def _store_attrs(ds: Dataset) -> dict[str, Any]:
@@ -208,6 +210,7 @@ class FakePairs(Dataset):
             "robot": torch.from_numpy(self._render(u, "robot", rng)),
             "joints": torch.from_numpy(q.astype(np.float32)),
             "human_keypoints": torch.from_numpy(kp.astype(np.float32) + 500),
+            "human_center": torch.full((3,), 500.0),
             "robot_keypoints": torch.from_numpy((u @ self._kp_r).reshape(20, 3).astype(np.float32)),
             "human_crop_keypoints": torch.from_numpy((50.0 + kp[:, :2] / 8.0).astype(np.float32)),
             "human_crop_depth": torch.from_numpy((kp[:, 2] / 125.0).astype(np.float32)),

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use crate::collision::SelfCollision;
 use crate::error::{Error, Result};
 use crate::model::HandModel;
-pub use mapping::{check_keypoints, Anchor, Weights, BIGHAND_JOINTS, BIGHAND_NAMES};
+pub use mapping::{check_keypoints, Anchor, PalmFrame, Weights, BIGHAND_JOINTS, BIGHAND_NAMES};
 pub use problem::{Goal, GoalKind, Problem};
 pub use solver::{Report, SolverSettings};
 use solver::{Scratch, Solver};
@@ -28,7 +28,8 @@ pub enum Distal {
     /// Held at `distal_angle` (TeachNet's stiff BioTac fingertips), thumb too.
     Fixed,
     /// FF/MF/RF/LF: `J1 = coupling_ratio * J2` (one tendon, J1 <= J2 for a
-    /// ratio <= 1); the thumb's J1 is free.
+    /// ratio <= 1); THJ1 held at `distal_angle` as in TeachNet: from the short
+    /// distal segment its label is the least stable of all (docs/mapping.md).
     Coupled,
     Free,
 }
@@ -42,6 +43,7 @@ pub struct RetargetOptions {
     pub wrist: [f64; 2],
     pub weights: Weights,
     pub anchor: Anchor,
+    pub palm_frame: PalmFrame,
     pub replace_lengths: bool,
     /// Mirror camera x first (a left hand in, a right Shadow hand out).
     pub mirror: bool,
@@ -51,7 +53,8 @@ pub struct RetargetOptions {
 impl Default for RetargetOptions {
     fn default() -> Self {
         RetargetOptions {
-            distal: Distal::Fixed,
+            // The real hand's coupling (J1 <= J2; docs/mapping.md), not TeachNet's stiff J1.
+            distal: Distal::Coupled,
             distal_angle: 0.3491,
             coupling_ratio: 1.0,
             wrist: [0.0, 0.0],
@@ -63,6 +66,7 @@ impl Default for RetargetOptions {
                 direction: 0.2,
             },
             anchor: Anchor::Knuckle,
+            palm_frame: PalmFrame::Fit,
             replace_lengths: true,
             mirror: false,
             solver: SolverSettings {
@@ -192,16 +196,16 @@ impl Engine {
         }
         for (j1, j2) in DISTAL {
             let (d1, d2) = (m.dof_index(j1)?, m.dof_index(j2)?);
-            match opts.distal {
-                Distal::Fixed => {
+            match (opts.distal, j1) {
+                (Distal::Fixed, _) | (Distal::Coupled, "THJ1") => {
                     base[d1] = opts.distal_angle;
                     free[d1] = false;
                 }
-                Distal::Coupled if j1 != "THJ1" => {
+                (Distal::Coupled, _) => {
                     free[d1] = false;
                     ties.push((d1, d2, opts.coupling_ratio));
                 }
-                _ => {}
+                (Distal::Free, _) => {}
             }
         }
         for d in 0..m.dof() {
@@ -225,6 +229,7 @@ impl Engine {
             replace_lengths: opts.replace_lengths,
             fixed_distal: opts.distal == Distal::Fixed,
             mirror: opts.mirror,
+            frame: opts.palm_frame,
         };
         let mapping = mapping::Mapping::new(m, palm, &q_ref, &mopts)?;
         let problem = Problem::new(m, mapping.goals.clone(), &free, &ties);
@@ -293,6 +298,13 @@ impl Engine {
         Ok(d)
     }
 
+    /// One frame of BigHand keypoints (mm, camera frame) in the mapping's
+    /// human palm frame (mm, wrist at the origin).
+    pub fn palm_keypoints(&self, kp: &[[f64; 3]; 21]) -> Result<[[f64; 3]; 21]> {
+        check_keypoints(kp)?;
+        Ok(self.mapping.palm_keypoints(kp).map(|v| (v * 1e3).into()))
+    }
+
     /// Solves `problem` (built on this engine's fixed dofs) for `targets`.
     fn run(
         &self,
@@ -347,13 +359,13 @@ impl Engine {
         }
         for (j1, j2) in DISTAL {
             if let (Ok(d1), Ok(d2)) = (m.dof_index(j1), m.dof_index(j2)) {
-                match self.opts.distal {
-                    Distal::Fixed => free[d1] = false,
-                    Distal::Coupled if j1 != "THJ1" => {
+                match (self.opts.distal, j1) {
+                    (Distal::Fixed, _) | (Distal::Coupled, "THJ1") => free[d1] = false,
+                    (Distal::Coupled, _) => {
                         free[d1] = false;
                         ties.push((d1, d2, self.opts.coupling_ratio));
                     }
-                    _ => {}
+                    (Distal::Free, _) => {}
                 }
             }
         }
@@ -415,6 +427,37 @@ impl Engine {
         self.retarget_chunked(kps, previous, out, diags, residuals, BATCH_CHUNK)
     }
 
+    /// A batch with every frame solved cold and alone (deterministic
+    /// restarts, no warm start), so that each result depends on its own
+    /// keypoints only: what dataset labels need. Same outputs as
+    /// [`Engine::retarget_batch`].
+    pub fn retarget_each(
+        &self,
+        kps: &[[[f64; 3]; 21]],
+        out: &mut [f64],
+        diags: &mut [Diagnostics],
+        residuals: &mut [f64],
+    ) -> Result<()> {
+        for (i, kp) in kps.iter().enumerate() {
+            check_keypoints(kp).map_err(|e| in_frame(i, e))?;
+        }
+        let (n, ng) = (self.model.dof(), self.problem.goals.len());
+        kps.par_iter()
+            .zip(out.par_chunks_mut(n))
+            .zip(diags.par_iter_mut())
+            .zip(residuals.par_chunks_mut(ng))
+            .enumerate()
+            .try_for_each_init(
+                || self.state(),
+                |st, (i, (((kp, q), dg), res))| {
+                    st.previous = None;
+                    *dg = self.retarget(kp, st, q).map_err(|e| in_frame(i, e))?;
+                    res.copy_from_slice(&st.residuals);
+                    Ok(())
+                },
+            )
+    }
+
     fn retarget_chunked(
         &self,
         kps: &[[[f64; 3]; 21]],
@@ -450,7 +493,7 @@ impl Engine {
 }
 
 /// The error of frame `i` of a batch, saying so.
-fn in_frame(i: usize, e: Error) -> Error {
+pub(crate) fn in_frame(i: usize, e: Error) -> Error {
     match e {
         Error::Invalid(m) => Error::Invalid(format!("frame {i}: {m}")),
         other => Error::Invalid(format!("frame {i}: {other}")),
