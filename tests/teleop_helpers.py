@@ -55,7 +55,7 @@ def real_collision(hand):
     return CoreCollision(hand)
 
 
-def guard(lim: JointLimits, checker, vmax=3.0, smoothing=True) -> SafetyGuard:
+def guard(lim: JointLimits, checker, vmax=None, smoothing=True) -> SafetyGuard:
     return SafetyGuard(lim, checker, vmax=vmax, smoothing=OneEuroFilter() if smoothing else None)
 
 

@@ -10,6 +10,7 @@ from shadowmap.teleop import (
     SafetyGuard,
     VelocityLimiter,
     command_violations,
+    make_guard,
 )
 from teleop_helpers import BallCollision, colliding_pose, guard, limits, real_collision
 
@@ -91,10 +92,10 @@ def test_adversarial_with_the_core_checker(hand, rng):
 
 def test_in_range_outputs_pass_through_unchanged(rng):
     lim = limits()
-    g = guard(lim, BallCollision(colliding_pose(lim)), vmax=1e6, smoothing=False)
+    g = guard(lim, BallCollision(colliding_pose(lim)), smoothing=False)
     g.reset(0.0)
-    q = lim.project(rng.uniform(lim.lower, lim.upper) * 0.2)
-    v = g.step(q, 0.05)
+    q = lim.project(rng.uniform(lim.lower, lim.upper) * 0.1)  # within vmax * max_dt of home
+    v = g.step(q, 0.1)
     assert v.status == "ok"
     np.testing.assert_allclose(v.q, q)
 
@@ -135,7 +136,7 @@ def test_coupling_and_limits_projection():
 
 def test_velocity_limiter_keeps_coupling(rng):
     lim = limits()
-    vl = VelocityLimiter(lim, rng.uniform(0.5, 4.0, lim.dof))
+    vl = VelocityLimiter(lim, rng.uniform(0.5, 2.0, lim.dof))
     for _ in range(200):
         a = lim.project(rng.uniform(lim.lower, lim.upper))
         b = lim.project(rng.uniform(lim.lower, lim.upper))
@@ -189,3 +190,30 @@ def test_a_colliding_target_is_approached_not_frozen_at_first_contact(hand):
         goal = lim.project(np.asarray(col.make_safe(target[name])[0], float))
         assert sum(c.status == "hold" for c in cmds) < 60, name
         assert np.abs(cmds[-1].q - goal).mean() < 0.08, name
+
+
+def test_the_hands_velocity_limits_are_the_default_and_the_ceiling(hand):
+    """The URDF's velocity="2.0" per joint, not a 3 rad/s default; faster is refused."""
+    assert hand.velocity.shape == (hand.dof,) and np.all(hand.velocity == 2.0)
+    g = make_guard(hand)
+    np.testing.assert_array_equal(g.velocity.vmax, hand.velocity)
+    assert np.all(make_guard(hand, vmax=1.0).velocity.vmax == 1.0)
+    lim = limits(hand)
+    for fast in (2.5, 1e300, np.r_[np.ones(23), 3.0]):
+        with pytest.raises(ValueError, match="above the hand model's"):
+            SafetyGuard(lim, BallCollision(np.full(lim.dof, 5.0)), vmax=fast)
+    with pytest.raises(ValueError, match="no velocity limit"):
+        VelocityLimiter(JointLimits(lim.names, lim.lower, lim.upper))
+    with pytest.raises(ValueError, match="velocity"):
+        JointLimits(lim.names, lim.lower, lim.upper, np.zeros(lim.dof))
+
+
+def test_a_joint_without_a_velocity_limit_gets_the_conservative_default():
+    import shadowmap
+
+    urdf = """<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
+    <joint name="j1" type="continuous"><parent link="a"/><child link="b"/>
+    <axis xyz="1 0 0"/></joint>
+    <joint name="j2" type="revolute"><parent link="b"/><child link="c"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="1" effort="1" velocity="0.5"/></joint></robot>"""
+    np.testing.assert_array_equal(shadowmap.ShadowHand(urdf).velocity, [1.0, 0.5])

@@ -4,8 +4,24 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
+
+
+def _positive(kind):
+    """An argparse type: a finite number > 0 (a bad value is a usage error, exit 2)."""
+
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"must be positive and finite, got {text}")
+        return v
+
+    return parse
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -37,14 +53,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--record", type=Path, help="record the session (inputs and commands) into this folder"
     )
     p.add_argument("--record-frames", action="store_true", help="also record the raw depth frames")
-    p.add_argument("--frames", type=int, help="stop after this many frames")
-    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--frames", type=_positive(int), help="stop after this many frames")
+    p.add_argument("--duration", type=_positive(float), help="stop after this many seconds")
     p.add_argument(
         "--fps",
         type=float,
         help="pace file/synthetic sources at this rate (default: as fast as possible)",
     )
-    p.add_argument("--vmax", type=float, default=3.0, help="velocity limit per joint, rad/s")
+    p.add_argument(
+        "--vmax",
+        type=_positive(float),
+        help="velocity limit per joint, rad/s (default and maximum: the URDF's, 2.0)",
+    )
     p.add_argument(
         "--min-cutoff",
         type=float,
@@ -103,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
                 k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")
             },
             "joint_names": list(guard.limits.names),
-            "vmax": args.vmax,
+            "vmax": guard.velocity.vmax.tolist(),
             "min_cutoff": args.min_cutoff,
             "beta": args.beta,
             "smoothing": not args.no_smoothing,

@@ -34,10 +34,18 @@ class JointLimits:
 
     ``project`` is the nearest point of that set: clamp, then move a coupled
     pair that breaks ``J1 <= J2`` to its mean (the Euclidean projection onto
-    the half-space), then clamp again.
+    the half-space), then clamp again. ``velocity`` (rad/s per joint, the
+    URDF's for :meth:`from_hand`) is the default and the ceiling of every
+    :class:`VelocityLimiter` on these limits; None: no ceiling, vmax required.
     """
 
-    def __init__(self, names: Sequence[str], lower: ArrayLike, upper: ArrayLike) -> None:
+    def __init__(
+        self,
+        names: Sequence[str],
+        lower: ArrayLike,
+        upper: ArrayLike,
+        velocity: ArrayLike | None = None,
+    ) -> None:
         self.names = tuple(names)
         self.lower = np.array(lower, dtype=np.float64)
         self.upper = np.array(upper, dtype=np.float64)
@@ -51,13 +59,20 @@ class JointLimits:
         if (self.lower > self.upper).any():
             bad = [self.names[i] for i in np.flatnonzero(self.lower > self.upper)]
             raise ValueError(f"JointLimits: lower > upper for {bad}")
+        self.velocity = None if velocity is None else np.array(velocity, dtype=np.float64)
+        if self.velocity is not None and not (
+            self.velocity.shape == (n,)
+            and np.isfinite(self.velocity).all()
+            and (self.velocity > 0).all()
+        ):
+            raise ValueError(f"JointLimits: velocity must be {n} positive finite values")
         pairs = coupled_pairs(self.names)
         self.j1 = np.array([a for a, _ in pairs], dtype=np.intp)
         self.j2 = np.array([b for _, b in pairs], dtype=np.intp)
 
     @classmethod
     def from_hand(cls, hand) -> JointLimits:
-        return cls(hand.joint_names, hand.lower, hand.upper)
+        return cls(hand.joint_names, hand.lower, hand.upper, hand.velocity)
 
     @property
     def dof(self) -> int:
@@ -98,18 +113,33 @@ class JointLimits:
 class VelocityLimiter:
     """Caps each joint's speed: ``|q - q_prev| <= vmax * dt``.
 
-    ``dt`` is capped at ``max_dt`` so that after a pause (lost hand, stalled
-    camera) the hand resumes at the limited speed instead of jumping. Coupled
-    joints share the smaller of their two limits, which keeps ``J1 <= J2``
-    true through the step (the step is monotone in both arguments).
+    ``vmax`` (rad/s, one or per joint) defaults to ``limits.velocity`` and may
+    not exceed it: a faster request is refused, not clamped. ``dt`` is capped
+    at ``max_dt`` so that after a pause (lost hand, stalled camera) the hand
+    resumes at the limited speed instead of jumping. Coupled joints share the
+    smaller of their two limits, which keeps ``J1 <= J2`` true through the
+    step (the step is monotone in both arguments).
     """
 
     def __init__(
-        self, limits: JointLimits, vmax: float | ArrayLike = 3.0, max_dt: float = 0.1
+        self, limits: JointLimits, vmax: float | ArrayLike | None = None, max_dt: float = 0.1
     ) -> None:
+        ceiling = limits.velocity
+        if vmax is None:
+            if ceiling is None:
+                raise ValueError("no velocity limit: these joint limits carry none, pass vmax")
+            vmax = ceiling
         v = np.broadcast_to(np.asarray(vmax, dtype=np.float64), (limits.dof,)).copy()
         if not (np.isfinite(v).all() and (v > 0).all()):
             raise ValueError(f"velocity limit must be positive and finite, got {vmax}")
+        if ceiling is not None and (v > ceiling).any():
+            fast = [
+                f"{limits.names[i]} {v[i]:g} > {ceiling[i]:g}" for i in np.flatnonzero(v > ceiling)
+            ]
+            raise ValueError(
+                f"velocity limit above the hand model's ({', '.join(fast[:3])}"
+                f"{', ...' if len(fast) > 3 else ''} rad/s); the URDF's limits are the maximum"
+            )
         if not (np.isfinite(max_dt) and max_dt > 0):
             raise ValueError(f"max_dt must be positive, got {max_dt}")
         for a, b in zip(limits.j1, limits.j2, strict=True):

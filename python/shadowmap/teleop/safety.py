@@ -80,7 +80,7 @@ class SafetyGuard:
         self,
         limits: JointLimits,
         collision: CollisionChecker,
-        vmax: float | ArrayLike = 3.0,
+        vmax: float | ArrayLike | None = None,  # default and ceiling: limits.velocity
         max_dt: float = 0.1,
         smoothing: OneEuroFilter | None = None,
         margin: float = 0.001,
@@ -114,6 +114,10 @@ class SafetyGuard:
         if self.smoothing is not None:
             self.smoothing.reset()
         return Verdict(self.last.copy(), "hold", "start at home pose", self.home_distance)
+
+    def resync(self, q: NDArray[np.float64], t: float) -> None:
+        """The robot was last sent ``q`` at ``t`` (not this guard's own last output)."""
+        self.last, self.t_last = np.array(q, dtype=np.float64), t
 
     def hold(self, t: float, reason: str) -> Verdict:
         """Re-send the last safe command."""
@@ -234,14 +238,15 @@ def command_violations(
 
 def make_guard(
     hand,
-    vmax: float | ArrayLike = 3.0,
+    vmax: float | ArrayLike | None = None,
     min_cutoff: float = 1.5,
     beta: float = 0.5,
     margin: float = 0.001,
     smoothing: bool = True,
     collision: CollisionChecker | None = None,
 ) -> SafetyGuard:
-    """The guard for ``hand``: its limits, the core's self-collision, One Euro smoothing."""
+    """The guard for ``hand``: its limits and velocity limits (``vmax`` at most those),
+    the core's self-collision, One Euro smoothing."""
     return SafetyGuard(
         JointLimits.from_hand(hand),
         collision if collision is not None else CoreCollision(hand, margin),

@@ -226,6 +226,7 @@ pub fn from_robot(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<HandMode
         dof_names: dof_joints.iter().map(|j| j.name.clone()).collect(),
         lower,
         upper,
+        velocity: super::velocity::dof_velocities(&dof_joints, &robot.joints, &dof_of),
         root,
         shadow_prefix: prefix,
         geometry_warnings: warnings,

@@ -4,11 +4,13 @@ mod build;
 pub mod geometry;
 mod mesh;
 mod urdf;
+mod velocity;
 
 use nalgebra::{Isometry3, Unit, Vector3};
 
 pub use geometry::{LinkShape, Primitive};
 pub use urdf::LoadOptions;
+pub use velocity::DEFAULT_VELOCITY;
 
 use crate::error::{Error, Result};
 
@@ -68,6 +70,8 @@ pub struct HandModel {
     pub dof_names: Vec<String>,
     pub lower: Vec<f64>,
     pub upper: Vec<f64>,
+    /// Velocity limit per dof from the URDF (rad/s; [`DEFAULT_VELOCITY`] where none is declared).
+    pub velocity: Vec<f64>,
     pub root: usize,
     /// Prefix of the Shadow joint names in this URDF (`rh_`), if it is a Shadow hand.
     pub shadow_prefix: Option<String>,

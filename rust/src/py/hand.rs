@@ -121,6 +121,12 @@ impl HandModel {
         to_numpy(py, self.model.upper.clone(), &[self.model.dof()])
     }
 
+    /// Velocity limit per dof, rad/s, from the URDF (1.0 where none is declared).
+    #[getter]
+    fn velocity<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        to_numpy(py, self.model.velocity.clone(), &[self.model.dof()])
+    }
+
     /// Geometry the URDF names but that could not be loaded, one line each.
     #[getter]
     fn geometry_warnings(&self) -> Vec<String> {
