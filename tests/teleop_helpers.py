@@ -60,19 +60,25 @@ def guard(lim: JointLimits, checker, vmax=None, smoothing=True) -> SafetyGuard:
 
 
 def assert_all_safe(cmds: list[Command], g: SafetyGuard) -> None:
-    """Each command against the one before it: the full invariant."""
+    """Each command against the one before it: the full invariant, on the loop's clock
+    and on the stamps sent, with a velocity limit no faster than the hand's."""
+    if g.limits.velocity is not None:
+        assert (g.velocity.vmax <= g.limits.velocity).all()
     prev = None
     for c in cmds:
-        bad = command_violations(
-            c.q,
-            None if prev is None else prev.q,
-            0.0 if prev is None else c.t - prev.t,
-            g.limits,
-            g.velocity.vmax,
-            g.collision,
-            0.0,
-        )
-        assert not bad, f"command {c.seq} ({c.status}): {bad}"
+        for clock in ("t", "stamp"):
+            dt = 0.0 if prev is None else getattr(c, clock) - getattr(prev, clock)
+            assert dt >= 0, f"command {c.seq}: {clock} went back {dt} s"
+            bad = command_violations(
+                np.asarray(c.q, dtype=np.float64),
+                None if prev is None else np.asarray(prev.q, dtype=np.float64),
+                dt,
+                g.limits,
+                g.velocity.vmax,
+                g.collision,
+                0.0,
+            )
+            assert not bad, f"command {c.seq} ({c.status}, on {clock}): {bad}"
         prev = c
 
 

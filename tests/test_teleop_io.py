@@ -388,3 +388,48 @@ def test_synthetic_source_through_the_loop():
     assert s.ok and s.frames == 30 and s.stop == "end of source"
     assert s.statuses["hold"] <= 2  # the hand is found in (nearly) every frame
     assert_all_safe(sink.cmds, g)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [["--frames", "0"], ["--frames", "-3"], ["--duration", "-1"], ["--duration", "nan"]]
+    + [["--vmax", "0"], ["--vmax", "inf"]],
+)
+def test_cli_rejects_bad_counts_and_durations(bad, tmp_path, capsys):
+    """No frame is processed: a usage error, exit code 2."""
+    from shadowmap.cli import main
+
+    out = tmp_path / "c.jsonl"
+    with pytest.raises(SystemExit) as e:
+        main(["teleop", "--model", "home", "--sink", f"jsonl:{out}", *bad])
+    assert e.value.code == 2 and not out.exists()
+    assert "must be positive" in capsys.readouterr().err
+
+
+def test_cli_vmax_defaults_to_the_urdf_and_refuses_more(tmp_path, capsys):
+    from shadowmap.cli import main
+
+    save_frames(tmp_path / "f.npz", blob_sequence(3))
+    args = ["teleop", "--source", f"file:{tmp_path / 'f.npz'}", "--model", "home", "--no-display"]
+    args += ["--sink", f"jsonl:{tmp_path / 'c.jsonl'}"]
+    assert main([*args, "--vmax", "1e300"]) == 2
+    assert "above the hand model's" in capsys.readouterr().err
+    assert main([*args, "--record", str(tmp_path / "r")]) == 0
+    assert load_session(tmp_path / "r").meta["vmax"] == [2.0] * 24
+    assert main([*args, "--vmax", "1.5", "--record", str(tmp_path / "r")]) == 0
+    assert load_session(tmp_path / "r").meta["vmax"] == [1.5] * 24
+
+
+def test_loop_run_rejects_bad_limits():
+    lim = limits()
+    loop = TeleopLoop(
+        ArraySource(blob_sequence(2)),
+        ConstantPredictor(np.zeros(24)),
+        guard(lim, BallCollision(colliding_pose(lim))),
+        [ListSink()],
+        LoopOptions(display=False),
+        log=io.StringIO(),
+    )
+    for kw in ({"max_frames": 0}, {"max_frames": -1}, {"duration": -1.0}, {"duration": 0.0}):
+        with pytest.raises(ValueError, match="max_frames|duration"):
+            loop.run(**kw)

@@ -10,7 +10,7 @@ import abc
 import json
 import socket
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO
 
@@ -18,13 +18,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 
-@dataclass
+@dataclass(frozen=True)
 class Command:
-    """One safe command. ``q`` is in ``names`` order (the canonical joint order)."""
+    """One safe command. ``q`` is in ``names`` order (the canonical joint order).
+
+    The loop gives every sink its own copy (:meth:`isolated`) with read-only
+    arrays: what one sink does to its command reaches nobody else.
+    """
 
     seq: int
-    t: float  # monotonic time of the command, s (time.perf_counter)
-    stamp: float  # wall-clock time, s since the epoch
+    t: float  # the loop's clock, s (time.perf_counter's scale); the speed limit holds on it
+    stamp: float  # t on the wall clock (s since the epoch): differences equal t's exactly
     q: NDArray[np.float64]
     names: tuple[str, ...]
     status: str  # ok | clamped | projected | backed-off | hold
@@ -32,6 +36,11 @@ class Command:
     frame: int = -1  # source frame index, -1 when none (a stall)
     t_capture: float = float("nan")  # when its frame was captured (perf_counter)
     crop: NDArray[np.float32] | None = None  # the network input, for the preview
+
+    def isolated(self) -> Command:
+        """A copy with its own read-only ``q`` and ``crop``."""
+        crop = None if self.crop is None else _read_only(self.crop)
+        return replace(self, q=_read_only(self.q), crop=crop)
 
     def to_dict(self) -> dict:
         return {
@@ -43,6 +52,12 @@ class Command:
             "name": list(self.names),
             "position": [float(x) for x in self.q],
         }
+
+
+def _read_only(a: NDArray) -> NDArray:
+    a = np.array(a, copy=True)
+    a.flags.writeable = False
+    return a
 
 
 class Sink(abc.ABC):

@@ -25,6 +25,7 @@ class Frame:
     t: float = 0.0  # time.perf_counter() when captured (the loop stamps it if 0)
     keypoints: NDArray[np.float64] | None = None  # (21, 3) mm ground truth, when known
     joints: NDArray[np.float64] | None = None  # (24,) rad ground truth, when known
+    error: str = ""  # why this frame is unusable (the loop holds and says so), e.g. a bad file
 
 
 class Source(abc.ABC):
@@ -142,9 +143,14 @@ class PngFolderSource(_Paced):
         path = self.files[self.i]
         self.i += 1
         img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if img is None:
-            raise OSError(f"{path}: not a readable image")
         self._pace()
+        if img is None:  # one bad file is one bad frame, not the end of the session
+            return Frame(
+                np.zeros((0, 0), np.uint16),
+                self.i - 1,
+                time.perf_counter(),
+                error=f"{path.name}: not a readable image",
+            )
         # wrong bit depth or size is the loop's to report per frame, not fatal here
         return Frame(img, self.i - 1, time.perf_counter())
 

@@ -164,3 +164,64 @@ class SinkWorker(threading.Thread):
             "send_s": self.send_time.stats(),
             "latency_s": self.latency.stats(),
         }
+
+
+class Late(Exception):
+    """Raised inside a job whose frame the loop has given up on."""
+
+
+class Stages(threading.Thread):
+    """Runs one frame at a time through ``fn(job, mark)`` off the loop thread.
+
+    ``fn`` calls ``mark(stage)`` as each stage starts, so the loop can hold the
+    robot when one overruns its deadline; once the loop calls ``drop``, the
+    next ``mark`` raises :class:`Late` and the rest of the frame is skipped.
+    """
+
+    def __init__(self, fn) -> None:
+        super().__init__(name="teleop-stages", daemon=True)
+        self.fn = fn
+        self.jobs: queue.Queue = queue.Queue(maxsize=1)
+        self.results: queue.Queue = queue.Queue()
+        self.current: tuple[str, float] | None = None  # (stage, perf_counter at its start)
+        self.busy = False  # a job submitted and its result not yet taken (loop thread only)
+        self._drop = False
+
+    def mark(self, stage: str) -> None:
+        if self._drop:
+            raise Late(stage)
+        self.current = (stage, time.perf_counter())
+
+    def submit(self, job) -> None:
+        self.busy, self._drop = True, False
+        self.jobs.put(job)
+
+    def drop(self) -> None:
+        self._drop = True
+
+    def get(self, timeout: float):
+        """The job's result (an exception it raised is returned), or None after ``timeout`` s."""
+        try:
+            out = self.results.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        self.busy = False
+        return out
+
+    def run(self) -> None:
+        while (job := self.jobs.get()) is not END:
+            try:
+                out = self.fn(job, self.mark)
+            except Exception as e:  # noqa: BLE001 (Late, or a bug: the loop decides)
+                out = e
+            self.current = None
+            self.results.put(out)
+
+    def close(self, timeout: float) -> bool:
+        self._drop = True
+        try:
+            self.jobs.put_nowait(END)
+        except queue.Full:
+            pass
+        self.join(timeout)
+        return not self.is_alive()

@@ -1,0 +1,113 @@
+"""One frame through crop -> network -> safety guard, in the loop's stages thread."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from shadowmap.data.crop import crop_depth, locate_hand, normalize_depth
+
+from .predictor import Predictor
+from .safety import SafetyGuard
+from .sources import Frame
+
+
+class Pipeline:
+    """``clock()`` is the guard's time; ``verify(q, t)`` checks a result against the last
+    command sent. ``errors`` counts consecutive network failures."""
+
+    def __init__(
+        self, source, predictor: Predictor, guard: SafetyGuard, opt, clock, verify
+    ) -> None:
+        self.source, self.predictor, self.guard, self.opt = source, predictor, guard, opt
+        self.clock, self.verify = clock, verify
+        self.centre: NDArray[np.float64] | None = None
+        self.errors = 0
+
+    def __call__(self, frame: Frame, mark: Callable[[str], None]) -> tuple:
+        """(verdict, t, frame, crop, raw, times, (prev, violations)); ``mark`` names each stage."""
+        times: dict[str, float] = {}
+        mark("crop")
+        t0 = time.perf_counter()
+        crop, raw, reason = None, None, ""
+        depth = self.check(frame)
+        # the array read once here is what the loop thread records: no user code there
+        frame = replace(
+            frame, depth=np.zeros((0, 0), np.uint16) if isinstance(depth, str) else depth
+        )
+        if isinstance(depth, str):
+            reason = depth
+        else:
+            try:
+                c = self.locate(depth)
+                if c is None:
+                    reason = "hand lost (no hand-sized object in range)"
+                else:
+                    cut, _ = crop_depth(depth, c, self.source.intrinsics, self.opt.crop)
+                    crop = normalize_depth(cut, c[2], self.opt.crop.cube[2])
+            except Exception as e:  # noqa: BLE001
+                reason = f"crop failed ({type(e).__name__}: {e})"
+        t1 = time.perf_counter()
+        times["crop"] = t1 - t0
+        if crop is not None:
+            mark("inference")
+            try:
+                raw = self.predictor.predict(crop)
+                self.errors = 0
+            except Exception as e:  # noqa: BLE001
+                self.errors += 1
+                reason = f"network failed ({type(e).__name__}: {e})"
+            times["inference"] = time.perf_counter() - t1
+        mark("filter")
+        t = self.clock()
+        ts = time.perf_counter()
+        if raw is not None:
+            try:
+                v = self.guard.step(raw, t)
+            except Exception as e:  # noqa: BLE001
+                v = self.guard.hold(t, f"safety check failed ({type(e).__name__}: {e})")
+        else:
+            v = self.guard.hold(t, reason)
+        times["filter"] = time.perf_counter() - ts
+        # checked here, so a hanging collision checker is the watchdog's, not the loop's
+        return v, t, frame, crop, raw, times, self.verify(v.q, t)
+
+    def locate(self, depth: NDArray) -> NDArray[np.float64] | None:
+        """Hand centre; while tracking, searched first in a window around the last one."""
+        intr, spec, o = self.source.intrinsics, self.opt.crop, self.opt
+        c = None
+        if o.track_scale > 0 and self.centre is not None:
+            u, v, z = self.centre
+            hu = o.track_scale * spec.cube[0] / 2 * intr.fx / z
+            hv = o.track_scale * spec.cube[1] / 2 * intr.fy / z
+            u0, v0 = max(int(u - hu), 0), max(int(v - hv), 0)
+            u1, v1 = min(int(u + hu) + 1, depth.shape[1]), min(int(v + hv) + 1, depth.shape[0])
+            if u1 > u0 and v1 > v0:
+                # The window is a camera of its own: the principal point moves.
+                win = replace(intr, cx=intr.cx - u0, cy=intr.cy - v0, width=u1 - u0, height=v1 - v0)
+                c = locate_hand(depth[v0:v1, u0:u1], win, spec, o.near, o.far)
+                if c is not None:
+                    c = c + np.array([u0, v0, 0.0])
+        if c is None:
+            c = locate_hand(depth, intr, spec, o.near, o.far)
+        self.centre = c
+        return c
+
+    def check(self, frame: Frame) -> NDArray | str:
+        """The frame's depth, or why it is unusable."""
+        if getattr(frame, "error", ""):
+            return f"bad frame ({frame.error})"
+        try:
+            d = np.asarray(frame.depth)
+        except Exception as e:  # noqa: BLE001
+            return f"bad frame (not an array: {e})"
+        intr = self.source.intrinsics
+        if d.ndim != 2 or d.shape != (intr.height, intr.width):
+            return f"bad frame (shape {d.shape}, camera is {intr.height}x{intr.width})"
+        if not (d.dtype.kind == "f" or (d.dtype.kind in "ui" and d.dtype.itemsize >= 2)):
+            return f"bad frame (dtype {d.dtype}; expected 16-bit integer or float depth in mm)"
+        return d
