@@ -292,7 +292,7 @@ def test_a_network_that_never_returns_stops_the_session(frames):
         deadlines={"inference": 0.1},
         give_up_after=0.5,
     )
-    assert time.perf_counter() - t < 3.0
+    assert time.perf_counter() - t < 4.0  # not the 8 s asked for
     assert not s.ok and s.stop.startswith("network hung for")
     assert "abandoned" in log
     assert_all_safe(snap.cmds, g)

@@ -19,8 +19,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import IO
 
@@ -101,6 +100,7 @@ class TeleopLoop:
         self._signal = ""
         self._late: tuple[str, float] | None = None  # (stage, start) of a dropped frame
         self._job = (-1, 0.0)  # (frame index, submit time) of the frame in flight
+        self._next_hold = 0.0  # when the watchdog re-sends next
 
     # -- messages ---------------------------------------------------------
     def say(self, msg: str) -> None:
@@ -281,57 +281,55 @@ class TeleopLoop:
         s = self.summary
         last_frame_t, next_display, stop = t_start, t_start + self.opt.display_period, ""
         blocked_said: set[str] = set()
+        restore = self._on_sigterm()  # restored after the shutdown: it, too, is clean
         try:
-            with self._sigterm():
-                while not stop:
-                    stop = self._signal
+            while not stop:
+                stop = self._signal
+                if stop:
+                    break
+                if self.stages.busy:
+                    stop = self._watch()
                     if stop:
-                        break
-                    if self.stages.busy:
-                        stop = self._watch()
-                        if stop:
+                        s.ok = False
+                    elif not self.stages.busy:  # the frame is done
+                        last_frame_t = time.perf_counter()
+                        errors = self.pipeline.errors
+                        if errors >= self.opt.max_predictor_errors:
+                            stop = f"network failed on {errors} frames in a row"
                             s.ok = False
-                        elif not self.stages.busy:  # the frame is done
-                            last_frame_t = time.perf_counter()
-                            errors = self.pipeline.errors
-                            if errors >= self.opt.max_predictor_errors:
-                                stop = f"network failed on {errors} frames in a row"
-                                s.ok = False
-                            elif max_frames is not None and s.frames >= max_frames:
-                                stop = f"{max_frames} frames"
-                        now = time.perf_counter()
+                        elif max_frames is not None and s.frames >= max_frames:
+                            stop = f"{max_frames} frames"
+                    now = time.perf_counter()
+                else:
+                    item = self.capture.get(self.opt.stall_timeout)
+                    now = time.perf_counter()
+                    if item is None:
+                        waited = now - last_frame_t
+                        t = self._now()
+                        v = self.guard.hold(t, f"source stalled ({waited:.1f} s without a frame)")
+                        self._state(v.reason, -1)
+                        self._emit(v, t, None, None, None, {})
+                        if waited > self.opt.give_up_after:
+                            stop, s.ok = f"source stalled for {waited:.1f} s", False
+                    elif item is END:
+                        stop = "end of source"
+                    elif isinstance(item, SourceError):
+                        err = item.error
+                        stop, s.ok = f"source failed ({type(err).__name__}: {err})", False
+                    elif not isinstance(item, Frame):
+                        self.say(f"source gave a {type(item).__name__}, not a Frame; skipped")
                     else:
-                        item = self.capture.get(self.opt.stall_timeout)
-                        now = time.perf_counter()
-                        if item is None:
-                            waited = now - last_frame_t
-                            t = self._now()
-                            v = self.guard.hold(
-                                t, f"source stalled ({waited:.1f} s without a frame)"
-                            )
-                            self._state(v.reason, -1)
-                            self._emit(v, t, None, None, None, {})
-                            if waited > self.opt.give_up_after:
-                                stop, s.ok = f"source stalled for {waited:.1f} s", False
-                        elif item is END:
-                            stop = "end of source"
-                        elif isinstance(item, SourceError):
-                            err = item.error
-                            stop, s.ok = f"source failed ({type(err).__name__}: {err})", False
-                        elif not isinstance(item, Frame):
-                            self.say(f"source gave a {type(item).__name__}, not a Frame; skipped")
-                        else:
-                            s.frames += 1
-                            self._job = (item.index, now)
-                            self.stages.submit(item)
-                    if duration is not None and now - t_start >= duration:
-                        stop = stop or f"{duration:g} s"
-                    self._watch_sinks(blocked_said)
-                    if self.workers and all(w.failed for w in self.workers):
-                        stop, s.ok = "every sink failed", False
-                    if self.opt.display and now >= next_display:
-                        self._display(now - t_start)
-                        next_display = now + self.opt.display_period
+                        s.frames += 1
+                        self._job = (item.index, now)
+                        self.stages.submit(item)
+                if duration is not None and now - t_start >= duration:
+                    stop = stop or f"{duration:g} s"
+                self._watch_sinks(blocked_said)
+                if self.workers and all(w.failed for w in self.workers):
+                    stop, s.ok = "every sink failed", False
+                if self.opt.display and now >= next_display:
+                    self._display(now - t_start)
+                    next_display = now + self.opt.display_period
         except KeyboardInterrupt:
             stop = "interrupted"
         finally:
@@ -339,23 +337,20 @@ class TeleopLoop:
             s.stop = stop or "stopped"
             self._shutdown()
             sys.setswitchinterval(old_switch)
+            restore()
         return s
 
-    @contextmanager
-    def _sigterm(self) -> Iterator[None]:
-        """SIGTERM stops the session like Ctrl-C: summary, sinks and files closed."""
+    def _on_sigterm(self) -> Callable[[], None]:
+        """SIGTERM stops the session like Ctrl-C (summary, sinks and files closed); the
+        returned function puts the old handler back. Only the main thread has signals."""
         if threading.current_thread() is not threading.main_thread():
-            yield
-            return
+            return lambda: None
 
         def stop(signum, _frame) -> None:
             self._signal = "terminated (SIGTERM)"
 
         old = signal.signal(signal.SIGTERM, stop)
-        try:
-            yield
-        finally:
-            signal.signal(signal.SIGTERM, old if old is not None else signal.SIG_DFL)
+        return lambda: signal.signal(signal.SIGTERM, old if old is not None else signal.SIG_DFL)
 
     def _watch_sinks(self, said: set[str]) -> None:
         for w in self.workers:
