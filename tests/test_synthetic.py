@@ -7,7 +7,7 @@ import shadowmap
 from shadowmap.data import poses
 from shadowmap.data.bighand import BIGHAND_JOINTS, BigHandReader
 from shadowmap.data.crop import DEFAULT_CROP, crop_from_keypoints
-from shadowmap.data.synthetic import SyntheticHands, Viewpoints
+from shadowmap.data.synthetic import CLIP_FRAMES, CLIP_TURN_DEG, SyntheticHands, Viewpoints
 
 K = {n: i for i, n in enumerate(BIGHAND_JOINTS)}
 
@@ -63,6 +63,43 @@ def test_bad_arguments(gen):
         Viewpoints(depth_mm=(800, 300))
     with pytest.raises(ValueError, match="clutter"):
         SyntheticHands(clutter=2.0)
+    with pytest.raises(ValueError, match="motion"):
+        SyntheticHands(motion="walk")
+
+
+def test_sequences_are_continuous_clips_one_per_block():
+    gen = SyntheticHands(seed=5, subjects=3, motion="sequences")
+    gt = gen.ground_truth(0, 3 * CLIP_FRAMES)
+    kp_step = np.linalg.norm(np.diff(gt.keypoints, axis=0), axis=-1).max(-1)
+    pose_step = np.abs(np.diff(gt.pose, axis=0)).max(-1)
+    inside = np.arange(len(kp_step)) % CLIP_FRAMES != CLIP_FRAMES - 1
+    assert kp_step[inside].max() < 40.0  # mm per frame at 30 Hz: quick fingers, no jumps
+    assert pose_step[inside].max() < 0.3  # rad per frame
+    assert np.median(kp_step[inside]) < 5.0
+    assert (kp_step[~inside] > 2 * kp_step[inside].max()).all()  # a new clip starts elsewhere
+    for b in range(3):
+        clip = slice(b * CLIP_FRAMES, (b + 1) * CLIP_FRAMES)
+        assert len(set(gt.subject[clip])) == 1
+        fore = _link_poses(gen, gen.ground_truth(b * CLIP_FRAMES, CLIP_FRAMES), "forearm")
+        assert (fore[:, 2, 2] <= gen.views.max_toward_camera + 1e-9).all()
+        turn = np.arccos(np.clip((np.trace(fore[0, :3, :3].T @ fore[-1, :3, :3]) - 1) / 2, -1, 1))
+        assert CLIP_TURN_DEG[0] - 1e-6 <= np.rad2deg(turn) <= CLIP_TURN_DEG[1] + 1e-6
+    u, v, z = gt.center.T
+    assert u.min() >= 0.15 * gen.intrinsics.width - 1e-6 and u.max() <= 0.85 * gen.intrinsics.width
+    assert z.min() >= 300 - 1e-6 and z.max() <= 800 + 1e-6
+    assert poses.is_valid(gt.pose).all()
+    iid = SyntheticHands(seed=5, subjects=3).ground_truth(0, CLIP_FRAMES)
+    assert np.median(np.linalg.norm(np.diff(iid.keypoints, axis=0), axis=-1).max(-1)) > 50.0
+
+
+def test_sequences_do_not_depend_on_chunking():
+    whole = SyntheticHands(seed=6, subjects=2, motion="sequences").ground_truth(0, 2 * CLIP_FRAMES)
+    fresh = SyntheticHands(seed=6, subjects=2, motion="sequences")
+    parts = [fresh.ground_truth(s, c) for s, c in ((300, 100), (0, 7), (7, 293), (400, 112))]
+    got = np.concatenate([p.keypoints for p in sorted(parts, key=lambda p: p.index[0])])
+    np.testing.assert_array_equal(got, whole.keypoints)
+    other = SyntheticHands(seed=7, subjects=2, motion="sequences").ground_truth(0, 16)
+    assert not np.allclose(other.keypoints, whole.keypoints[:16])
 
 
 @pytest.mark.parametrize("clutter", [0.0, 1.0])

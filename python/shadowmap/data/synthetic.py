@@ -1,7 +1,10 @@
 """Synthetic human hands in BigHand2.2M format: subjects x poses x viewpoints x sensor noise.
 
 Frame ``i`` of a generator depends only on ``(seed, i)``, so chunks can be
-made in any order, on any worker, and match. Each subject's hand is rendered
+made in any order, on any worker, and match. ``motion="frames"`` draws every
+frame's subject, pose and view independently; ``motion="sequences"`` makes
+each block of ``_BLOCK`` frames one continuous 30 Hz clip of one subject, as
+BigHand was recorded. Each subject's hand is rendered
 from one camera at its URDF root: the floating base puts the hand in front
 of it, so a whole chunk is one batched renderer call per subject.
 """
@@ -19,10 +22,15 @@ from .camera import BIGHAND_INTRINSICS, Intrinsics
 from .crop import DEFAULT_CROP, CropSpec, crop_depth, crop_window, keypoint_center, locate_hand
 from .human_hand import HandParams, HumanHand, base_from_pose
 from .noise import DepthNoise, composite, plane_depth
-from .poses import library, pose_sequence, random_poses
+from .poses import library, min_jerk, pose_sequence, random_poses
 
 _STRUCTURED_LIGHT = DepthNoise.structured_light()
 _BLOCK = 256  # frames drawn together; part of the seed -> frame mapping
+MOTIONS = ("frames", "sequences")
+CLIP_FRAMES = _BLOCK  # frames per clip with motion="sequences"
+CLIP_RATE_HZ = 30.0  # BigHand's frame rate: a block is an 8.5 s clip
+CLIP_TURN_DEG = (20.0, 60.0)  # how far the forearm turns over a clip
+CLIP_DRIFT = 0.3  # how far the hand centre drifts over a clip, per axis, as a fraction of its range
 
 
 @dataclass(frozen=True)
@@ -79,7 +87,9 @@ class SyntheticHands:
 
     ``subjects``: how many random adults (subject 0 is the average hand);
     ``noise``: a :class:`DepthNoise` or None for clean depth; ``clutter``:
-    probability of a body plane behind the hand and a table below it.
+    probability of a body plane behind the hand and a table below it (per
+    clip with ``motion="sequences"``); ``motion``: ``"frames"`` (i.i.d.) or
+    ``"sequences"`` (see the module docstring).
     """
 
     def __init__(
@@ -90,7 +100,10 @@ class SyntheticHands:
         noise: DepthNoise | None = _STRUCTURED_LIGHT,
         clutter: float = 0.0,
         views: Viewpoints = Viewpoints(),
+        motion: str = "frames",
     ) -> None:
+        if motion not in MOTIONS:
+            raise ValueError(f"motion must be one of {MOTIONS}, got {motion!r}")
         if subjects < 1:
             raise ValueError(f"subjects must be >= 1, got {subjects}")
         if not 0.0 <= clutter <= 1.0:
@@ -100,6 +113,7 @@ class SyntheticHands:
         self.noise = noise
         self.clutter = clutter
         self.views = views
+        self.motion = motion
         rng = np.random.default_rng([self.seed, 1 << 20])
         params = [HandParams()] + [HandParams.sample(rng) for _ in range(subjects - 1)]
         self.hands = [HumanHand(p) for p in params]
@@ -119,6 +133,20 @@ class SyntheticHands:
         """
         if b in self._blocks:
             return self._blocks[b]
+        blk = self._clip(b) if self.motion == "sequences" else self._independent(b)
+        if len(self._blocks) >= 4:
+            self._blocks.pop(next(iter(self._blocks)))
+        self._blocks[b] = blk
+        return blk
+
+    def _bounds(self) -> tuple[NDArray, NDArray]:
+        """Box (u, v, z mm) the keypoint centre lands in."""
+        intr, v = self.intrinsics, self.views
+        size = np.array([intr.width, intr.height])
+        lo, hi = size / 2 - 0.5 * v.spread * size, size / 2 + 0.5 * v.spread * size
+        return np.append(lo, v.depth_mm[0]), np.append(hi, v.depth_mm[1])
+
+    def _independent(self, b: int) -> tuple[NDArray, NDArray, NDArray, NDArray]:
         n, rng = _BLOCK, self._rng(b, 0)
         subject = rng.integers(len(self.hands), size=n)
         poses = np.empty((n, 22))
@@ -134,10 +162,34 @@ class SyntheticHands:
         size = np.array([intr.width, intr.height])
         uv = size / 2 + rng.uniform(-0.5, 0.5, (n, 2)) * v.spread * size
         targets = np.column_stack([uv, rng.uniform(*v.depth_mm, n)])
-        if len(self._blocks) >= 4:
-            self._blocks.pop(next(iter(self._blocks)))
-        self._blocks[b] = (subject, poses, rots[:n], targets)
-        return self._blocks[b]
+        return subject, poses, rots[:n], targets
+
+    def _clip(self, b: int) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Block ``b`` as one 30 Hz clip: one subject, keyframed articulation,
+        the forearm turning and the hand drifting (both minimum-jerk over the clip)."""
+        n, rng = _BLOCK, self._rng(b, 0)
+        s = int(rng.integers(len(self.hands)))
+        poses = pose_sequence(self._rng(b, 10), n / CLIP_RATE_HZ, CLIP_RATE_HZ, self.libraries[s])
+        ramp = min_jerk(np.arange(n) / (n - 1))
+        rots = self._turning(rng, ramp)
+        lo, hi = self._bounds()
+        start = rng.uniform(lo, hi)
+        end = np.clip(start + rng.uniform(-1, 1, 3) * CLIP_DRIFT * (hi - lo), lo, hi)
+        targets = start + ramp[:, None] * (end - start)  # inside the box: a convex blend
+        return np.full(n, s, np.int64), poses[:n], rots, targets
+
+    def _turning(self, rng: np.random.Generator, ramp: NDArray) -> NDArray[np.float64]:
+        """Forearm rotations (n, 3, 3): a random start turned about a fixed axis
+        by ``ramp`` times a random angle, every one within ``max_toward_camera``."""
+        limit = self.views.max_toward_camera
+        for _ in range(10_000):
+            start = random_rotations(rng, 1)[0]
+            axis = rng.standard_normal(3)
+            angle = np.deg2rad(rng.uniform(*CLIP_TURN_DEG)) * ramp
+            rots = _axis_angle(axis / np.linalg.norm(axis), angle) @ start
+            if (rots[:, 2, 2] <= limit).all():
+                return rots
+        raise ValueError(f"Viewpoints.max_toward_camera {limit} leaves no room for a turning clip")
 
     def _place(self, s: int, poses: NDArray, rots: NDArray, targets: NDArray):
         """Joint vectors and keypoints (mm) putting each keypoint centre at its target."""
@@ -204,7 +256,8 @@ class SyntheticHands:
         return out
 
     def _clutter(self, i: int, depth: NDArray[np.float32], kp: NDArray) -> NDArray[np.float32]:
-        rng = self._rng(i, 2)
+        # One scene per clip: a body and table that jump every frame are no sequence.
+        rng = self._rng(i // _BLOCK if self.motion == "sequences" else i, 2)
         if rng.random() >= self.clutter:
             return depth
         # Body: a plane 100-450 mm behind the farthest keypoint, slightly turned
@@ -354,6 +407,13 @@ class SyntheticHands:
                 fr = self.frames(start, min(chunk, count - start))
                 for k, d, s in zip(fr.keypoints, fr.depth, fr.subject, strict=True):
                     w.add(k, d, int(s))
+
+
+def _axis_angle(axis: NDArray, angles: NDArray) -> NDArray[np.float64]:
+    """Rotations (n, 3, 3) by ``angles`` (n,) about the unit ``axis`` (Rodrigues)."""
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    a = np.asarray(angles, np.float64)[:, None, None]
+    return np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * (k @ k)
 
 
 def _facing_camera(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
