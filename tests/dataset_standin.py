@@ -56,6 +56,7 @@ class StandIn:
         delay: float = 0.0,
         finite: bool = False,
         size: int = 32,
+        split: str | None = None,
     ):
         self.n_slots, self.seed, self.subjects, self.delay, self.finite = (
             n,
@@ -64,11 +65,11 @@ class StandIn:
             delay,
             finite,
         )
-        self.size = size
+        self.size, self.split = size, split
         self.fields = fields(size)
 
     def spec(self):
-        return {
+        spec = {
             "source": "standin",
             "n": self.n_slots,
             "seed": self.seed,
@@ -76,6 +77,7 @@ class StandIn:
             "finite": self.finite,
             "size": self.size,
         }
+        return spec if self.split is None else {**spec, "split": self.split}
 
     def attrs(self):
         return {

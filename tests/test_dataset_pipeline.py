@@ -76,3 +76,38 @@ def test_dataset_item_for_training(built):
     item = ds[0]
     assert item["human"].shape == (1, 100, 100) and item["robot"].shape == (1, 100, 100)
     assert item["joints"].shape == (24,)
+
+
+def test_sequence_build_records_the_frame_protocol(tmp_path, capsys):
+    out = tmp_path / "seq"
+    args = ["build-dataset", "--source", "synthetic", "--n", "40", "--chunk", "20"]
+    assert main([*args, "--motion", "sequences", "--out", str(out), "--no-progress"]) == 0
+    assert "split protocol: frame" in capsys.readouterr().out
+    g = zarr.open_group(str(out / "pairs.zarr"), mode="r")
+    attrs = g.attrs.asdict()["shadowmap"]
+    assert attrs["motion"] == "sequences" and attrs["split"] == "frame"
+    summary = attrs["summary"]
+    assert summary["protocol"] == "frame"
+    assert [summary["splits"][s]["pairs"] for s in ("train", "val", "test")] == [32, 4, 4]
+    # Consecutive pairs are consecutive clip frames (rejects aside): small keypoint steps.
+    idx, kp = g["source_index"][:], g["human_keypoints"][:].astype(np.float64)
+    step = np.linalg.norm(np.diff(kp, axis=0), axis=-1).max(-1)
+    assert (step[np.diff(idx) == 1] < 40.0).all()
+    from shadowmap.dataset.torch_dataset import PairDataset
+
+    test = PairDataset(out, "test")
+    assert test.protocol == "frame" and len(test) == 4
+
+
+def test_bighand_without_subject_ids_gets_a_frame_split(tmp_path):
+    folder = tmp_path / "hands2017"
+    synth = ["synth", "--out", str(folder), "--frames", "20", "--layout", "single"]
+    assert main([*synth, "--noise", "none"]) == 0
+    out = tmp_path / "d"
+    args = ["build-dataset", "--source", "bighand", "--root", str(folder), "--chunk", "10"]
+    assert main([*args, "--out", str(out), "--no-progress"]) == 0
+    summary = zarr.open_group(str(out / "pairs.zarr"), mode="r").attrs.asdict()["shadowmap"][
+        "summary"
+    ]
+    assert summary["protocol"] == "frame" and "subject id" in summary["protocol_note"]
+    assert sum(summary["splits"][s]["pairs"] for s in ("train", "val", "test")) == summary["pairs"]

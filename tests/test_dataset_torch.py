@@ -60,7 +60,7 @@ def test_splits_are_disjoint_by_subject_and_cover_everything(store):
 
 def test_assign_subjects_rules():
     a = assign_subjects(np.repeat(np.arange(20), 5), seed=1)
-    assert [len(a[s]) for s in ("train", "val", "test")] == [16, 2, 2]
+    assert [len(a[s]) for s in ("train", "val", "test")] == [15, 2, 3]  # >= 3 test of >= 16
     assert a == assign_subjects(np.arange(20), seed=1)
     assert a != assign_subjects(np.arange(20), seed=2)
     small = assign_subjects([4, 7, 9])

@@ -23,6 +23,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--noise", choices=("structured_light", "active_stereo", "none"), default="structured_light"
     )
+    p.add_argument(
+        "--motion",
+        choices=("frames", "sequences"),
+        default="frames",
+        help="synthetic: i.i.d. frames, or continuous 30 Hz clips of 256 frames",
+    )
+    p.add_argument(
+        "--split",
+        choices=("subject", "frame"),
+        help="split protocol: held-out subjects, or random frames 80/10/10 (default: frame "
+        "for --motion sequences, else subject; BigHand without subject ids: frame)",
+    )
     p.add_argument("--chunk", type=int, default=512, help="pairs per build chunk")
     p.add_argument("--workers", type=int, default=1, help="local worker processes")
     p.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address (distributed build)")
@@ -66,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
             subjects=args.subjects,
             noise=args.noise,
             retarget=_options(args.retarget),
+            motion=args.motion,
+            split=args.split,
         )
         producer = TeachNetPairs(config)
         kwargs = dict(chunk=args.chunk, progress=not args.no_progress)
@@ -104,6 +118,9 @@ def format_summary(s: dict, out: Path) -> str:
             lines.append(
                 f"  {name}: mean {st['mean']:.4g}, p95 {st['p95']:.4g}, max {st['max']:.4g}"
             )
+    if "splits" in s:
+        note = f" ({s['protocol_note']})" if "protocol_note" in s else ""
+        lines.append(f"  split protocol: {s.get('protocol', 'subject')}{note}")
     for name, sp in s.get("splits", {}).items():
         lines.append(f"  {name}: {sp['pairs']} pairs, subjects {sp['subjects']}")
     if not s["complete"]:

@@ -1,17 +1,20 @@
 """Paired human/robot depth datasets: zarr stores, builds, the PyTorch Dataset."""
 
 from .build import ChunkResult, Producer, build
-from .splits import assign_subjects, split_indices
+from .splits import PROTOCOLS, assign_frames, assign_subjects, split_indices, split_slots
 from .store import Compression, Field, PairStore, StoreError
 
 __all__ = [
+    "PROTOCOLS",
     "ChunkResult",
     "Compression",
     "Field",
     "PairStore",
     "Producer",
     "StoreError",
+    "assign_frames",
     "assign_subjects",
     "build",
     "split_indices",
+    "split_slots",
 ]

@@ -1,4 +1,4 @@
-"""The end of a build: summary, subject splits, figures.
+"""The end of a build: summary, splits (protocol ``subject`` or ``frame``), figures.
 
 Everything here is recomputed from the store (markers and arrays), so it is
 the same after a resumed build as after an uninterrupted one.
@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .splits import assign_subjects, split_indices
+from .splits import assign_frames, assign_subjects, default_protocol, split_indices
 from .store import ZARR_DIR, PairStore, _atomic_write
 
 SUMMARY = "summary.json"
@@ -69,13 +69,7 @@ def finalize(store: PairStore, seconds: float, resumed: int = 0) -> dict[str, An
             }
     summary["stats"] = stats
     if "subject" in store.fields:
-        subjects = group["subject"][:]
-        spec = store.manifest["spec"]
-        assignment = assign_subjects(subjects[valid], seed=int(spec.get("seed", 0)))
-        summary["splits"] = {
-            name: {"subjects": ids, "pairs": len(split_indices(subjects, assignment, name, valid))}
-            for name, ids in assignment.items()
-        }
+        summary.update(_splits(store.manifest["spec"], group["subject"][:], valid))
     summary = json.loads(json.dumps(summary, default=float))  # numpy scalars -> JSON
     group.attrs["shadowmap"] = {**group.attrs["shadowmap"], "summary": summary}
     _atomic_write(store.root / SUMMARY, json.dumps(summary, indent=1).encode())
@@ -86,6 +80,29 @@ def finalize(store: PairStore, seconds: float, resumed: int = 0) -> dict[str, An
     if "joints" in store.fields:
         joint_histograms(store, store.root / "joint_histograms.png")
     return summary
+
+
+def _splits(spec: dict[str, Any], subjects: np.ndarray, valid: np.ndarray) -> dict[str, Any]:
+    """The summary's split record: protocol, seed and per split its pairs (and subjects)."""
+    protocol, seed = default_protocol(spec), int(spec.get("seed", 0))
+    out: dict[str, Any] = {"protocol": protocol, "split_seed": seed}
+    if protocol == "subject" and (subjects[valid] < 0).any():
+        # BigHand folders without subject ids (HANDS2017 layout) cannot hold people out.
+        out["protocol"] = "frame"
+        out["protocol_note"] = "subject split asked for, but some pairs have no subject id"
+    if out["protocol"] == "frame":
+        parts = assign_frames(valid, seed=seed)
+        out["splits"] = {
+            name: {"pairs": len(p), "subjects": sorted(int(s) for s in np.unique(subjects[p]))}
+            for name, p in parts.items()
+        }
+        return out
+    assignment = assign_subjects(subjects[valid], seed=seed)
+    out["splits"] = {
+        name: {"subjects": ids, "pairs": len(split_indices(subjects, assignment, name, valid))}
+        for name, ids in assignment.items()
+    }
+    return out
 
 
 def load_summary(root: Path) -> dict[str, Any] | None:

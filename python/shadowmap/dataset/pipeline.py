@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from .build import ChunkResult
+from .splits import default_protocol
 from .store import Field
 
 #: Frames reserved per slot of a synthetic chunk (a chunk may reject 3 of 4).
@@ -58,10 +59,20 @@ class PipelineConfig:
     size: int = 100
     min_hand_pixels: int = 100
     retarget: dict[str, Any] = field(default_factory=dict)
+    motion: str = "frames"  # synthetic: i.i.d. "frames" or 30 Hz "sequences"
+    split: str | None = None  # "subject" or "frame"; None: frame for sequences, else subject
 
     def __post_init__(self) -> None:
+        from shadowmap.data.synthetic import MOTIONS
+
+        from .splits import PROTOCOLS
+
         if self.source not in ("synthetic", "bighand"):
             raise ValueError(f"source must be 'synthetic' or 'bighand', got {self.source!r}")
+        if self.motion not in MOTIONS or (self.source == "bighand" and self.motion != "frames"):
+            raise ValueError(f"motion must be one of {MOTIONS} (synthetic only): {self.motion!r}")
+        if self.split is not None and self.split not in PROTOCOLS:
+            raise ValueError(f"split must be one of {PROTOCOLS}, got {self.split!r}")
         if self.source == "synthetic" and (self.n is None or self.n < 1):
             raise ValueError("a synthetic build needs n >= 1 pairs")
         if self.source == "bighand" and not self.root:
@@ -125,7 +136,7 @@ class TeachNetPairs:
                 from shadowmap.data.synthetic import SyntheticHands
 
                 noise = None if c.noise == "none" else getattr(DepthNoise, c.noise)()
-                state["source"] = SyntheticHands(c.seed, c.subjects, noise=noise)
+                state["source"] = SyntheticHands(c.seed, c.subjects, noise=noise, motion=c.motion)
             else:
                 from shadowmap.data.bighand import BigHandReader
 
@@ -140,8 +151,14 @@ class TeachNetPairs:
         import shadowmap
         from shadowmap import _core
 
+        spec = asdict(self.config)
+        # Written only away from their defaults, so stores built before them still resume.
+        if spec["motion"] == "frames":
+            del spec["motion"]
+        if spec["split"] is None or spec["split"] == default_protocol({**spec, "split": None}):
+            del spec["split"]
         return {
-            **asdict(self.config),
+            **spec,
             "hand_sha256": hashlib.sha256(_core.SHADOW_HAND_URDF.encode()).hexdigest(),
             "version": shadowmap.__version__,
         }
@@ -153,8 +170,11 @@ class TeachNetPairs:
         s = self._get()
         options = s["retargeter"].options
         active, fixed = options.joint_roles()
+        spec = self.spec()
         return {
-            **self.spec(),
+            **spec,
+            "motion": self.config.motion,
+            "split": default_protocol(spec),  # asked for; the summary says what was done
             "crop": {"cube": [self.config.cube_mm] * 3, "size": self.config.size, "unit": "mm"},
             "cameras": cameras_to_dict(s["cameras"]),
             "retarget_options": {

@@ -28,7 +28,7 @@ import torch
 
 from .finalize import load_summary
 from .reader import ImageReader
-from .splits import split_indices
+from .splits import split_slots
 from .store import PairStore, StoreError
 
 #: The robot view used at evaluation when one view is asked for.
@@ -130,7 +130,7 @@ def _view_ratios(keypoints: np.ndarray, centers: np.ndarray) -> np.ndarray:
 
 
 class PairDataset(torch.utils.data.Dataset):
-    """Pairs of one subject split of a completed build.
+    """Pairs of one split of a completed build, under the build's ``protocol``.
 
     ``view``: ``"random"`` (default for ``split="train"``), an int (default
     ``EVAL_VIEW`` otherwise) or ``"all"``. ``augment`` defaults to training
@@ -155,9 +155,10 @@ class PairDataset(torch.utils.data.Dataset):
             )
         group = self.store.group()
         subjects, valid = group["subject"][:], group["valid"][:]
-        assignment = {k: v["subjects"] for k, v in summary["splits"].items()}
-        self.slots = split_indices(subjects, assignment, split, valid)
+        self.slots = split_slots(summary, subjects, valid, split)
         self.split = split
+        self.protocol: str = summary.get("protocol", "subject")
+        self.subjects = subjects[self.slots].astype(np.int64)  # per item, for per-subject scores
         self.views = self.store.fields["robot"].shape[0]
         view = ("random" if split == "train" else EVAL_VIEW) if view is None else view
         if not (view in ("random", "all") or (isinstance(view, int) and 0 <= view < self.views)):
