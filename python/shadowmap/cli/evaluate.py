@@ -1,4 +1,10 @@
-"""``shadowmap evaluate``: the paper's metrics for one or more runs on the same test split."""
+"""``shadowmap evaluate``: the paper's metrics for one or more runs, one table per dataset.
+
+Each table names its dataset's split protocol (``subject``: held-out
+subjects, with every subject's scores and their spread; ``frame``: random
+frames). Recipe decisions on ``--split val`` only; score the test split once
+per reported figure (docs/protocols.md).
+"""
 
 from __future__ import annotations
 
@@ -13,24 +19,36 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
     )
     p.add_argument("runs", nargs="+", type=Path, help="run folders")
-    p.add_argument("--data", required=True, help="dataset folder (or fake:N)")
+    p.add_argument(
+        "--data",
+        required=True,
+        action="append",
+        help="dataset folder (or fake:N); repeat for one table per dataset",
+    )
     p.add_argument("--split", default="test", help="split to evaluate (default test)")
     p.add_argument(
-        "--out", type=Path, required=True, help="folder for PNG figures, table.md, metrics.json"
+        "--out",
+        type=Path,
+        required=True,
+        help="folder for PNG figures, table.md, metrics.json (several --data: a folder each)",
     )
     p.add_argument("--batch-size", type=int, default=256)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from shadowmap.learning.study import evaluate_runs
+    from shadowmap.dataset import StoreError
+    from shadowmap.learning.study import evaluate_datasets
 
     try:
-        results = evaluate_runs(
+        scored = evaluate_datasets(
             args.runs, args.data, args.out, split=args.split, batch_size=args.batch_size
         )
-    except (FileNotFoundError, ValueError, ImportError) as e:
+    except (FileNotFoundError, ValueError, ImportError, StoreError) as e:
         raise SystemExit(f"shadowmap evaluate: {e}") from None
     print((args.out / "table.md").read_text(), end="")
-    print(f"{len(results)} runs evaluated; figures in {args.out}")
+    runs = len(next(iter(scored.values())))
+    print(f"{runs} runs evaluated on {len(scored)} datasets; figures in {args.out}")
+    if args.split == "test":
+        print("test split: score it once per reported figure; decide recipes on --split val")
     return 0

@@ -13,7 +13,7 @@ from .joints import JointSpace
 from .losses import Discriminator, hard_consistency, joint_mse, limit_loss
 from .models import CONFIGS, Branch, BranchConfig, branch_config
 from .runs import Run, load_run
-from .study import evaluate_runs, run_study
+from .study import evaluate_datasets, evaluate_runs, run_study
 from .train import TrainConfig, Trainer
 from .variants import ALL_VARIANTS, HANDIK, VARIANTS, JointPolicy, KeypointNet, TeachNet
 
@@ -36,6 +36,7 @@ __all__ = [
     "Trainer",
     "branch_config",
     "compare",
+    "evaluate_datasets",
     "evaluate_runs",
     "export_onnx",
     "export_run",

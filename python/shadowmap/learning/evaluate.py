@@ -27,6 +27,7 @@ from .metrics import (
     keypoint_errors,
     summary,
 )
+from .protocols import heading, per_subject, spread_table, subject_table
 from .runs import Run
 from .variants import HANDIK
 
@@ -49,6 +50,7 @@ class Predictions:
     q_true: np.ndarray
     active: list[int]
     joint_names: list[str]
+    subject: np.ndarray | None = None  # (N,) subject ids, where the dataset tells them
 
 
 def shadow_keypoints(hand: Any = None) -> KeypointFn:
@@ -112,7 +114,12 @@ def predict(
     if not np.all(np.isfinite(q_pred)):
         raise ValueError(f"run {run.name}: non-finite predictions")
     sp = run.space
-    return Predictions(run.name, run.variant, q_pred, q_true, list(sp.active), list(sp.names))
+    subject = getattr(data, "subjects", None)  # items in order: the loader does not shuffle
+    if subject is not None and len(subject) != len(q_true):
+        subject = None
+    return Predictions(
+        run.name, run.variant, q_pred, q_true, list(sp.active), list(sp.names), subject
+    )
 
 
 def score(p: Predictions, keypoint_fn: KeypointFn | None) -> dict[str, Any]:
@@ -148,6 +155,29 @@ def markdown_table(results: Sequence[dict[str, Any]]) -> str:
         cells.append("-" if kp is None else f"{kp:.2f}")
         lines.append(f"| {r['name']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def protocol_section(
+    results: Sequence[dict[str, Any]],
+    protocol: str | None,
+    title: str,
+    split: str,
+    subjects: list[int],
+) -> str:
+    """The Markdown of one dataset: heading, the table, and for held-out subjects the spread."""
+    if protocol is None and not title:
+        return markdown_table(results)
+    head = heading(title, protocol, split, results[0]["frames"], subjects)
+    parts = [head + "\n", markdown_table(results)]
+    if all("across_subjects" in r for r in results):
+        n = len(results[0]["per_subject"])
+        parts += [
+            f"Across the {n} {split} subjects (each weighs the same): mean ± std (min-max)\n",
+            spread_table(results),
+            "Per subject:\n",
+            subject_table(results),
+        ]
+    return "\n".join(parts)
 
 
 def plot(results: Sequence[dict[str, Any]], out: Path) -> list[Path]:
@@ -197,9 +227,19 @@ def plot(results: Sequence[dict[str, Any]], out: Path) -> list[Path]:
 
 
 def compare(
-    preds: Sequence[Predictions], out: str | Path, keypoint_fn: KeypointFn | None
+    preds: Sequence[Predictions],
+    out: str | Path,
+    keypoint_fn: KeypointFn | None,
+    protocol: str | None = None,
+    title: str = "",
+    split: str = "test",
 ) -> list[dict[str, Any]]:
-    """Score several runs on the same frames and write figures, table and JSON into `out`."""
+    """Score several runs on the same frames and write figures, table and JSON into `out`.
+
+    With the ``subject`` protocol and subject ids, every run also gets its
+    scores per subject and their spread (``protocols.per_subject``); with a
+    protocol, ``table.md`` starts with a heading naming it.
+    """
     if not preds:
         raise ValueError("compare: no runs given")
     first = preds[0]
@@ -211,10 +251,16 @@ def compare(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = [score(p, keypoint_fn) for p in preds]
-    (out / "table.md").write_text(markdown_table(results))
+    subjects = [] if first.subject is None else sorted(int(s) for s in np.unique(first.subject))
+    if protocol == "subject" and first.subject is not None:
+        for p, r in zip(preds, results, strict=True):
+            r.update(per_subject(p.q_pred, p.q_true, p.active, first.subject))
+    (out / "table.md").write_text(protocol_section(results, protocol, title, split, subjects))
+    info = {"protocol": protocol, "split": split, "title": title, "subjects": subjects}
     (out / "metrics.json").write_text(
         json.dumps(
-            {"sweeps": {k: v.tolist() for k, v in SWEEPS.items()}, "runs": results}, indent=1
+            {**info, "sweeps": {k: v.tolist() for k, v in SWEEPS.items()}, "runs": results},
+            indent=1,
         )
     )
     plot(results, out)

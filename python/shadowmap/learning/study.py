@@ -46,14 +46,55 @@ def evaluate_runs(
     keypoint_fn: KeypointFn | None = None,
     retarget: RetargetFn | None = None,
 ) -> list[dict[str, Any]]:
+    """Scores of `runs` on one dataset's split, written into `out`."""
+    scored = evaluate_datasets(runs, [data], out, split, batch_size, keypoint_fn, retarget)
+    return next(iter(scored.values()))
+
+
+def _label(data: str, seen: set[str]) -> str:
+    base = data.replace(":", "-") if data.startswith("fake:") else Path(data).name or "data"
+    label, k = base, 1
+    while label in seen:
+        k += 1
+        label = f"{base}#{k}"
+    seen.add(label)
+    return label
+
+
+def evaluate_datasets(
+    runs: Sequence[str | Path],
+    datas: Sequence[str],
+    out: str | Path,
+    split: str = "test",
+    batch_size: int = 256,
+    keypoint_fn: KeypointFn | None = None,
+    retarget: RetargetFn | None = None,
+) -> dict[str, list[dict[str, Any]]]:
+    """Scores of `runs` on each dataset's split, labelled by its protocol.
+
+    One dataset writes into `out`; several write `out/<label>/` each and
+    `out/table.md` with every dataset's tables. Returns label -> results.
+    """
+    if not datas:
+        raise ValueError("evaluate: no dataset given")
     loaded = [load_run(r) for r in runs]
     _unique_names(loaded)
-    ds = open_split(data, split, train=False)
-    preds = [predict(r, ds, batch_size, retarget) for r in loaded]
     kfn = keypoint_fn if keypoint_fn is not None else keypoints_for(loaded[0])
     if kfn is None:
         print("keypoint metrics skipped: the runs do not predict the Shadow hand's joints")
-    return compare(preds, out, kfn)
+    out, seen, scored, tables = Path(out), set(), {}, []
+    for data in datas:
+        label = _label(data, seen)
+        ds = open_split(data, split, train=False)
+        preds = [predict(r, ds, batch_size, retarget) for r in loaded]
+        where = out if len(datas) == 1 else out / label
+        protocol = getattr(ds, "protocol", None)
+        scored[label] = compare(preds, where, kfn, protocol, title=label, split=split)
+        tables.append((where / "table.md").read_text())
+    if len(datas) > 1:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table.md").write_text("\n".join(tables))
+    return scored
 
 
 def run_study(
