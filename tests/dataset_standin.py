@@ -57,6 +57,7 @@ class StandIn:
         finite: bool = False,
         size: int = 32,
         split: str | None = None,
+        motion: str | None = None,
     ):
         self.n_slots, self.seed, self.subjects, self.delay, self.finite = (
             n,
@@ -65,7 +66,7 @@ class StandIn:
             delay,
             finite,
         )
-        self.size, self.split = size, split
+        self.size, self.split, self.motion = size, split, motion
         self.fields = fields(size)
 
     def spec(self):
@@ -85,6 +86,7 @@ class StandIn:
             "joint_names": [f"J{i}" for i in range(24)],
             "lower": [-1.0] * 24,
             "upper": [1.0] * 24,
+            **({} if self.motion is None else {"motion": self.motion}),
         }
 
     def produce(self, k: int, slots: range) -> ChunkResult:

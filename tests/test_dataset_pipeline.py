@@ -96,7 +96,7 @@ def test_sequence_build_records_the_frame_protocol(tmp_path, capsys):
     from shadowmap.dataset.torch_dataset import PairDataset
 
     test = PairDataset(out, "test")
-    assert test.protocol == "frame" and len(test) == 4
+    assert test.protocol == "frame" and test.motion == "sequences" and len(test) == 4
 
 
 def test_bighand_without_subject_ids_gets_a_frame_split(tmp_path):

@@ -12,7 +12,7 @@ from learning_helpers import TINY
 from shadowmap.cli import main
 from shadowmap.dataset import build
 from shadowmap.learning import models
-from shadowmap.learning.protocols import per_subject
+from shadowmap.learning.protocols import per_subject, protocol_label
 from shadowmap.learning.train import TrainConfig, train
 
 
@@ -30,13 +30,20 @@ def test_per_subject_scores_and_their_spread():
         per_subject(pred, true, [0], np.zeros(5))
 
 
+def test_a_frame_split_of_sequences_is_the_sequence_protocol():
+    assert protocol_label("frame", "sequences") == "sequence"
+    assert protocol_label("frame", "frames") == "frame"
+    assert protocol_label("subject", "sequences") == "subject"
+    assert protocol_label(None, None) is None
+
+
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     root = tmp_path_factory.mktemp("protocols")
-    subject, frame = root / "subjects16", root / "frames"
+    subject, frame = root / "subjects16", root / "clips"
     build(subject, StandIn(320, seed=1, subjects=16, size=100), chunk=160, progress=False)
-    build(frame, StandIn(200, seed=2, subjects=4, size=100, split="frame"), chunk=100,
-          progress=False)  # fmt: skip
+    clips = StandIn(200, seed=2, subjects=4, size=100, split="frame", motion="sequences")
+    build(frame, clips, chunk=100, progress=False)
     run = root / "run"
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(models.CONFIGS, "tiny", TINY)
@@ -52,7 +59,7 @@ def test_evaluate_prints_a_table_per_protocol_and_the_subject_spread(setup, tmp_
     args = ["evaluate", str(run), "--data", str(subject), "--data", str(frame), "--out", str(out)]
     assert main(args) == 0
     text = capsys.readouterr().out
-    assert "## subjects16: `subject` protocol" in text and "## frames: `frame` protocol" in text
+    assert "## subjects16: `subject` protocol" in text and "## clips: `sequence` protocol" in text
     assert "Across the 3 test subjects" in text and "decide recipes on --split val" in text
     held_out = json.loads((subject / "summary.json").read_text())["splits"]["test"]["subjects"]
     assert len(held_out) == 3 and str(held_out) in text
@@ -66,10 +73,10 @@ def test_evaluate_prints_a_table_per_protocol_and_the_subject_spread(setup, tmp_
         assert s["mean"] == pytest.approx(np.mean(v)) and s["min"] == min(v)
         assert s["std"] == pytest.approx(np.std(v, ddof=1))
         assert f"| {r['name']} | {held_out[0]} |" in text
-    f = json.loads((out / "frames" / "metrics.json").read_text())
-    assert f["protocol"] == "frame" and f["runs"][0]["frames"] == 20
+    f = json.loads((out / "clips" / "metrics.json").read_text())
+    assert f["protocol"] == "sequence" and f["runs"][0]["frames"] == 20
     assert "per_subject" not in f["runs"][0]
-    for d in ("subjects16", "frames"):
+    for d in ("subjects16", "clips"):
         assert (out / d / "joint_max.png").is_file() and (out / d / "table.md").is_file()
     assert (out / "table.md").read_text().count("## ") == 2
 

@@ -9,7 +9,9 @@ Chunk ``k`` of a synthetic build draws frames from its own reserved range
 depends only on ``(seed, i)``), in batches sized from the chunk's own accept
 rate, until it has ``C`` accepted pairs: every slot is filled and the result
 depends on ``k`` alone. A BigHand chunk takes frames ``[k*C, (k+1)*C)``;
-rejected frames leave empty slots (``valid`` false).
+rejected frames leave empty slots (``valid`` false). With ``motion="sequences"``
+the generator's frames are 256-frame 30 Hz clips, so a chunk's pairs are runs
+of consecutive clip frames.
 """
 
 from __future__ import annotations

@@ -132,6 +132,9 @@ def _view_ratios(keypoints: np.ndarray, centers: np.ndarray) -> np.ndarray:
 class PairDataset(torch.utils.data.Dataset):
     """Pairs of one split of a completed build, under the build's ``protocol``.
 
+    ``protocol`` (``"subject"`` or ``"frame"``), ``motion`` (``"frames"`` or
+    ``"sequences"``) and ``subjects`` (per item) describe what is held out.
+
     ``view``: ``"random"`` (default for ``split="train"``), an int (default
     ``EVAL_VIEW`` otherwise) or ``"all"``. ``augment`` defaults to training
     only; ``rotation_deg`` is the half-range of the uniform rotation,
@@ -168,7 +171,12 @@ class PairDataset(torch.utils.data.Dataset):
         if rotation_deg < 0 or depth_shift_mm < 0:
             raise ValueError("rotation_deg and depth_shift_mm must be >= 0")
         self.rotation_deg, self.depth_shift_mm = float(rotation_deg), float(depth_shift_mm)
-        crop = group.attrs.asdict().get("shadowmap", {}).get("crop", {})
+        attrs = group.attrs.asdict().get("shadowmap", {})
+        # BigHand is recorded as 30 Hz sequences; synthetic sets say how they were drawn.
+        self.motion: str = attrs.get("motion") or (
+            "sequences" if attrs.get("source") == "bighand" else "frames"
+        )
+        crop = attrs.get("crop", {})
         cube = crop.get("cube", (250.0,) * 3)
         self.cube_xy_mm, self.cube_z_mm = (float(cube[0]), float(cube[1])), float(cube[2])
         take = self.slots

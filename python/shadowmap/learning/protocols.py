@@ -1,6 +1,7 @@
 """Scores per evaluation protocol (docs/protocols.md).
 
-``frame``: one table over the split's frames. ``subject``: the same table
+``sequence`` (a frame split of 30 Hz sequences) and ``frame`` (a frame
+split of i.i.d. frames): one table over the split's frames. ``subject``: the same table
 over all held-out frames, then each held-out subject alone and the mean,
 sample standard deviation and range across subjects (each subject weighs
 the same, whatever its frame count), since one subject's figure says little
@@ -18,8 +19,19 @@ from .metrics import HIGH_PRECISION, below_key, joint_errors, summary
 
 PROTOCOL_NOTES = {
     "subject": "whole subjects held out",
-    "frame": "random frames: a clip's neighbouring frames are in training, so easier",
+    "sequence": "random frames of 30 Hz sequences: their neighbours are in training, so easier",
+    "frame": "random frames of i.i.d. frames: the same subjects are in training",
 }
+
+
+def protocol_label(split: str | None, motion: str | None) -> str | None:
+    """The evaluation protocol of a dataset: its split, and for a frame split
+    of sequences the issue's name for it, ``sequence``."""
+    if split == "frame" and motion == "sequences":
+        return "sequence"
+    return split
+
+
 SPREAD_KEYS = (*(below_key(t) for t in HIGH_PRECISION), "mean_abs_err")
 
 

@@ -8,6 +8,7 @@ from typing import Any
 
 from .data import open_split
 from .evaluate import KeypointFn, RetargetFn, compare, predict, shadow_keypoints
+from .protocols import protocol_label
 from .runs import DONE_FILE, Run, load_run, run_started
 from .teacher import AUTO_TEACHER
 from .train import TrainConfig, train
@@ -88,7 +89,7 @@ def evaluate_datasets(
         ds = open_split(data, split, train=False)
         preds = [predict(r, ds, batch_size, retarget) for r in loaded]
         where = out if len(datas) == 1 else out / label
-        protocol = getattr(ds, "protocol", None)
+        protocol = protocol_label(getattr(ds, "protocol", None), getattr(ds, "motion", None))
         scored[label] = compare(preds, where, kfn, protocol, title=label, split=split)
         tables.append((where / "table.md").read_text())
     if len(datas) > 1:
