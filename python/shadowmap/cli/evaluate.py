@@ -1,9 +1,10 @@
 """``shadowmap evaluate``: the paper's metrics for one or more runs, one table per dataset.
 
-Each table names its dataset's split protocol (``subject``: held-out
-subjects, with every subject's scores and their spread; ``frame``: random
-frames). Recipe decisions on ``--split val`` only; score the test split once
-per reported figure (docs/protocols.md).
+Each table names its dataset's protocol (``subject``: held-out subjects,
+with every subject's scores and their spread; ``sequence``: random frames of
+30 Hz sequences, easier; ``frame``: random i.i.d. frames). Recipe decisions
+on ``--split val`` only; score the test split once per reported figure
+(docs/protocols.md).
 """
 
 from __future__ import annotations
