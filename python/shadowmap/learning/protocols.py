@@ -20,7 +20,7 @@ from .metrics import HIGH_PRECISION, below_key, joint_errors, summary
 PROTOCOL_NOTES = {
     "subject": "whole subjects held out",
     "sequence": "random frames of 30 Hz sequences: their neighbours are in training, so easier",
-    "frame": "random frames of i.i.d. frames: the same subjects are in training",
+    "frame": "random i.i.d. frames: the same subjects are in training",
 }
 
 
@@ -91,9 +91,7 @@ def subject_table(results: Sequence[dict[str, Any]]) -> str:
 
 def heading(title: str, protocol: str | None, split: str, frames: int, subjects: list[int]) -> str:
     if protocol is None:
-        return (
-            f"## {title}: {split} split, {frames} frames (no split protocol: not a built dataset)"
-        )
+        return f"## {title}: {split} split, {frames} frames (not a built dataset: no protocol)"
     line = f"## {title}: `{protocol}` protocol ({PROTOCOL_NOTES[protocol]}), {split} split"
     line += f", {frames} frames"
     if protocol == "subject":
