@@ -56,6 +56,8 @@ class StandIn:
         delay: float = 0.0,
         finite: bool = False,
         size: int = 32,
+        split: str | None = None,
+        motion: str | None = None,
     ):
         self.n_slots, self.seed, self.subjects, self.delay, self.finite = (
             n,
@@ -64,11 +66,11 @@ class StandIn:
             delay,
             finite,
         )
-        self.size = size
+        self.size, self.split, self.motion = size, split, motion
         self.fields = fields(size)
 
     def spec(self):
-        return {
+        spec = {
             "source": "standin",
             "n": self.n_slots,
             "seed": self.seed,
@@ -76,6 +78,7 @@ class StandIn:
             "finite": self.finite,
             "size": self.size,
         }
+        return spec if self.split is None else {**spec, "split": self.split}
 
     def attrs(self):
         return {
@@ -83,6 +86,7 @@ class StandIn:
             "joint_names": [f"J{i}" for i in range(24)],
             "lower": [-1.0] * 24,
             "upper": [1.0] * 24,
+            **({} if self.motion is None else {"motion": self.motion}),
         }
 
     def produce(self, k: int, slots: range) -> ChunkResult:

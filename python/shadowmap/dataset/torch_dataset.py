@@ -29,7 +29,7 @@ import torch
 
 from .finalize import load_summary
 from .reader import ImageReader
-from .splits import split_indices
+from .splits import split_slots
 from .store import PairStore, StoreError
 
 #: The robot view used at evaluation when one view is asked for.
@@ -131,7 +131,10 @@ def _view_ratios(keypoints: np.ndarray, centers: np.ndarray) -> np.ndarray:
 
 
 class PairDataset(torch.utils.data.Dataset):
-    """Pairs of one subject split of a completed build.
+    """Pairs of one split of a completed build, under the build's ``protocol``.
+
+    ``protocol`` (``"subject"`` or ``"frame"``), ``motion`` (``"frames"`` or
+    ``"sequences"``) and ``subjects`` (per item) describe what is held out.
 
     ``view``: ``"random"`` (default for ``split="train"``), an int (default
     ``EVAL_VIEW`` otherwise) or ``"all"``. ``augment`` defaults to training
@@ -157,9 +160,10 @@ class PairDataset(torch.utils.data.Dataset):
         self.store.check_files()
         group = self.store.group()
         subjects, valid = group["subject"][:], group["valid"][:]
-        assignment = {k: v["subjects"] for k, v in summary["splits"].items()}
-        self.slots = split_indices(subjects, assignment, split, valid)
+        self.slots = split_slots(summary, subjects, valid, split)
         self.split = split
+        self.protocol: str = summary.get("protocol", "subject")
+        self.subjects = subjects[self.slots].astype(np.int64)  # per item, for per-subject scores
         self.views = self.store.fields["robot"].shape[0]
         view = ("random" if split == "train" else EVAL_VIEW) if view is None else view
         if not (view in ("random", "all") or (isinstance(view, int) and 0 <= view < self.views)):
@@ -169,7 +173,12 @@ class PairDataset(torch.utils.data.Dataset):
         if rotation_deg < 0 or depth_shift_mm < 0:
             raise ValueError("rotation_deg and depth_shift_mm must be >= 0")
         self.rotation_deg, self.depth_shift_mm = float(rotation_deg), float(depth_shift_mm)
-        crop = group.attrs.asdict().get("shadowmap", {}).get("crop", {})
+        attrs = group.attrs.asdict().get("shadowmap", {})
+        # BigHand is recorded as 30 Hz sequences; synthetic sets say how they were drawn.
+        self.motion: str = attrs.get("motion") or (
+            "sequences" if attrs.get("source") == "bighand" else "frames"
+        )
+        crop = attrs.get("crop", {})
         cube = crop.get("cube", (250.0,) * 3)
         self.cube_xy_mm, self.cube_z_mm = (float(cube[0]), float(cube[1])), float(cube[2])
         take = self.slots
