@@ -35,9 +35,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--model",
-        required=True,
+        default=None,
         help="exported model (.onnx, policy.pt, export folder) or training run; "
-        "'home' holds the home pose (a dry run)",
+        "'home' holds the home pose (a dry run); default: the bundled model "
+        "(shadowmap/models/keypose.onnx)",
     )
     p.add_argument(
         "--backend", choices=("auto", "torch", "onnx"), default="auto", help="auto picks the faster"
@@ -97,12 +98,15 @@ def run(args: argparse.Namespace) -> int:
         open_sink,
         open_source,
     )
+    from shadowmap.teleop.predictor import bundled_model
 
     try:
         hand = ShadowHand()
         guard = make_guard(
             hand, args.vmax, args.min_cutoff, args.beta, args.margin, not args.no_smoothing
         )
+        if args.model is None:
+            args.model = str(bundled_model())
         if args.model == "home":
             predictor = ConstantPredictor(guard.home, name="home")
         else:

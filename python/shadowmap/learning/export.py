@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from shadowmap.data.crop import DEFAULT_CROP
+
 from .models import CROP
 from .runs import Run
 from .variants import HANDIK
@@ -31,11 +33,31 @@ def _example(batch: int = 2) -> torch.Tensor:
     return torch.rand(batch, 1, CROP, CROP, generator=g) * 2 - 1
 
 
-def export_onnx(policy: torch.nn.Module, path: str | Path, opset: int = 17) -> Path:
+#: How the exported model's input is encoded (also written into every ONNX file).
+_CUBE = DEFAULT_CROP.cube[2]
+INPUT_ENCODING = (
+    f"crop: float32 (N, 1, {CROP}, {CROP}), the hand's {_CUBE:g} mm cube around its "
+    f"depth-located centre (shadowmap.data.crop.locate_hand), depth normalised "
+    f"(d - zc) / {_CUBE / 2:g} mm, clipped to [-1, 1], background and missing depth +1"
+)
+
+
+def export_onnx(
+    policy: torch.nn.Module, path: str | Path, opset: int = 17, metadata: dict | None = None
+) -> Path:
+    """``policy`` as ONNX; ``metadata`` values (JSON-encoded) go in as ``shadowmap.KEY``."""
     path = Path(path)
     with warnings.catch_warnings():  # the legacy exporter warns that it is legacy
         warnings.simplefilter("ignore", DeprecationWarning)
         _onnx_export(policy, path, opset)
+    if metadata:
+        import onnx
+
+        model = onnx.load(str(path))
+        for k, v in metadata.items():
+            entry = model.metadata_props.add()
+            entry.key, entry.value = f"shadowmap.{k}", json.dumps(v)
+        onnx.save(model, str(path))
     return path
 
 
@@ -94,7 +116,19 @@ def export_run(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     policy = policy_of(run, side)
-    onnx_path = export_onnx(policy, out / "policy.onnx") if onnx else None
+    import shadowmap
+
+    about = {
+        "name": run.name,
+        "variant": run.variant,
+        "joint_names": list(shadowmap.JOINT_NAMES),
+        "units": "rad",
+        "output": "joints: float32 (N, 24), shadowmap.JOINT_NAMES order, within the limits",
+        "input": INPUT_ENCODING,
+        "joint_space": run.space.to_dict(),
+        "version": shadowmap.__version__,
+    }
+    onnx_path = export_onnx(policy, out / "policy.onnx", metadata=about) if onnx else None
     ts_path = export_torchscript(policy, out / "policy.pt") if torchscript else None
     diffs = check_outputs(policy, onnx_path, ts_path)
     bad = {k: v for k, v in diffs.items() if not v <= tol}

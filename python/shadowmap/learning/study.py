@@ -8,8 +8,9 @@ from typing import Any
 
 from .data import open_split
 from .evaluate import KeypointFn, RetargetFn, compare, predict, shadow_keypoints
+from .exported import load_model
 from .protocols import protocol_label
-from .runs import DONE_FILE, Run, load_run, run_started
+from .runs import DONE_FILE, Run, run_started
 from .teacher import AUTO_TEACHER
 from .train import TrainConfig, train
 from .variants import ALL_VARIANTS, HANDIK, SINGLE_ROBOT
@@ -78,7 +79,7 @@ def evaluate_datasets(
     """
     if not datas:
         raise ValueError("evaluate: no dataset given")
-    loaded = [load_run(r) for r in runs]
+    loaded = [load_model(r) for r in runs]
     _unique_names(loaded)
     kfn = keypoint_fn if keypoint_fn is not None else keypoints_for(loaded[0])
     if kfn is None:

@@ -139,6 +139,19 @@ def fastest(candidates: Sequence[Predictor], size: int = 100) -> tuple[Predictor
     return best, times
 
 
+#: The model `shadowmap teleop` uses when none is given (docs/teachnet.md: how it is made).
+BUNDLED_MODEL = Path(__file__).resolve().parents[1] / "models" / "keypose.onnx"
+
+
+def bundled_model() -> Path:
+    """The bundled default model; FileNotFoundError naming it if this install lacks it."""
+    if not BUNDLED_MODEL.is_file():
+        raise FileNotFoundError(
+            f"no bundled model at {BUNDLED_MODEL}; pass --model (an .onnx, export or run)"
+        )
+    return BUNDLED_MODEL
+
+
 def load_predictor(spec: str | Path, backend: str = "auto") -> tuple[Predictor, dict[str, float]]:
     """A predictor from a path, and the timings that chose it.
 
