@@ -72,3 +72,41 @@ def test_handik_and_missing_branches_are_refused(tmp_path, tiny):  # noqa: F811
         export_run(load_run(run), tmp_path / "z", side="robot", torchscript=False)["side"]
         == "robot"
     )
+
+
+def test_onnx_carries_joint_names_and_encoding_and_evaluates_like_the_run(trained, tmp_path):
+    import shadowmap
+    from shadowmap.learning.data import open_split
+    from shadowmap.learning.evaluate import predict
+    from shadowmap.learning.exported import load_model, onnx_metadata
+
+    out = tmp_path / "export"
+    export_run(trained, out)
+    meta = onnx_metadata(out / "policy.onnx")
+    assert meta["joint_names"] == list(shadowmap.JOINT_NAMES) and meta["units"] == "rad"
+    assert "normalised" in meta["input"] and meta["variant"] == "hard-late"
+    ds = open_split("fake:64", "test", train=False)
+    ref = predict(trained, ds)
+    for path in (out, out / "policy.onnx"):
+        got = predict(load_model(path), ds)
+        assert got.active == ref.active
+        np.testing.assert_allclose(got.q_pred, ref.q_pred, atol=1e-4)
+
+
+def test_evaluate_cli_takes_an_exported_model(trained, tmp_path):
+    from shadowmap.cli import main
+
+    export_run(trained, tmp_path / "export")
+    rc = main(
+        ["evaluate", str(tmp_path / "export"), "--data", "fake:64", "--out", str(tmp_path / "e")]
+    )
+    assert rc == 0 and (tmp_path / "e" / "table.md").is_file()
+
+
+def test_teleop_without_a_model_names_the_missing_bundled_one(tmp_path, monkeypatch, capsys):
+    from shadowmap.cli import main
+    from shadowmap.teleop import predictor
+
+    monkeypatch.setattr(predictor, "BUNDLED_MODEL", tmp_path / "none.onnx")
+    rc = main(["teleop", "--source", "synthetic:0", "--frames", "2", "--no-display"])
+    assert rc == 1 and "no bundled model" in capsys.readouterr().err
