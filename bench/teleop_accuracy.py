@@ -1,0 +1,96 @@
+"""End-to-end accuracy of a model through the real teleop loop, on smooth clips of unseen hands.
+
+    PYTHONPATH=python python bench/teleop_accuracy.py [--model MODEL] [--clips 3] [--seconds 10]
+
+Renders 30 Hz clips of synthetic hands that no dataset build uses (seed 901,
+subjects 1..N: random adults; subject 0, the average hand, is left out since
+every build contains it), labels every frame with the retargeted truth
+(each frame solved alone), writes them as one ``.npz`` and runs ``shadowmap
+teleop --source file:CLIPS.npz --fps 30`` on it with a JSON-lines sink.
+Scores the commands the loop sent (after the safety guard and smoothing)
+against the truth: the paper's table over the independent joints, and the
+jitter (share of commands on which the velocity limit clamped a joint).
+Default model: the bundled one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import shadowmap
+from shadowmap.data.synthetic import SyntheticHands
+from shadowmap.teleop.sources import save_frames
+
+SEED = 901
+
+
+def make_clips(path: Path, clips: int, seconds: float) -> tuple[np.ndarray, list[str]]:
+    gen = SyntheticHands(seed=SEED, subjects=clips + 1)
+    depth, joints = [], []
+    r = shadowmap.Retargeter()
+    for k in range(clips):
+        fr = gen.sequence(seconds, 30.0, subject=k + 1, seed=k)
+        depth.append(fr.depth)
+        joints.append(r.retarget(fr.keypoints, independent=True))
+    q = np.concatenate(joints)
+    save_frames(path, np.concatenate(depth), joints=q)
+    active, _ = r.options.joint_roles()
+    return q, active
+
+
+def table(q: np.ndarray, truth: np.ndarray, cols: list[int]) -> dict[str, float]:
+    err = np.abs(q[:, cols] - truth[:, cols]).max(axis=1)
+    out = {f"under_{t}": float((err < t).mean() * 100) for t in (0.1, 0.15, 0.2)}
+    out["mean_abs_rad"] = float(np.abs(q[:, cols] - truth[:, cols]).mean())
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model", help="default: the bundled model")
+    ap.add_argument("--clips", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--out", type=Path, help="keep the clips, commands and summary here")
+    args = ap.parse_args()
+    out = args.out or Path(tempfile.mkdtemp(prefix="teleop-accuracy-"))
+    out.mkdir(parents=True, exist_ok=True)
+    clips = out / "clips.npz"
+    t = time.perf_counter()
+    truth, active = make_clips(clips, args.clips, args.seconds)
+    print(f"{len(truth)} frames of {args.clips} unseen hands in {time.perf_counter() - t:.0f} s")
+    cmd = [sys.executable, "-m", "shadowmap", "teleop", "--source", f"file:{clips}",
+           "--fps", "30", "--no-display", "--sink", f"jsonl:{out / 'commands.jsonl'}",
+           "--summary", str(out / "summary.json")]  # fmt: skip
+    if args.model:
+        cmd += ["--model", args.model]
+    subprocess.run(cmd, check=True)
+    rows = [json.loads(line) for line in (out / "commands.jsonl").read_text().splitlines()]
+    rows = [r for r in rows if r["frame"] >= 0]
+    names = list(shadowmap.JOINT_NAMES)
+    cols = [names.index(n) for n in active]
+    q = np.array([r["position"] for r in rows])
+    frames = np.array([r["frame"] for r in rows])
+    res = table(q, truth[frames], cols)
+    res["commands"] = len(rows)
+    res["clamped_percent"] = float(np.mean([r["status"] != "ok" for r in rows]) * 100)
+    print(f"\nmodel {args.model or 'bundled'}; {len(rows)} commands for {len(truth)} frames")
+    print("| max joint error < 0.1 / 0.15 / 0.2 rad | mean error | commands not 'ok' |")
+    print("|---|---|---|")
+    print(
+        f"| {res['under_0.1']:.2f} / {res['under_0.15']:.2f} / {res['under_0.2']:.2f} % "
+        f"| {res['mean_abs_rad']:.3f} rad | {res['clamped_percent']:.1f} % |"
+    )
+    (out / "accuracy.json").write_text(json.dumps(res, indent=1))
+    print(f"files in {out}")
+
+
+if __name__ == "__main__":
+    main()
