@@ -30,7 +30,7 @@ from shadowmap.data.bighand import BIGHAND_JOINTS
 from shadowmap.data.crop import DEFAULT_CROP
 
 from .joints import JointSpace
-from .models import CROP, Bounded, ResidualBlock
+from .models import CROP, Bounded
 from .upright import Upright, warp
 from .variants import JointPolicy
 
@@ -41,6 +41,31 @@ STRIDE = 4  # crop pixels per feature pixel
 WRIST, IMCP, MMCP, RMCP = (BIGHAND_JOINTS.index(n) for n in ("Wrist", "IMCP", "MMCP", "RMCP"))
 
 
+def norm(c: int) -> nn.GroupNorm:
+    """GroupNorm, not BatchNorm: the softmax over the votes turns a small shift of
+    BatchNorm's running statistics (eval) against its batch statistics (training)
+    into keypoints tens of millimetres off; GroupNorm is the same in both modes."""
+    return nn.GroupNorm(min(8, c // 4), c)
+
+
+class Block(nn.Module):
+    """Two 3x3 convs (dilated by ``d``) with an identity or 1x1 shortcut."""
+
+    def __init__(self, cin: int, cout: int, d: int = 1) -> None:
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(cin, cout, 3, padding=d, dilation=d, bias=False),
+            norm(cout),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(cout, cout, 3, padding=d, dilation=d, bias=False),
+            norm(cout),
+        )
+        self.skip = nn.Identity() if cin == cout else nn.Conv2d(cin, cout, 1, bias=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.relu(self.skip(x) + self.body(x))
+
+
 class DenseKeypoints(nn.Module):
     """(N, 1, 100, 100) normalised crops -> (N, 21, 3) keypoints, crop centre at 0, mm / 125."""
 
@@ -49,18 +74,13 @@ class DenseKeypoints(nn.Module):
         w = width
         self.stem = nn.Sequential(
             nn.Conv2d(1, w // 2, 5, stride=2, padding=2, bias=False),  # 50 x 50
-            nn.BatchNorm2d(w // 2),
+            norm(w // 2),
             nn.ReLU(inplace=True),
             nn.Conv2d(w // 2, w, 3, stride=2, padding=1, bias=False),  # 25 x 25
-            nn.BatchNorm2d(w),
+            norm(w),
             nn.ReLU(inplace=True),
         )
-        self.body = nn.Sequential(
-            ResidualBlock(w, w),
-            ResidualBlock(w, 2 * w),
-            Dilated(2 * w, 2),
-            Dilated(2 * w, 4),
-        )
+        self.body = nn.Sequential(Block(w, w), Block(w, 2 * w), Block(2 * w, 2 * w, 2))
         self.votes = nn.Conv2d(2 * w, KEYPOINTS * 4, 1)
         self.upright = Upright(CROP) if upright else None
         n = CROP // STRIDE
@@ -84,20 +104,6 @@ class DenseKeypoints(nn.Module):
         if self.upright is not None:  # back to the crop's axes: p = R^T p'
             kp = torch.cat([kp[..., :2] @ r, kp[..., 2:]], -1)
         return kp
-
-
-class Dilated(nn.Module):
-    """A residual dilated 3x3 conv: context across the hand at 25x25."""
-
-    def __init__(self, c: int, d: int) -> None:
-        super().__init__()
-        self.body = nn.Sequential(
-            nn.Conv2d(c, c, 3, padding=d, dilation=d, bias=False),
-            nn.BatchNorm2d(c),
-        )
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return F.relu(x + self.body(x))
 
 
 def palm_frame(kp: torch.Tensor) -> torch.Tensor:
