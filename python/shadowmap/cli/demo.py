@@ -2,7 +2,8 @@
 
 A small synthetic dataset, the light Teach Hard-Late model trained on it,
 its evaluation (table and figures), the exported human branch, and the
-teleop loop on a synthetic sequence with a preview, all under one folder.
+teleop loop with the bundled model on synthetic hands it has not seen, with
+a preview, all under one folder.
 Every step resumes or skips what an earlier run of the demo finished.
 """
 
@@ -73,9 +74,12 @@ def run(args: argparse.Namespace) -> int:
     if rc:
         return rc
 
-    t = _step(f"5/5 teleop: synthetic depth sequence -> safe commands, preview -> {teleop}")
+    # The demo's own model trains for minutes; teleop runs the bundled one, trained for
+    # longer by the command in docs/teachnet.md, on hands it has not seen (seed 901).
+    t = _step(f"5/5 teleop with the bundled model: unseen synthetic hands -> safe commands, "
+              f"preview -> {teleop}")  # fmt: skip
     teleop.mkdir(exist_ok=True)
-    rc = main(["teleop", "--source", "synthetic:0", "--model", str(export),
+    rc = main(["teleop", "--source", "synthetic:901",
                "--frames", str(args.frames), "--no-display",
                "--sink", f"jsonl:{teleop / 'commands.jsonl'}",
                "--sink", f"video:{teleop}",
