@@ -2,8 +2,8 @@
 
 A small synthetic dataset, the light Teach Hard-Late model trained on it,
 its evaluation (table and figures), the exported human branch, and the
-teleop loop with the bundled model on synthetic hands it has not seen, with
-a preview, all under one folder.
+teleop loop with the bundled model on synthetic depth clips, with a
+preview, all under one folder.
 Every step resumes or skips what an earlier run of the demo finished.
 """
 
@@ -75,8 +75,8 @@ def run(args: argparse.Namespace) -> int:
         return rc
 
     # The demo's own model trains for minutes; teleop runs the bundled one, trained for
-    # longer by the command in docs/teachnet.md, on hands it has not seen (seed 901).
-    t = _step(f"5/5 teleop with the bundled model: unseen synthetic hands -> safe commands, "
+    # longer by the command in docs/teachnet.md (bench/teleop_accuracy.py: unseen hands).
+    t = _step(f"5/5 teleop with the bundled model: synthetic depth clips -> safe commands, "
               f"preview -> {teleop}")  # fmt: skip
     teleop.mkdir(exist_ok=True)
     rc = main(["teleop", "--source", "synthetic:901",
