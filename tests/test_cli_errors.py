@@ -50,6 +50,8 @@ CASES = {
     "teleop-junk-onnx": (["teleop", "--model", "junk.onnx"], 1, ["ONNX", "junk.onnx"]),
     "teleop-no-model": (["teleop", "--model", "nothing.onnx"], 1, ["nothing.onnx"]),
     "teleop-backend-choices": (["teleop", "--model", "home", "--backend", "tpu"], 2, ["--backend"]),
+    "teleop-bad-source": (["teleop", "--model", "home", "--source", "webcam"], 2, ["webcam"]),
+    "teleop-bad-sink": (["teleop", "--model", "home", "--sink", "udp:host:port"], 2, ["udp"]),
     "build-root-missing": (
         ["build-dataset", "--source", "bighand", "--root", "nowhere", "--out", "d"],
         1,

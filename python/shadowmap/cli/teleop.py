@@ -86,7 +86,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from shadowmap import ShadowHand
-    from shadowmap.cli import CommandError, message
+    from shadowmap.cli import CommandError, UsageError, message
     from shadowmap.teleop import (
         ConstantPredictor,
         JointErrors,
@@ -99,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         open_source,
     )
     from shadowmap.teleop.predictor import bundled_model
+    from shadowmap.teleop.specs import SpecError
 
     try:
         hand = ShadowHand()
@@ -115,6 +116,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"[teleop] model {args.model}: {chosen}; using {predictor.name}", file=sys.stderr)
         source = open_source(args.source, args.fps)
         sinks = [open_sink(s, hand) for s in (args.sink or ["jsonl:-"])]
+    except SpecError as e:  # a malformed --source / --sink: usage
+        raise UsageError(str(e)) from e
     except (OSError, ValueError, RuntimeError) as e:  # loading the user's model, camera, sinks
         raise CommandError(message(e)) from e
     recorder = None

@@ -17,6 +17,8 @@ from typing import IO
 import numpy as np
 from numpy.typing import NDArray
 
+from .specs import SpecError
+
 
 @dataclass(frozen=True)
 class Command:
@@ -214,7 +216,7 @@ def open_sink(spec: str, hand=None) -> Sink:
         try:
             return UdpSink(host or "127.0.0.1", int(port or 9870))
         except ValueError as e:
-            raise ValueError(f"sink {spec!r}: expected udp:HOST:PORT ({e})") from None
+            raise SpecError(f"sink {spec!r}: expected udp:HOST:PORT ({e})") from None
     if kind == "ros2":
         return Ros2Sink()
     if kind in ("preview", "video"):
@@ -223,7 +225,7 @@ def open_sink(spec: str, hand=None) -> Sink:
         return PreviewSink(
             arg or "preview", hand=hand, mode="png" if kind == "preview" else "video"
         )
-    raise ValueError(
+    raise SpecError(
         f"unknown sink {spec!r}; "
         "choose jsonl[:PATH], udp[:HOST:PORT], ros2, preview:DIR or video:DIR"
     )

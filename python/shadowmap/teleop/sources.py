@@ -17,6 +17,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from shadowmap.data.camera import BIGHAND_INTRINSICS, Intrinsics
 
+from .specs import SpecError
+
 
 @dataclass
 class Frame:
@@ -321,12 +323,12 @@ def open_source(
         try:
             seed = int(arg or 0)
         except ValueError:
-            raise ValueError(f"source {spec!r}: expected synthetic or synthetic:SEED") from None
+            raise SpecError(f"source {spec!r}: expected synthetic or synthetic:SEED") from None
         return synthetic_source(seed, fps)
     if kind == "file":
         if not arg:
-            raise ValueError("source file: needs a path, e.g. file:recordings/depth.npy")
+            raise SpecError("source file: needs a path, e.g. file:recordings/depth.npy")
         return file_source(arg, intrinsics, fps, loop)
     if kind == "realsense":
         return RealSenseSource()
-    raise ValueError(f"unknown source {spec!r}; choose synthetic[:SEED], file:PATH or realsense")
+    raise SpecError(f"unknown source {spec!r}; choose synthetic[:SEED], file:PATH or realsense")
