@@ -103,9 +103,12 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         hand = ShadowHand()
-        guard = make_guard(
-            hand, args.vmax, args.min_cutoff, args.beta, args.margin, not args.no_smoothing
-        )
+        try:  # --vmax above the hand's limits, bad filter settings: usage
+            guard = make_guard(
+                hand, args.vmax, args.min_cutoff, args.beta, args.margin, not args.no_smoothing
+            )
+        except ValueError as e:
+            raise UsageError(str(e)) from e
         if args.model is None:
             args.model = str(bundled_model())
         if args.model == "home":
