@@ -287,3 +287,89 @@ def test_synth_refuses_a_non_empty_out(tmp_path, capsys):
     assert main([*args, "--frames", "1", "--overwrite"]) == 2
     assert "Subject_0/notes.txt" in capsys.readouterr().err
     assert (out / "Subject_0" / "notes.txt").read_text() == "mine"
+
+
+# -- per-sequence layout: full_annotation/Subject_<k>/<seq>_<x>.txt, images in Subject_<k>/<seq>/
+SEQUENCES = [  # (subject, annotation stem, image folder, frames)
+    (1, "1 75_loc_shift_made_by_qi_20180112_v2", "1 75", 2),
+    (1, "76 150_loc_shift_made_by_qi_20180112_v2", "76 150", 1),
+    (2, "1 75_loc_shift_made_by_qi_20180112_v2", "1 75", 1),
+]
+
+
+def write_per_sequence(root: Path, rng) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """A small per-sequence BigHand tree; (subject, keypoints, depth) in annotation order.
+    Image names repeat across sequences, so a wrong folder shows."""
+    out = []
+    for subject, stem, seq, n in SEQUENCES:
+        ann = root / "full_annotation" / f"Subject_{subject}" / f"{stem}.txt"
+        imgs = root / f"Subject_{subject}" / seq
+        ann.parent.mkdir(parents=True, exist_ok=True)
+        imgs.mkdir(parents=True, exist_ok=True)
+        kp, depth = _frames(rng, n)
+        for i in range(n):
+            name = f"image_D{i + 1:08d}.png"
+            assert cv2.imwrite(str(imgs / name), depth[i])
+            _write_line(ann, name, kp[i].ravel())
+            out.append((subject, kp[i], depth[i]))
+    (root / "README.txt").write_text("BigHand2.2M, per-sequence copy\n")  # not an annotation
+    return out
+
+
+def test_per_sequence_layout(tmp_path, rng):
+    truth = write_per_sequence(tmp_path, rng)
+    reader = BigHandReader(tmp_path)
+    assert [p.relative_to(tmp_path).parts[0] for p in reader.files] == ["full_annotation"] * 3
+    frames = list(reader)
+    assert len(frames) == len(reader) == len(truth)
+    for fr, (subject, kp, depth) in zip(frames, truth, strict=True):
+        assert fr.subject == subject
+        np.testing.assert_allclose(fr.keypoints, kp, atol=1e-4)
+        np.testing.assert_array_equal(fr.depth(), depth)
+    assert frames[2].image_path == tmp_path / "Subject_1" / "76 150" / "image_D00000001.png"
+    for j in range(len(frames)):  # the index agrees with the iterator
+        assert reader[j].source == frames[j].source
+        assert reader[j].image_path == frames[j].image_path
+    # The same from the annotation folder, one file, or without image checks.
+    assert [f.image_path for f in BigHandReader(tmp_path / "full_annotation")] == [
+        f.image_path for f in frames
+    ]
+    one = BigHandReader(reader.files[2])
+    assert [(f.subject, f.image_path) for f in one] == [(2, frames[3].image_path)]
+    assert [f.image_path for f in BigHandReader(tmp_path, check_images=False)] == [
+        f.image_path for f in frames
+    ]
+    fp = reader.fingerprint()
+    assert set(fp["image_size_mtime"]) == {r.relative_to(tmp_path).as_posix() for r in reader.files}
+
+
+def test_per_sequence_layout_keeps_the_checks(tmp_path, rng):
+    write_per_sequence(tmp_path, rng)
+    seq = tmp_path / "Subject_1" / "1 75"
+    (seq / "image_D00000002.png").unlink()
+    ann = tmp_path / "full_annotation" / "Subject_1" / f"{SEQUENCES[0][1]}.txt"
+    with pytest.raises(BigHandFormatError, match=r"1 75_loc.*\.txt:2: missing depth image"):
+        list(BigHandReader(tmp_path))
+    cv2.imwrite(str(seq / "image_D00000002.png"), np.zeros((480, 640), np.uint8))
+    with pytest.raises(BigHandFormatError, match="8-bit"):
+        list(BigHandReader(ann).iter_with_depth())
+    _write_line(ann, "../../x.png", np.full(63, 300.0))
+    reader = BigHandReader(ann, errors="skip")
+    assert len(list(reader)) == 2 and reader.skipped == 1
+    assert "leaves the dataset folder" in reader.problems[0]
+
+
+def test_sequence_image_dirs(tmp_path):
+    from shadowmap.data.bighand import sequence_image_dirs
+
+    ann = tmp_path / "full_annotation" / "Subject_3" / "a_b_c.txt"
+    ann.parent.mkdir(parents=True)
+    ann.touch()
+    assert sequence_image_dirs(ann) == []  # no such folder: the other layouts
+    (tmp_path / "Subject_3" / "a").mkdir(parents=True)
+    (tmp_path / "Subject_3" / "a_b").mkdir()
+    (ann.parent / "a").mkdir()  # beside the file, looked at after the mirror
+    assert sequence_image_dirs(ann) == [tmp_path / "Subject_3" / "a_b", ann.parent / "a"]
+    assert BigHandReader(ann, check_images=False)._bases(0)[0] == str(
+        tmp_path / "Subject_3" / "a_b"
+    )

@@ -8,6 +8,12 @@ Layouts the writer produces (the reader reads both, and any other name):
 - ``"subjects"``: ``Subject_<k>/annotation.txt`` with its images beside it;
   the subject id comes from the folder name.
 - ``"single"`` (HANDS2017): ``Training_Annotation.txt`` and ``images/``; no subject ids.
+
+The reader also reads the per-sequence layout of some BigHand copies: one file
+per sequence, ``full_annotation/Subject_<k>/<seq>_<anything>.txt`` (names may
+hold spaces: ``"1 75_loc_shift_made_by_qi_20180112_v2.txt"``), its images in
+``Subject_<k>/<seq>/`` beside ``full_annotation/`` (``Subject_1/1 75/``); see
+:func:`sequence_image_dirs`.
 """
 
 from __future__ import annotations
@@ -120,7 +126,9 @@ def subject_of(path: str | os.PathLike[str]) -> int | None:
 
 
 def find_annotation_files(root: str | os.PathLike[str]) -> list[Path]:
-    """A file itself; under a folder, the ``*.txt`` naming "annotation", else every ``*.txt``."""
+    """A file itself; under a folder, the ``*.txt`` whose name says "annotation",
+    else those in a folder whose name does (``full_annotation/Subject_1/1 75_....txt``),
+    else every ``*.txt``; sorted by path."""
     root = Path(root)
     if root.is_file():
         return [root]
@@ -128,10 +136,59 @@ def find_annotation_files(root: str | os.PathLike[str]) -> list[Path]:
         raise FileNotFoundError(f"BigHand: {root} is neither an annotation file nor a folder")
     txt = sorted(p for p in root.rglob("*.txt") if p.is_file())
     named = [p for p in txt if "annotation" in p.name.lower()]
-    files = named or txt
+    under = [
+        p for p in txt if any("annotation" in d.lower() for d in p.relative_to(root).parts[:-1])
+    ]
+    files = named or under or txt
     if not files:
         raise FileNotFoundError(f"BigHand: no annotation .txt files under {root}")
     return files
+
+
+def is_annotation_file(path: str | os.PathLike[str]) -> bool:
+    """Whether a file's first non-blank line reads as an annotation line (a name, then
+    63 numbers); a cheap sniff of its first 64 KiB, not a validation."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(1 << 16)
+    except OSError:
+        return False
+    lines = _EOL.split(head)
+    if len(head) == 1 << 16:
+        lines.pop()  # cut at the end of the sniff
+    for line in lines:
+        tok = line.decode("utf-8", "replace").split()
+        if tok:
+            return len(tok) == _TOKENS and all(_is_float(t) for t in tok[1:])
+    return False
+
+
+def sequence_image_dirs(annotation: str | os.PathLike[str]) -> list[Path]:
+    """Image folders of the per-sequence layout for one annotation file, most likely first.
+
+    ``<seq>`` is the file's stem or its longest prefix ending before a ``_``
+    that names an existing folder (``"1 75_loc_shift_v2.txt"`` -> ``"1 75"``),
+    looked for beside the file and, for a file below a folder whose name says
+    "annotation", in the same place below that folder's parent:
+    ``R/full_annotation/Subject_1/1 75_x.txt`` -> ``R/Subject_1/1 75/``. Empty
+    when there is none (the other layouts).
+    """
+    ann = Path(os.path.abspath(annotation))
+    mirrors = []
+    for up in [ann.parent, *ann.parent.parents][:4]:
+        if "annotation" in up.name.lower():
+            mirrors.append(up.parent / ann.parent.relative_to(up))
+    mirrors.append(ann.parent)
+    stem = ann.stem
+    cuts = [len(stem)] + [i for i in range(len(stem) - 1, 0, -1) if stem[i] == "_"]
+    found: list[Path] = []
+    for m in mirrors:
+        for c in cuts:
+            d = m / stem[:c]
+            if stem[:c].strip() and d.is_dir() and d not in found:
+                found.append(d)
+                break
+    return found
 
 
 # One line rule for the index and the iterator: a line ends at "\n", "\r\n" or
@@ -213,7 +270,8 @@ class BigHandReader:
 
     ``source``: an annotation file, a folder (see :func:`find_annotation_files`)
     or a list of files. Images resolve against ``image_dir`` if given, else the
-    annotation file's folder, then its ``images/``. ``errors="raise"`` stops at
+    sequence folder of the per-sequence layout (:func:`sequence_image_dirs`),
+    the annotation file's folder, then its ``images/``. ``errors="raise"`` stops at
     the first malformed line or missing image with file and line;
     ``errors="skip"`` skips them and counts (``skipped``, ``summary()``).
     Iterating streams the files; ``len()`` and indexing build a line index once.
@@ -260,7 +318,9 @@ class BigHandReader:
         if k not in self._base_dirs:
             ann = self.files[k]
             dirs = (
-                [ann.parent, ann.parent / "images"] if self.image_dir is None else [self.image_dir]
+                [*sequence_image_dirs(ann), ann.parent, ann.parent / "images"]
+                if self.image_dir is None
+                else [self.image_dir]
             )
             self._base_dirs[k] = [str(d) for d in dirs]
         return self._base_dirs[k]
@@ -317,13 +377,22 @@ class BigHandReader:
             self.problems.append(str(e))
 
     # -- access ---------------------------------------------------------------
-    def __iter__(self) -> Iterator[BigHandFrame]:
+    def entries(self) -> Iterator[BigHandFrame | BigHandFormatError]:
+        """Every non-blank line in order (the index's), as its frame or the error that
+        refuses it; never raises those nor counts them (a player reports them in place)."""
         for k, ann in enumerate(self.files):
             for lineno, raw in _lines(ann):
                 try:
                     yield self._parse(k, lineno, raw.decode("utf-8", "replace"))
                 except BigHandFormatError as e:
-                    self._skip(e)
+                    yield e
+
+    def __iter__(self) -> Iterator[BigHandFrame]:
+        for fr in self.entries():
+            if isinstance(fr, BigHandFormatError):
+                self._skip(fr)
+            else:
+                yield fr
 
     def iter_with_depth(self) -> Iterator[tuple[BigHandFrame, NDArray[np.uint16]]]:
         """Frames with their validated depth; bad images follow ``errors``."""
@@ -518,7 +587,9 @@ __all__ = [
     "BigHandReader",
     "BigHandWriter",
     "find_annotation_files",
+    "is_annotation_file",
     "read_depth_png",
+    "sequence_image_dirs",
     "subject_of",
     "write_bighand",
 ]

@@ -157,22 +157,108 @@ class PngFolderSource(_Paced):
         return Frame(img, self.i - 1, time.perf_counter())
 
 
+class BigHandSource(_Paced):
+    """A BigHand folder or annotation file (any layout :class:`BigHandReader` reads), in
+    annotation order, each frame with its annotation keypoints as ground truth.
+
+    A malformed line, a missing image or a PNG that is not 16-bit of the intrinsics'
+    size is one frame with ``error`` set (file:line and why), not the end of the
+    session. ``loop`` starts over at the end.
+    """
+
+    def __init__(
+        self,
+        source: str | Path,
+        intrinsics: Intrinsics = BIGHAND_INTRINSICS,
+        fps: float | None = None,
+        loop: bool = False,
+        files: list[Path] | None = None,
+    ) -> None:
+        from shadowmap.data.bighand import BigHandReader
+
+        super().__init__(fps)
+        # ``files``: the annotation files under ``source`` if already found (one tree walk)
+        self.reader = BigHandReader(files or source, intrinsics)
+        self.intrinsics, self.loop, self.name = intrinsics, loop, f"file:{source}"
+        self._it = self.reader.entries()
+        self.i, self._played = 0, 0  # frames handed out; of them, this pass
+
+    def __len__(self) -> int:
+        return len(self.reader)  # non-blank annotation lines (builds the line index)
+
+    def read(self) -> Frame | None:
+        from shadowmap.data.bighand import BigHandFormatError
+
+        fr = next(self._it, None)
+        if fr is None and self.loop and self._played:
+            self._it, self._played = self.reader.entries(), 0
+            fr = next(self._it, None)
+        if fr is None:
+            return None
+        self.i += 1
+        self._played += 1
+        k = self.i - 1
+        try:
+            if isinstance(fr, BigHandFormatError):
+                raise fr
+            depth = fr.depth()
+        except BigHandFormatError as e:
+            self._pace()
+            return Frame(np.zeros((0, 0), np.uint16), k, time.perf_counter(), error=str(e))
+        self._pace()
+        return Frame(depth, k, time.perf_counter(), fr.keypoints)
+
+
+def _bighand_files(folder: Path) -> list[Path] | None:
+    """The annotation files if a folder is a BigHand tree rather than a plain folder of
+    PNGs (no PNGs of its own without a ``.txt`` beside them, and annotation files below
+    it whose first lines read as annotation lines), else None."""
+    from shadowmap.data.bighand import find_annotation_files, is_annotation_file
+
+    top = {p.suffix.lower() for p in folder.iterdir() if p.is_file()}
+    if ".png" in top and ".txt" not in top:
+        return None  # a plain folder of depth images, as before: no tree walk
+    try:
+        files = find_annotation_files(folder)
+    except FileNotFoundError:
+        return None
+    return files if any(is_annotation_file(p) for p in files[:8]) else None
+
+
 def file_source(
     path: str | Path,
     intrinsics: Intrinsics = BIGHAND_INTRINSICS,
     fps: float | None = None,
     loop: bool = False,
 ) -> Source:
-    """``file:PATH``: a folder of 16-bit PNGs, an ``.npy`` (N, H, W) array or an ``.npz``.
+    """``file:PATH``: a folder of 16-bit PNGs, a BigHand folder or annotation file,
+    an ``.npy`` (N, H, W) array or an ``.npz``.
 
+    A folder holding annotation files (:func:`~shadowmap.data.bighand.find_annotation_files`:
+    in the root, per subject or per sequence) and no PNGs of its own without them is
+    played as BigHand (:class:`BigHandSource`: annotation order, keypoint truth);
+    other folders play their PNGs in name order (:class:`PngFolderSource`). A
+    ``.txt`` whose first line reads as an annotation line is one BigHand file.
     An ``.npz`` holds ``depth`` (N, H, W) and optionally ``keypoints`` (N, 21, 3)
     and ``joints`` (N, 24) ground truth (what :func:`save_frames` writes).
     """
     path = Path(path)
     if path.is_dir():
+        files = _bighand_files(path)
+        if files:
+            return BigHandSource(path, intrinsics, fps, loop, files=files)
         return PngFolderSource(path, intrinsics, fps)
     if not path.is_file():
         raise FileNotFoundError(f"file source: {path} does not exist")
+    if path.suffix.lower() == ".txt":
+        from shadowmap.data.bighand import is_annotation_file
+
+        if is_annotation_file(path):
+            return BigHandSource(path, intrinsics, fps, loop)
+        raise ValueError(
+            f"file source: {path} is neither a BigHand annotation file (an image name and "
+            "63 numbers a line) nor a folder of PNGs nor an .npy/.npz array file"
+        )
     if path.suffix == ".npy":
         return ArraySource(np.load(path, mmap_mode="r"), intrinsics, fps, loop, name=f"file:{path}")
     if path.suffix == ".npz":
