@@ -4,7 +4,6 @@ import io
 import json
 import socket
 import sys
-import types
 
 import cv2
 import numpy as np
@@ -20,7 +19,6 @@ from shadowmap.teleop import (
     LoopOptions,
     OnnxPredictor,
     Recorder,
-    Ros2Sink,
     TeleopLoop,
     TorchPredictor,
     UdpSink,
@@ -30,7 +28,6 @@ from shadowmap.teleop import (
     open_sink,
     open_source,
     save_frames,
-    trajectory_goals,
 )
 from shadowmap.teleop.preview import PreviewSink, skeleton_renderer
 from teleop_helpers import (
@@ -103,54 +100,14 @@ def test_jsonl_and_udp_sinks():
     rx.settimeout(2.0)
     sink = open_sink(f"udp:127.0.0.1:{rx.getsockname()[1]}")
     sink.send(cmd())
-    msg = json.loads(rx.recv(65536))
-    assert msg["name"][2] == "FFJ4" and msg["position"][-1] == pytest.approx(0.3)
+    msg = json.loads(rx.recv(65536))["joint_state"]  # the schema: tests/test_teleop_ros.py
+    assert msg["name"][2] == "rh_FFJ4" and msg["position"][-1] == pytest.approx(0.3)
     assert msg["header"]["stamp"] == {"sec": 1700000000, "nanosec": 250000000}
     sink.close()
     rx.close()
     UdpSink("127.0.0.1", 9).send(cmd())  # nobody listening: not an error for UDP
     with pytest.raises(ValueError, match="port"):
         open_sink("udp:127.0.0.1:99999")
-
-
-def test_ros2_goals_and_sink_with_a_stand_in_rclpy(monkeypatch):
-    g = trajectory_goals(cmd())
-    hand = g["/rh_trajectory_controller/command"]
-    assert hand["joint_names"][0] == "rh_FFJ4" and len(hand["joint_names"]) == 22
-    assert g["/rh_wr_trajectory_controller/command"]["joint_names"] == ["rh_WRJ2", "rh_WRJ1"]
-    assert hand["time_from_start"] == (0, 50000000)
-    monkeypatch.setitem(sys.modules, "rclpy", None)
-    with pytest.raises(RuntimeError, match="ROS 2"):
-        Ros2Sink()
-    published = []
-
-    class Msg:
-        def __init__(self, **kw):
-            self.__dict__.update(kw)
-
-    node = types.SimpleNamespace(
-        create_publisher=lambda typ, topic, depth: types.SimpleNamespace(
-            publish=lambda m, t=topic: published.append((t, m))
-        ),
-        destroy_node=lambda: None,
-    )
-    fake = {
-        "rclpy": types.SimpleNamespace(
-            ok=lambda: True, init=lambda: None, create_node=lambda name: node
-        ),
-        "builtin_interfaces": types.ModuleType("builtin_interfaces"),
-        "builtin_interfaces.msg": types.SimpleNamespace(Duration=Msg),
-        "trajectory_msgs": types.ModuleType("trajectory_msgs"),
-        "trajectory_msgs.msg": types.SimpleNamespace(JointTrajectory=Msg, JointTrajectoryPoint=Msg),
-    }
-    for k, v in fake.items():
-        monkeypatch.setitem(sys.modules, k, v)
-    s = Ros2Sink()
-    s.send(cmd())
-    topics = {t: m for t, m in published}
-    m = topics["/rh_trajectory_controller/command"]
-    assert m.joint_names[4] == "rh_MFJ4" and m.points[0].positions[0] == pytest.approx(cmd().q[2])
-    assert m.points[0].time_from_start.nanosec == 50000000
 
 
 def test_preview_png_and_video(tmp_path, hand):

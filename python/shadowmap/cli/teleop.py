@@ -47,8 +47,36 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--sink",
         action="append",
         default=[],
-        help="jsonl[:PATH|-], udp[:HOST:PORT], ros2, preview:DIR, video:DIR "
-        "(repeatable; default jsonl:-)",
+        help="jsonl[:PATH|-], udp[:HOST:PORT], ros2[:CONTROLLER|:/TOPIC], preview:DIR, "
+        "video:DIR (repeatable; default jsonl:-); schemas in docs/teleop.md",
+    )
+    ros = p.add_argument_group("ROS 2 and UDP sinks")
+    ros.add_argument(
+        "--ros-prefix",
+        default="rh_",
+        help="joint name prefix, as the robot's /joint_states: rh_ (default), lh_ or ''",
+    )
+    ros.add_argument(
+        "--ros-horizon",
+        type=_positive(float),
+        default=0.05,
+        help="time_from_start of each trajectory point, s (default 0.05)",
+    )
+    ros.add_argument(
+        "--ros-split",
+        action="store_true",
+        help="the wrist to its own controller (PREFIXwr_trajectory_controller), "
+        "the fingers to the ros2 sink's",
+    )
+    ros.add_argument(
+        "--ros-wrist-controller",
+        help="with --ros-split: the wrist's controller name (or /TOPIC)",
+    )
+    ros.add_argument(
+        "--ros-stamp",
+        action="store_true",
+        help="stamp trajectories with the command's wall-clock time "
+        "(clocks in sync with the robot); default zero, 'start on receipt'",
     )
     p.add_argument(
         "--record", type=Path, help="record the session (inputs and commands) into this folder"
@@ -92,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
         JointErrors,
         LoopOptions,
         Recorder,
+        RosOptions,
         TeleopLoop,
         load_predictor,
         make_guard,
@@ -117,8 +146,18 @@ def run(args: argparse.Namespace) -> int:
             predictor, times = load_predictor(args.model, args.backend)
             chosen = ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in times.items())
             print(f"[teleop] model {args.model}: {chosen}; using {predictor.name}", file=sys.stderr)
+        try:
+            ros = RosOptions(
+                prefix=args.ros_prefix,
+                horizon=args.ros_horizon,
+                split=args.ros_split,
+                wrist_controller=args.ros_wrist_controller,
+                stamp=args.ros_stamp,
+            )
+        except ValueError as e:
+            raise UsageError(str(e)) from e
         source = open_source(args.source, args.fps)
-        sinks = [open_sink(s, hand) for s in (args.sink or ["jsonl:-"])]
+        sinks = [open_sink(s, hand, ros) for s in (args.sink or ["jsonl:-"])]
     except SpecError as e:  # a malformed --source / --sink: usage
         raise UsageError(str(e)) from e
     except (OSError, ValueError, RuntimeError) as e:  # loading the user's model, camera, sinks
