@@ -358,7 +358,9 @@ def test_an_unreadable_png_is_a_bad_frame_not_the_end(frames, tmp_path):
     assert_all_safe(snap.cmds, g)
 
 
-def playable_frames(path: Path) -> int:
+def playable_frames(folder: Path) -> int:
+    """Frames decoded from the preview video in ``folder`` (H.264 .mp4 or VP9 .webm)."""
+    (path,) = folder.glob("preview.*")
     cap = cv2.VideoCapture(str(path))
     n = 0
     while cap.read()[0]:
@@ -378,7 +380,7 @@ def test_a_failing_source_stops_cleanly_with_a_playable_video(frames, tmp_path, 
     video.queue = 1 << 10  # keep every frame: the count below is exact
     s, _, _ = run_loop(Unplugged(frames), ConstantPredictor(np.zeros(24)), [video])
     assert not s.ok and "unplugged" in s.stop
-    assert playable_frames(tmp_path / "preview.mp4") == s.sinks[video.name]["sent"] == 13
+    assert playable_frames(tmp_path) == s.sinks[video.name]["sent"] == 13
 
 
 def test_sigterm_stops_the_cli_like_ctrl_c(frames, tmp_path):
@@ -405,7 +407,7 @@ def test_sigterm_stops_the_cli_like_ctrl_c(frames, tmp_path):
     assert "stopped: terminated (SIGTERM)" in err
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["stop"] == "terminated (SIGTERM)" and summary["frames"] > 10
-    assert playable_frames(tmp_path / "v" / "preview.mp4") > 5
+    assert playable_frames(tmp_path / "v") > 5
 
 
 def test_the_sigterm_handler_is_put_back(frames):

@@ -120,12 +120,7 @@ def test_preview_png_and_video(tmp_path, hand):
     p = PreviewSink(tmp_path / "png", hand, size=120)
     p.send(cmd())
     out = cv2.imread(str(tmp_path / "png" / "preview_000003.png"))
-    assert out.shape == (120, 240, 3)
-    v = PreviewSink(tmp_path / "vid", hand, mode="video", size=120)
-    for i in range(5):
-        v.send(cmd(seq=i))
-    v.close()
-    assert (tmp_path / "vid" / "preview.mp4").stat().st_size > 0
+    assert out.shape == (120, 240, 3)  # the video: tests/test_teleop_files.py
 
 
 class Tiny(torch.nn.Module):
