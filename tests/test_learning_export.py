@@ -110,3 +110,13 @@ def test_teleop_without_a_model_names_the_missing_bundled_one(tmp_path, monkeypa
     monkeypatch.setattr(predictor, "BUNDLED_MODEL", tmp_path / "none.onnx")
     rc = main(["teleop", "--source", "synthetic:0", "--frames", "2", "--no-display"])
     assert rc == 1 and "no bundled model" in capsys.readouterr().err
+
+
+def test_onnx_declares_a_fixed_output_of_24(trained, tmp_path):
+    import onnx
+
+    export_run(trained, tmp_path / "exp")
+    m = onnx.load(str(tmp_path / "exp" / "policy.onnx"))
+    (out,) = m.graph.output
+    dims = [d.dim_param or d.dim_value for d in out.type.tensor_type.shape.dim]
+    assert out.name == "joints" and dims == ["batch", 24]

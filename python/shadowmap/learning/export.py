@@ -50,14 +50,26 @@ def export_onnx(
     with warnings.catch_warnings():  # the legacy exporter warns that it is legacy
         warnings.simplefilter("ignore", DeprecationWarning)
         _onnx_export(policy, path, opset)
-    if metadata:
-        import onnx
+    import onnx
 
-        model = onnx.load(str(path))
-        for k, v in metadata.items():
-            entry = model.metadata_props.add()
-            entry.key, entry.value = f"shadowmap.{k}", json.dumps(v)
-        onnx.save(model, str(path))
+    training = policy.training
+    try:  # in eval mode: a forward pass must not move batch-norm statistics
+        with torch.no_grad():
+            width = int(policy.eval()(_example()).shape[1])
+    finally:
+        policy.train(training)
+    model = onnx.load(str(path))
+    # the exporter leaves a symbolic width after the in-graph limits (ScatterElements):
+    # declare the fixed output size, (batch, 24), for consumers that read the signature
+    (out,) = model.graph.output
+    dim = out.type.tensor_type.shape.dim[1]
+    dim.ClearField("dim_param")
+    dim.dim_value = width
+    for k, v in (metadata or {}).items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = f"shadowmap.{k}", json.dumps(v)
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
     return path
 
 
