@@ -138,6 +138,7 @@ def test_split_prefix_horizon_stamp_and_controller_names():
         {"horizon": 0.0},
         {"horizon": float("nan")},
         {"controller": "a b"},
+        {"wrist_controller": "wr"},  # without split
     ):
         with pytest.raises(ValueError):
             RosOptions(**bad)
@@ -232,7 +233,7 @@ def test_cli_ros_options_are_usage_errors_when_bad(monkeypatch, tmp_path, capsys
     save_frames(tmp_path / "f.npz", blob_sequence(2))
     base = ["teleop", "--source", f"file:{tmp_path / 'f.npz'}", "--model", "home"]
     base += ["--no-display", "--sink", "ros2"]
-    for bad in (["--ros-prefix", "rh"], ["--ros-horizon", "-1"]):
+    for bad in (["--ros-prefix", "rh"], ["--ros-horizon", "-1"], ["--ros-wrist-controller", "w"]):
         assert rc([*base, *bad]) == 2
     published = fake_ros(monkeypatch)
     args = [*base, "--ros-prefix", "lh_", "--ros-split", "--ros-horizon", "0.2"]

@@ -144,6 +144,8 @@ class RosOptions:
             raise ValueError(f"joint prefix must be like rh_ or lh_ (or ''), got {self.prefix!r}")
         if not (math.isfinite(self.horizon) and self.horizon > 0):
             raise ValueError(f"trajectory horizon must be positive and finite, got {self.horizon}")
+        if self.wrist_controller is not None and not self.split:
+            raise ValueError("a wrist controller needs the split (--ros-split)")
         for c in (self.controller, self.wrist_controller):
             if c is not None and not _ROS_NAME.match(c):
                 raise ValueError(f"not a ROS 2 controller name or topic: {c!r}")
