@@ -1,5 +1,9 @@
 """The ``shadowmap`` command. Each verb is a module here with ``add_parser``.
 
+Building the parser imports no heavy module (torch, onnxruntime, zarr): each
+verb imports what it needs in its ``run``, so ``shadowmap --help`` is quick and
+works on a light install; `need_extra` names the extra a verb is missing.
+
 Errors: a user's mistake or the world's (a bad option, a missing or
 unreadable file, a foreign dataset) prints ``shadowmap VERB: error: MESSAGE``
 and exits 2 (usage, like argparse) or 1 (failure). Anything else is a bug and
@@ -39,8 +43,54 @@ class CommandError(Exception):
     """A failure its message explains (often wrapping a library's error): exit 1."""
 
 
+DESCRIPTION = """\
+Vision-based teleoperation of the Shadow Dexterous Hand: build paired
+human/robot depth datasets, train TeachNet on them, and drive the hand from a
+depth camera with a trained (or the bundled) model.
+
+New here? `shadowmap demo` runs the whole pipeline on synthetic data in about
+ten minutes. `shadowmap VERB --help` describes each verb."""
+
+EPILOG = """\
+Verbs that need an optional extra say so: training, evaluation and export need
+`pip install 'shadowmap[train]'`; teleop with an ONNX model needs
+`shadowmap[teleop]`. Errors print one line; --debug (or SHADOWMAP_DEBUG=1)
+shows the traceback."""
+
+
+class _Version(argparse.Action):
+    """``--version``: reads the version only when asked (the core is not loaded to build --help)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=argparse.SUPPRESS, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from shadowmap._core import __version__
+
+        print(f"shadowmap {__version__}")
+        parser.exit()
+
+
+def need_extra(extra: str, *modules: str) -> None:
+    """Import ``modules`` or fail with the extra to install (exit 1, no traceback)."""
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError as e:
+            raise CommandError(
+                f"this needs {name}, which is not installed ({e}); "
+                f"install it with: pip install 'shadowmap[{extra}]'"
+            ) from e
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="shadowmap", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="shadowmap",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action=_Version, help="print the version and exit")
     parser.add_argument("--debug", action="store_true", help="show tracebacks for every error")
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
     for verb in VERBS:

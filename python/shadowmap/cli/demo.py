@@ -15,16 +15,25 @@ from pathlib import Path
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the whole pipeline on the bundled defaults")
+    p = sub.add_parser(
+        "demo",
+        help="run the whole pipeline on the bundled defaults (about 10 min on 2 cores)",
+        description=__doc__,
+        formatter_class=_Formatter,
+    )
     p.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     p.add_argument("--pairs", type=int, default=6000, help="synthetic dataset size")
     p.add_argument("--minutes", type=float, default=9.0, help="training time budget")
     p.add_argument(
-        "--epochs", type=int, default=26, help="student epochs (after a 12-epoch teacher: 5.5 min)"
+        "--epochs", type=int, default=26, help="student epochs, after a 12-epoch teacher"
     )
     p.add_argument("--frames", type=int, default=600, help="teleop frames (30 Hz sequence)")
     p.add_argument("--threads", type=int, default=1, help="torch threads for training")
     p.set_defaults(func=run)
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults after each option's help, the description's lines as written."""
 
 
 def _step(title: str) -> float:
@@ -33,7 +42,9 @@ def _step(title: str) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    from shadowmap.cli import main
+    from shadowmap.cli import main, need_extra
+
+    need_extra("train", "torch", "matplotlib", "onnx", "onnxruntime")
     from shadowmap.learning.runs import DONE_FILE, run_started
 
     out: Path = args.out

@@ -12,10 +12,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+SPLITS = ("train", "val", "test")  # shadowmap.dataset.splits.SPLITS, without loading zarr
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from shadowmap.dataset.splits import SPLITS
-
     p = sub.add_parser(
         "evaluate",
         help="compare trained runs: curves, per-joint errors, table",
@@ -28,19 +28,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="append",
         help="dataset folder (or fake:N); repeat for one table per dataset",
     )
-    p.add_argument("--split", default="test", choices=SPLITS)
+    p.add_argument(
+        "--split", default="test", choices=SPLITS, help="which split to score (default test)"
+    )
     p.add_argument(
         "--out",
         type=Path,
         required=True,
         help="folder for PNG figures, table.md, metrics.json (several --data: a folder each)",
     )
-    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--batch-size", type=int, default=256, help="crops per batch (default 256)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from shadowmap.cli import need_writable
+    from shadowmap.cli import need_extra, need_writable
+
+    need_extra("train", "torch", "matplotlib")
     from shadowmap.learning.study import evaluate_datasets
 
     need_writable(args.out, "--out")

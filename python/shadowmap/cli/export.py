@@ -23,7 +23,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from shadowmap.cli import need_writable
+    from shadowmap.cli import need_extra, need_writable
+
+    need_extra("train", "torch", *(() if args.no_onnx else ("onnx", "onnxruntime")))
     from shadowmap.learning.export import export_run
     from shadowmap.learning.runs import load_run
 

@@ -1,4 +1,4 @@
-"""``shadowmap info``: a hand model's joints and limits."""
+"""``shadowmap info``: a hand model's joints, their limits, and its link count."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("info", help="print a hand model's joints, limits and links")
+    p = sub.add_parser("info", help="print a hand model's joints and limits, and its link count")
     p.add_argument("--urdf", help="URDF file (default: the bundled Shadow hand)")
     p.add_argument("--package-path", action="append", default=[], help="package:// search dir")
     p.set_defaults(func=run)

@@ -11,10 +11,13 @@ from pathlib import Path
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from shadowmap.learning.variants import ALL_VARIANTS
+    from shadowmap.learning.choices import ALL_VARIANTS
 
     p = sub.add_parser(
-        "study", help="train and compare every variant on one dataset", description=__doc__
+        "study",
+        help="train and compare every variant on one dataset",
+        description=__doc__,
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--data", required=True, help="dataset folder (or fake:N)")
     p.add_argument("--out", type=Path, required=True, help="study folder (runs/<variant>, eval/)")
@@ -45,7 +48,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from shadowmap.cli import need_writable
+    from shadowmap.cli import need_extra, need_writable
+
+    need_extra("train", "torch", "matplotlib")
     from shadowmap.learning.study import run_study
 
     common = {

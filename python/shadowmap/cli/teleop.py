@@ -59,7 +59,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--fps",
         type=float,
-        help="pace file/synthetic sources at this rate (default: as fast as possible)",
+        help="pace file and synthetic sources at this rate, frames/s (default: file sources "
+        "as fast as possible, the synthetic source at 30; realsense ignores it: 60)",
     )
     p.add_argument(
         "--vmax",

@@ -1,5 +1,10 @@
 """``shadowmap train``: train one TeachNet variant (or HandIK's keypoint net) into a run folder.
 
+Two-branch variants (hard-*, soft-*) first train a single-robot teacher for
+--teacher-epochs (default 12) epochs, then the student for --epochs:
+`--epochs 1` still trains a 12-epoch teacher first (--teacher '' trains both
+branches together, as the paper did). Needs `pip install 'shadowmap[train]'`.
+
 Every `TrainConfig` field is an option (``--batch-size``, ``--lr``, ...); a JSON
 ``--config`` file gives defaults that explicit options override. Multi-GPU or
 multi-node: launch the same command through ``torchrun``.
@@ -10,6 +15,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 HELP = {
@@ -17,48 +23,52 @@ HELP = {
     "out": "run folder (config.json, log.csv, last.pt, best.pt)",
     "variant": "single-human, single-robot, hard-early, hard-late, soft-early, soft-late, handik",
     "model": "branch size: light (real-time CPU) or faithful (the released network)",
+    "epochs": "student epochs; two-branch variants train a --teacher-epochs teacher first",
+    "teacher_epochs": "epochs of the single-robot teacher that --teacher auto trains first",
+    "teacher": "auto: train a single-robot teacher first (two-branch variants); a run "
+    "folder: use its robot branch; '': train both branches together (the paper)",
 }
 
 
 def choices() -> dict[str, tuple[str, ...]]:
     """The fixed sets among TrainConfig's fields (``model`` is not: tests add sizes)."""
-    from shadowmap.learning.models import Bounded
-    from shadowmap.learning.variants import ALL_VARIANTS
+    from shadowmap.learning.choices import ALL_VARIANTS, BOUND_MODES
 
     return {
         "variant": ALL_VARIANTS,
         "lr_schedule": ("cosine", "step"),
-        "bound": Bounded.MODES,
+        "bound": BOUND_MODES,
         "amp": ("auto", "off", "bf16", "fp16"),
     }
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from shadowmap.learning.train import TrainConfig
+    from shadowmap.learning.config import TrainConfig  # no torch: --help runs without it
 
-    p = sub.add_parser("train", help="train a TeachNet variant", description=__doc__)
+    p = sub.add_parser(
+        "train",
+        help="train a TeachNet variant (two-branch variants: a 12-epoch teacher first)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--config", type=Path, help="JSON file of TrainConfig fields")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     fixed = choices()
     for f in dataclasses.fields(TrainConfig):
         flag = "--" + f.name.replace("_", "-")
+        default = "" if f.default is dataclasses.MISSING else f"default {f.default!r}"
+        text = "; ".join(t for t in (HELP.get(f.name, ""), default) if t)
         if f.type in ("bool", bool):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=None)
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=text)
         else:
             conv = {"int": int, "float": float, "str": str}[str(f.type)]
-            p.add_argument(
-                flag,
-                type=conv,
-                default=None,
-                choices=fixed.get(f.name),
-                help=HELP.get(f.name, f"default {f.default}"),
-            )
+            p.add_argument(flag, type=conv, default=None, choices=fixed.get(f.name), help=text)
     p.set_defaults(func=run)
 
 
 def config_from_args(args: argparse.Namespace):
     from shadowmap.cli import UsageError, message, need_file
-    from shadowmap.learning.train import TrainConfig
+    from shadowmap.learning.config import TrainConfig
 
     values = {}
     if args.config is not None:
@@ -85,10 +95,20 @@ def config_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from shadowmap.cli import need_writable
+    from shadowmap.cli import need_extra, need_writable
+
+    need_extra("train", "torch")
+    from shadowmap.learning.teacher import AUTO_TEACHER, uses_teacher
     from shadowmap.learning.train import train
 
     cfg = config_from_args(args)
     need_writable(cfg.out, "--out")
+    if uses_teacher(cfg) and cfg.teacher == AUTO_TEACHER and os.environ.get("RANK", "0") == "0":
+        print(
+            f"[train] {cfg.variant}: first a single-robot teacher, {cfg.teacher_epochs} epochs "
+            f"(--teacher-epochs; reused once {cfg.out}/teacher is done), then the student, "
+            f"{cfg.epochs} epochs (--teacher '' trains both branches together instead)",
+            flush=True,
+        )
     train(cfg, resume=args.resume)  # errors: shadowmap.cli.main
     return 0

@@ -8,9 +8,9 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from .models import branch_config
-from .runs import CONFIG_FILE
-from .variants import ALL_VARIANTS
+from .choices import ALL_VARIANTS
+
+CONFIG_FILE = "config.json"  # runs.CONFIG_FILE (this module imports no torch: the CLI reads it)
 
 
 @dataclass
@@ -61,6 +61,8 @@ class TrainConfig:
             raise ValueError(
                 f"unknown variant {self.variant!r}; choose one of {list(ALL_VARIANTS)}"
             )
+        from .models import branch_config  # torch: only when a run is configured
+
         branch_config(self.model)
         for f in ("epochs", "batch_size"):
             if getattr(self, f) < 1:

@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from .align import Aligner
+from .choices import BOUND_MODES
 from .upright import Upright, warp
 
 CROP = 100  # network input size in pixels (the dataset's crop size)
@@ -181,7 +182,7 @@ class Bounded(nn.Module):
     mode so nothing out of range ever leaves a deployed model.
     """
 
-    MODES = ("sigmoid", "clamp")
+    MODES = BOUND_MODES
 
     def __init__(self, lower: torch.Tensor, upper: torch.Tensor, mode: str = "sigmoid") -> None:
         super().__init__()

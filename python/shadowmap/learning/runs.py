@@ -20,11 +20,12 @@ from torch import nn
 
 from shadowmap.data.bighand import BIGHAND_JOINTS
 
+from .config import CONFIG_FILE
 from .joints import JointSpace
 from .models import BranchConfig, branch_config
 from .variants import HANDIK, KEYPOSE, KeypointNet, TeachNet, get_variant
 
-CONFIG_FILE, LOG_FILE, LAST, BEST = "config.json", "log.csv", "last.pt", "best.pt"
+LOG_FILE, LAST, BEST = "log.csv", "last.pt", "best.pt"
 DONE_FILE = "done.json"  # written when training ended normally (epochs, patience or budget)
 TEACHER_DIR = "teacher"  # the run's own "auto" teacher, a run folder inside it
 

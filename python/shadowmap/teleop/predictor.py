@@ -95,7 +95,9 @@ class OnnxPredictor:
         try:
             import onnxruntime as ort
         except ImportError as e:
-            raise RuntimeError("ONNX models need onnxruntime (pip install onnxruntime)") from e
+            raise RuntimeError(
+                "ONNX models need onnxruntime: pip install 'shadowmap[teleop]'"
+            ) from e
         opts = ort.SessionOptions()
         if threads:
             opts.intra_op_num_threads = threads
@@ -172,7 +174,12 @@ def load_predictor(spec: str | Path, backend: str = "auto") -> tuple[Predictor, 
     elif path.is_dir() and ((path / "policy.onnx").is_file() or (path / "policy.pt").is_file()):
         if want_onnx and (path / "policy.onnx").is_file():
             cands += _onnx_variants(path / "policy.onnx")
-        if want_torch and (path / "policy.pt").is_file():
+        # auto without torch (shadowmap[teleop] alone): the folder's ONNX model
+        if (
+            want_torch
+            and (path / "policy.pt").is_file()
+            and (backend == "torch" or _has_torch() or not (path / "policy.onnx").is_file())
+        ):
             cands.append(_torchscript(path / "policy.pt"))
     else:
         try:
@@ -197,11 +204,29 @@ def load_predictor(spec: str | Path, backend: str = "auto") -> tuple[Predictor, 
     return fastest(cands)
 
 
+def _has_torch() -> bool:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def _torchscript(path: Path) -> TorchPredictor:
-    import torch
+    """TorchScript, loaded by torch (RuntimeError naming the extra without it)."""
+    import warnings
 
     try:
-        module = torch.jit.load(str(path), map_location="cpu")
+        import torch
+    except ImportError as e:
+        raise RuntimeError(
+            f"{path}: TorchScript models need torch: pip install 'shadowmap[train]' "
+            "(or use the .onnx export, which needs only shadowmap[teleop])"
+        ) from e
+    try:
+        with warnings.catch_warnings():  # TorchScript is deprecated in torch 2.x, still supported
+            warnings.simplefilter("ignore", FutureWarning)
+            module = torch.jit.load(str(path), map_location="cpu")
     except Exception as e:  # noqa: BLE001 (torch raises RuntimeError, ValueError, pickle errors)
         said = str(e).split(". ")[0]  # its first sentence; the rest is boilerplate
         raise ValueError(f"not TorchScript: {path} (torch.jit.load said: {said})") from e
@@ -212,7 +237,10 @@ def _run_policy(path: Path):
     try:
         from shadowmap.learning.runs import load_run
     except ImportError as e:
-        raise RuntimeError(f"{path}: loading a training run needs shadowmap.learning ({e})") from e
+        raise RuntimeError(
+            f"{path}: loading a training run needs torch ({e}): pip install 'shadowmap[train]', "
+            "or export the run (`shadowmap export`) and pass its .onnx"
+        ) from e
     run = load_run(path)
     return run.model.policy("human").eval()
 
