@@ -112,6 +112,9 @@ def run(args: argparse.Namespace) -> int:
         producer = TeachNetPairs(config)
         kwargs = dict(chunk=args.chunk, progress=not args.no_progress)
         if args.dask or args.dask_local:
+            from shadowmap.cli import need_extra
+
+            need_extra("distributed", "dask", "distributed")
             from distributed import Client, LocalCluster
 
             from shadowmap.dataset.distributed import build_distributed
