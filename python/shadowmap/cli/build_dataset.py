@@ -143,6 +143,14 @@ def local_cluster(cls, n: int):
     )
 
 
+# What the summary's statistics measure (shadowmap.RetargetDiagnostics).
+STAT_UNITS = {
+    "residual": "largest goal error per pair, m (rad for direction goals)",
+    "min_distance": "smallest signed link distance, m; < 0: penetration",
+    "iterations": "retargeting solver iterations",
+}
+
+
 def format_summary(s: dict, out: Path) -> str:
     rate = s["pairs"] / s["seconds"] if s["seconds"] > 0 else float("nan")
     lines = [
@@ -155,8 +163,9 @@ def format_summary(s: dict, out: Path) -> str:
     ]
     for name, st in s.get("stats", {}).items():
         if "mean" in st:
+            unit = f" ({STAT_UNITS[name]})" if name in STAT_UNITS else ""
             lines.append(
-                f"  {name}: mean {st['mean']:.4g}, p95 {st['p95']:.4g}, max {st['max']:.4g}"
+                f"  {name}: mean {st['mean']:.4g}, p95 {st['p95']:.4g}, max {st['max']:.4g}{unit}"
             )
     if "splits" in s:
         note = f" ({s['protocol_note']})" if "protocol_note" in s else ""

@@ -182,15 +182,15 @@ def _build_locked(
 
 
 class _Progress:
-    """tqdm over pair slots, with the running reject count."""
+    """A progress bar over pair slots, with the running reject count (none when piped)."""
 
     def __init__(self, store: PairStore, done: dict[int, dict]):
-        from tqdm import tqdm
+        from shadowmap.progress import progress_bar
 
         self.store = store
         self.rejects = sum(sum(m["rejects"].values()) for m in done.values())
         already = sum(len(store.slots(k)) for k in done)
-        self.bar = tqdm(total=store.n_slots, initial=already, unit="pair", desc="build")
+        self.bar = progress_bar(total=store.n_slots, initial=already, unit="pair", desc="build")
         self.bar.set_postfix(rejects=self.rejects)
 
     def advance(self, summary: dict[str, Any]) -> None:

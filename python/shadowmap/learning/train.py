@@ -21,7 +21,9 @@ import torch
 import torch.distributed as dist
 from torch import nn
 from torch.utils.data import Dataset, DistributedSampler, RandomSampler
-from tqdm import tqdm
+
+from shadowmap import progress
+from shadowmap.progress import progress_bar
 
 from . import losses
 from .align import align_loss
@@ -355,7 +357,7 @@ class Trainer:
             n_batches = min(len(loader), cfg.max_train_batches or len(loader))
             sums: dict[str, float] = {}
             te, seen = time.monotonic(), 0
-            bar = tqdm(
+            bar = progress_bar(
                 total=n_batches,
                 desc=f"epoch {epoch + 1}/{cfg.epochs}",
                 disable=not main,
@@ -390,7 +392,7 @@ class Trainer:
                 row["elapsed_s"] = time.monotonic() - t0
                 append_log(self.out / LOG_FILE, row)
                 self.save(epoch, {k: float(v) for k, v in row.items()}, improved)
-                tqdm.write(format_row(row))
+                progress.write(format_row(row))
                 out_of_time = cfg.max_minutes > 0 and row["elapsed_s"] > 60 * cfg.max_minutes
                 if (cfg.patience and self.bad_epochs >= cfg.patience) or out_of_time:
                     stop[0] = 1
@@ -399,7 +401,7 @@ class Trainer:
                         if out_of_time
                         else f"no improvement for {self.bad_epochs} epochs"
                     )
-                    tqdm.write(f"stopping after epoch {epoch + 1}: {self.stop_reason}")
+                    progress.write(f"stopping after epoch {epoch + 1}: {self.stop_reason}")
                 last = row
             if self.world > 1:
                 dist.broadcast(stop, 0)
