@@ -132,3 +132,22 @@ print("ok")
     assert r.stdout.strip().endswith("ok")
     assert "pip install 'shadowmap[train]'" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_torchscript_loads_without_future_warning(tmp_path):
+    """Loading a TorchScript export (``policy.pt``) prints no FutureWarning on every run."""
+    import warnings
+
+    torch = pytest.importorskip("torch")
+    from shadowmap.learning.export import export_torchscript
+    from shadowmap.teleop import load_predictor
+
+    class Tiny(torch.nn.Module):
+        def forward(self, x):
+            return x.mean(dim=(2, 3)).repeat(1, 24)
+
+    path = export_torchscript(Tiny().eval(), tmp_path / "policy.pt")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FutureWarning)
+        predictor, _ = load_predictor(path, "torch")
+    assert predictor.name == "torchscript"
