@@ -29,7 +29,7 @@ COMBOS = {
     "shadowmap[train]": ("train",),
     "shadowmap[train,teleop]": ("train", "teleop"),
     "shadowmap[distributed]": ("distributed",),
-    "shadowmap[all]": ("train", "teleop", "distributed"),
+    "shadowmap[video]": ("video",),
 }
 
 
@@ -77,7 +77,8 @@ def main() -> None:
     extras = project["optional-dependencies"]
     base = [Requirement(r) for r in project["dependencies"]]
     print(f"{'install':<26} {'MB':>8}  distributions")
-    for label, names in COMBOS.items():
+    everything = sorted(Requirement(extras["all"][0]).extras)  # all = ["shadowmap[...]"]
+    for label, names in {**COMBOS, "shadowmap[all]": tuple(everything)}.items():
         reqs = list(base)
         for e in names:
             reqs += [Requirement(r) for r in extras[e] if not r.startswith("shadowmap")]
