@@ -120,3 +120,20 @@ def test_onnx_declares_a_fixed_output_of_24(trained, tmp_path):
     (out,) = m.graph.output
     dims = [d.dim_param or d.dim_value for d in out.type.tensor_type.shape.dim]
     assert out.name == "joints" and dims == ["batch", 24]
+
+
+def test_the_bundled_model_is_the_teleop_default_and_describes_itself(tmp_path, capsys):
+    import shadowmap
+    from shadowmap.cli import main
+    from shadowmap.learning.exported import onnx_metadata
+    from shadowmap.teleop.predictor import BUNDLED_MODEL
+
+    meta = onnx_metadata(BUNDLED_MODEL)
+    assert meta["variant"] == "keypose" and meta["joint_names"] == list(shadowmap.JOINT_NAMES)
+    assert len(meta["joint_space"]["active"]) == 17 and meta["joint_space"]["tied"]
+    out = tmp_path / "c.jsonl"
+    rc = main(["teleop", "--source", "synthetic:3", "--frames", "4", "--no-display",
+               "--sink", f"jsonl:{out}"])  # fmt: skip
+    assert rc == 0 and str(BUNDLED_MODEL) in capsys.readouterr().err
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert rows and all(len(r["position"]) == 24 for r in rows)
