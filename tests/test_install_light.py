@@ -151,3 +151,31 @@ def test_torchscript_loads_without_future_warning(tmp_path):
         warnings.simplefilter("error", FutureWarning)
         predictor, _ = load_predictor(path, "torch")
     assert predictor.name == "torchscript"
+
+
+def test_wheel_metadata_splits_the_extras_and_carries_the_license(tmp_path):
+    """The metadata maturin writes into the wheel (its PEP 517 metadata step, no compile)."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    maturin = shutil.which("maturin") or str(Path(sys.executable).parent / "maturin")
+    root = Path(__file__).resolve().parents[1]
+    subprocess.run(
+        [maturin, "pep517", "write-dist-info", "--metadata-directory", str(tmp_path)],
+        cwd=root, check=True, capture_output=True,
+    )  # fmt: skip
+    (info,) = tmp_path.glob("shadowmap-*.dist-info")
+    meta = (info / "METADATA").read_text()
+    base = [
+        line.split(":", 1)[1].strip()
+        for line in meta.splitlines()
+        if line.startswith("Requires-Dist:") and "extra ==" not in line
+    ]
+    assert not any(r.startswith(("torch", "onnxruntime", "matplotlib")) for r in base), base
+    for extra in ("teleop", "train", "distributed", "video", "realsense", "all"):
+        assert f"Provides-Extra: {extra}" in meta
+    assert "torch>=2.2 ; extra == 'train'" in meta
+    assert "onnxruntime>=1.17 ; extra == 'teleop'" in meta
+    assert "License-Expression: Apache-2.0" in meta
+    assert "Apache License" in (info / "licenses" / "LICENSE").read_text()

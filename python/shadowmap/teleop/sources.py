@@ -299,7 +299,7 @@ class RealSenseSource(Source):
             import pyrealsense2 as rs
         except ImportError as e:
             raise RuntimeError(
-                "the realsense source needs pyrealsense2 (pip install pyrealsense2) "
+                "the realsense source needs pyrealsense2 (pip install 'shadowmap[realsense]') "
                 "and a connected camera"
             ) from e
         self.rs, self.timeout_ms, self.name = rs, timeout_ms, "realsense"
