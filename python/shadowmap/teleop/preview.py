@@ -10,6 +10,7 @@ OpenCV. MPEG-4 Part 2 (``mp4v``), which browsers do not play, is never written.
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
@@ -69,17 +70,17 @@ def skeleton_renderer(hand, size: int = 200) -> Renderer:
     return render
 
 
-class VideoWriter:
+class VideoWriter(abc.ABC):
     """Frames (BGR uint8, one size) into a browser-playable file; ``codec`` names it."""
 
     codec = ""
     path: Path
 
-    def write(self, img: NDArray[np.uint8]) -> None:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def write(self, img: NDArray[np.uint8]) -> None: ...
 
-    def close(self) -> None:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def close(self) -> None: ...
 
 
 class PyAvH264(VideoWriter):
