@@ -22,7 +22,7 @@ from shadowmap.learning.evaluate import predict, score
 from shadowmap.learning.metrics import HIGH_PRECISION, below_key
 from shadowmap.learning.runs import LOG_FILE, load_run, read_log
 
-# The paper's Hard-Late high-precision table (REFERENCE section 7): the accuracy goal.
+# The paper's Hard-Late high-precision table (docs/reference.md section 7): the accuracy goal.
 PAPER_HARD_LATE = {0.1: 24.63, 0.15: 50.11, 0.2: 72.04}
 
 

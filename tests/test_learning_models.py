@@ -16,7 +16,7 @@ from shadowmap.learning.variants import ALL_VARIANTS, VARIANTS, KeypointNet, Tea
 
 def test_faithful_matches_the_released_layout():
     b = Branch(branch_config("faithful"), 17)
-    assert b.encoder.out_shape == (512, 4, 4)  # REFERENCE section 8
+    assert b.encoder.out_shape == (512, 4, 4)  # docs/reference.md section 8
     assert b.embed[0].in_features == 8192
     assert [m.out_features for m in b.modules() if isinstance(m, torch.nn.Linear)] == [
         512,

@@ -20,7 +20,7 @@ def _flat(z, n=300):
 def test_structured_light_axial_sigma(z):
     model = DepthNoise.structured_light(**QUIET)
     out = model.apply(_flat(z), np.random.default_rng(0), F)
-    expect = 1.2 + 1.9 * (z / 1000 - 0.4) ** 2  # REFERENCE section 6, in mm
+    expect = 1.2 + 1.9 * (z / 1000 - 0.4) ** 2  # docs/reference.md section 6, in mm
     assert model.axial_sigma(z, F) == pytest.approx(expect)
     assert np.std(out - z) == pytest.approx(expect, rel=0.03)
     assert abs(np.mean(out - z)) < 0.02

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .camera import BIGHAND_INTRINSICS, Intrinsics
 
-#: BigHand2.2M joint order (REFERENCE section 4); thumb MCP/PIP/DIP are
+#: BigHand2.2M joint order (docs/reference.md section 4); thumb MCP/PIP/DIP are
 #: anatomically CMC/MCP/IP.
 BIGHAND_JOINTS: tuple[str, ...] = (
     "Wrist", "TMCP", "IMCP", "MMCP", "RMCP", "PMCP",

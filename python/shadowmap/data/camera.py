@@ -71,7 +71,7 @@ class Intrinsics:
         )
 
 
-#: BigHand2.2M depth camera (REFERENCE section 4).
+#: BigHand2.2M depth camera (docs/reference.md section 4).
 BIGHAND_INTRINSICS = Intrinsics(
     fx=475.065948, fy=475.065857, cx=315.944855, cy=245.287079, width=640, height=480
 )

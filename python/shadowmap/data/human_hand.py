@@ -8,7 +8,7 @@ many hand poses in one batched call. Palm frame (link ``Wrist``): origin at
 the wrist keypoint, z toward the fingers, x toward the thumb, palm facing -y
 (the Shadow hand's convention).
 
-Bone lengths and ranges: REFERENCE section 6 (Buryanov & Kotiuk 2010, adult
+Bone lengths and ranges: docs/reference.md section 6 (Buryanov & Kotiuk 2010, adult
 average). The wrist-to-knuckle layout and skin radii are our own estimates.
 """
 

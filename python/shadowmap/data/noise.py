@@ -1,4 +1,4 @@
-"""Depth sensor noise (REFERENCE section 6) and background clutter, vectorised in numpy.
+"""Depth sensor noise (docs/reference.md section 6) and background clutter, vectorised in numpy.
 
 Depth is in mm, 0 = no data, any leading batch dimensions. The two presets:
 

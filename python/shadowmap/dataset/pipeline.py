@@ -195,7 +195,7 @@ class TeachNetPairs:
             "keypoint_names": list(shadowmap.KEYPOINT_NAMES),
             "lower": s["hand"].lower.tolist(),
             "upper": s["hand"].upper.tolist(),
-            "human_keypoint_order": "BigHand2.2M (REFERENCE section 4), mm, camera frame",
+            "human_keypoint_order": "BigHand2.2M (docs/reference.md section 4), mm, camera frame",
             "robot_keypoint_frame": "palm, m",
         }
 

@@ -1,4 +1,4 @@
-"""The paper's metrics (REFERENCE section 7) over predicted and true joints, in numpy."""
+"""The paper's metrics (docs/reference.md section 7) over predicted and true joints, in numpy."""
 
 from __future__ import annotations
 

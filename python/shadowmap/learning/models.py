@@ -1,6 +1,6 @@
 """One TeachNet branch: residual CNN encoder -> embedding -> regressor, in two sizes.
 
-`faithful` follows the released network (REFERENCE section 8): 7x7/2 conv 64,
+`faithful` follows the released network (docs/reference.md section 8): 7x7/2 conv 64,
 3x3/2 max-pool, residual stages of 128/256/512 channels each ending in a
 stride-2 1x1 conv (512x4x4 out), FC 8192->512->256->128 and a last layer.
 `light` keeps the layout at a fraction of the width for real-time CPU use.

@@ -58,7 +58,7 @@ impl Intrinsics {
         })
     }
 
-    /// TeachNet's simulated depth camera (REFERENCE section 3): 640x480, hfov 1.0472 rad.
+    /// TeachNet's simulated depth camera (docs/reference.md section 3): 640x480, hfov 1.0472 rad.
     pub fn teachnet() -> Self {
         Intrinsics {
             fx: 554.255,
