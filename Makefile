@@ -25,7 +25,8 @@ $(EXT): $(RUST_SRC) $(STAMP)
 
 build: $(EXT)
 
-test: build
+# Lint first (cargo fmt, clippy -D warnings, ruff): CI runs this target.
+test: build lint
 	cargo test --release -q
 	$(PY) -m pytest tests
 
