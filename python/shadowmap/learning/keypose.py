@@ -135,8 +135,12 @@ class JointHead(nn.Module):
         self.mlp = nn.Sequential(*mods)
         self.bound = Bounded(*space.active_limits())
 
+    def raw(self, kp: torch.Tensor) -> torch.Tensor:
+        """Before the bound (what a JointPolicy's branch returns); x4: palm-sized to O(1)."""
+        return self.mlp(palm_frame(kp).reshape(kp.shape[0], -1) * 4.0)
+
     def forward(self, kp: torch.Tensor) -> torch.Tensor:
-        return self.bound(self.mlp(palm_frame(kp).reshape(kp.shape[0], -1) * 4.0))
+        return self.bound(self.raw(kp))
 
 
 class _Chain(nn.Module):
@@ -147,7 +151,7 @@ class _Chain(nn.Module):
         self.keypoints, self.head = keypoints, head
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.head.mlp(palm_frame(self.keypoints(x)).reshape(x.shape[0], -1) * 4.0)
+        return self.head.raw(self.keypoints(x))
 
 
 class Keypose(nn.Module):
