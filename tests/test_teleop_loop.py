@@ -284,17 +284,21 @@ def test_live_rate_display_and_preview_in_the_loop(frames, tmp_path, hand):
 
 
 def test_memory_stays_flat_over_a_long_run(frames):
-    """The loop keeps fixed-size statistics: traced memory after 300 and after 1500 frames agree."""
+    """The loop keeps fixed-size statistics: memory that shadowmap's teleop code holds after
+    300 and after 1500 frames agrees. (Only its own allocations count: threads that earlier
+    tests left hanging on purpose may allocate meanwhile.)"""
     import tracemalloc
 
     sizes = {}
+    ours = [tracemalloc.Filter(True, "*shadowmap/teleop/*")]
 
     class Probe(ListSink):
         queue = 1
 
         def send(self, cmd):
             if cmd.seq in (300, 1500):
-                sizes[cmd.seq] = tracemalloc.get_traced_memory()[0]
+                snap = tracemalloc.take_snapshot().filter_traces(ours)
+                sizes[cmd.seq] = sum(t.size for t in snap.traces)
 
     tracemalloc.start()
     try:
@@ -305,4 +309,4 @@ def test_memory_stays_flat_over_a_long_run(frames):
         tracemalloc.stop()
     assert set(sizes) == {300, 1500}
     # 1 kB kept per frame would exceed this; one kept crop per frame would be 48 MB
-    assert sizes[1500] - sizes[300] < 1024 * 1024, sizes
+    assert sizes[300] > 0 and sizes[1500] - sizes[300] < 1024 * 1024, sizes
