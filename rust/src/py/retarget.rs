@@ -15,6 +15,38 @@ use crate::retarget::{
     RetargetOptions, State,
 };
 
+/// The names of the string-valued options, one table each (parsing and defaults).
+const DISTALS: [(&str, Distal); 3] = [
+    ("fixed", Distal::Fixed),
+    ("coupled", Distal::Coupled),
+    ("free", Distal::Free),
+];
+const ANCHORS: [(&str, Anchor); 2] = [("knuckle", Anchor::Knuckle), ("wrist", Anchor::Wrist)];
+const PALM_FRAMES: [(&str, PalmFrame); 2] = [("fit", PalmFrame::Fit), ("paper", PalmFrame::Paper)];
+
+/// The value named by a string option, or an error listing the names.
+fn choice<T: Copy>(key: &str, v: &Bound<'_, PyAny>, table: &[(&str, T)]) -> PyResult<T> {
+    let m: String = v.extract()?;
+    table
+        .iter()
+        .find(|(n, _)| *n == m)
+        .map(|&(_, t)| t)
+        .ok_or_else(|| {
+            let names: Vec<String> = table.iter().map(|(n, _)| format!("'{n}'")).collect();
+            value_err(format!(
+                "option {key}: expected one of {}, got {m:?}",
+                names.join(", ")
+            ))
+        })
+}
+
+fn name_of<T: PartialEq>(table: &[(&'static str, T)], value: T) -> &'static str {
+    table
+        .iter()
+        .find(|(_, t)| *t == value)
+        .map_or("?", |(n, _)| n)
+}
+
 fn parse_options(opts: Option<&Bound<'_, PyDict>>) -> PyResult<RetargetOptions> {
     let mut o = RetargetOptions::default();
     let Some(opts) = opts else { return Ok(o) };
@@ -35,43 +67,9 @@ fn parse_options(opts: Option<&Bound<'_, PyDict>>) -> PyResult<RetargetOptions> 
         };
         let s = &mut o.solver;
         match key.as_str() {
-            "distal" => {
-                let m: String = v.extract()?;
-                o.distal = match m.as_str() {
-                    "fixed" => Distal::Fixed,
-                    "coupled" => Distal::Coupled,
-                    "free" => Distal::Free,
-                    _ => {
-                        return Err(value_err(format!(
-                            "option distal: expected 'fixed', 'coupled' or 'free', got {m:?}"
-                        )))
-                    }
-                }
-            }
-            "anchor" => {
-                let m: String = v.extract()?;
-                o.anchor = match m.as_str() {
-                    "knuckle" => Anchor::Knuckle,
-                    "wrist" => Anchor::Wrist,
-                    _ => {
-                        return Err(value_err(format!(
-                            "option anchor: expected 'knuckle' or 'wrist', got {m:?}"
-                        )))
-                    }
-                }
-            }
-            "palm_frame" => {
-                let m: String = v.extract()?;
-                o.palm_frame = match m.as_str() {
-                    "fit" => PalmFrame::Fit,
-                    "paper" => PalmFrame::Paper,
-                    _ => {
-                        return Err(value_err(format!(
-                            "option palm_frame: expected 'fit' or 'paper', got {m:?}"
-                        )))
-                    }
-                }
-            }
+            "distal" => o.distal = choice(&key, &v, &DISTALS)?,
+            "anchor" => o.anchor = choice(&key, &v, &ANCHORS)?,
+            "palm_frame" => o.palm_frame = choice(&key, &v, &PALM_FRAMES)?,
             "distal_angle" => o.distal_angle = f(&v)?,
             "coupling_ratio" => o.coupling_ratio = f(&v)?,
             "wrist" => {
@@ -106,16 +104,7 @@ fn parse_options(opts: Option<&Bound<'_, PyDict>>) -> PyResult<RetargetOptions> 
 pub fn retarget_defaults<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     let o = RetargetOptions::default();
     let d = PyDict::new(py);
-    let distal = match o.distal {
-        Distal::Fixed => "fixed",
-        Distal::Coupled => "coupled",
-        Distal::Free => "free",
-    };
-    let anchor = match o.anchor {
-        Anchor::Knuckle => "knuckle",
-        Anchor::Wrist => "wrist",
-    };
-    d.set_item("distal", distal)?;
+    d.set_item("distal", name_of(&DISTALS, o.distal))?;
     d.set_item("distal_angle", o.distal_angle)?;
     d.set_item("coupling_ratio", o.coupling_ratio)?;
     d.set_item("wrist", (o.wrist[0], o.wrist[1]))?;
@@ -124,12 +113,8 @@ pub fn retarget_defaults<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("dip_weight", o.weights.dip)?;
     d.set_item("mcp_weight", o.weights.mcp)?;
     d.set_item("direction_weight", o.weights.direction)?;
-    d.set_item("anchor", anchor)?;
-    let frame = match o.palm_frame {
-        PalmFrame::Fit => "fit",
-        PalmFrame::Paper => "paper",
-    };
-    d.set_item("palm_frame", frame)?;
+    d.set_item("anchor", name_of(&ANCHORS, o.anchor))?;
+    d.set_item("palm_frame", name_of(&PALM_FRAMES, o.palm_frame))?;
     d.set_item("replace_lengths", o.replace_lengths)?;
     d.set_item("mirror", o.mirror)?;
     let s = &o.solver;
