@@ -17,8 +17,9 @@ from pathlib import Path
 
 import torch
 
-from shadowmap.learning.data import toy_space
+from shadowmap.learning.config import ModelConfig
 from shadowmap.learning.export import export_onnx
+from shadowmap.learning.fake import shadow_space
 from shadowmap.learning.keypose import Keypose
 from shadowmap.learning.models import branch_config, count_params
 from shadowmap.learning.variants import TeachNet, get_variant
@@ -55,10 +56,13 @@ def main() -> None:
     for name in args.models:
         torch.manual_seed(0)
         if name == "keypose":
-            policy = Keypose(toy_space(), upright=args.upright).policy()
+            policy = Keypose(shadow_space(), upright=args.upright).policy()
         else:
             policy = TeachNet(
-                get_variant("single-human"), branch_config(name), toy_space(), upright=args.upright
+                get_variant("single-human"),
+                branch_config(name),
+                shadow_space(),
+                ModelConfig(upright=args.upright),
             ).policy()
         policy.eval()
         turn = "with Upright" if args.upright else "no Upright"

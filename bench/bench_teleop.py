@@ -48,12 +48,13 @@ class NullSink(Sink):
 
 def architecture(name: str):
     """An untrained ``JointPolicy`` of the named branch config, with ONNX beside torch."""
-    from shadowmap.learning.data import _fake_space
+    from shadowmap.learning.config import ModelConfig
+    from shadowmap.learning.fake import shadow_space
     from shadowmap.learning.runs import build_model
     from shadowmap.teleop.predictor import _onnx_of, _onnx_variants
 
     # upright: the human branch a default-trained run deploys
-    model = build_model("hard-late", name, _fake_space(None), upright=True).eval()
+    model = build_model("hard-late", ModelConfig(size=name), shadow_space()).eval()
     policy = model.policy("human").eval()
     return fastest([TorchPredictor(policy), *_onnx_variants(_onnx_of(policy))])
 

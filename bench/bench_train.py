@@ -18,7 +18,8 @@ import time
 import torch
 from torch.utils.data import default_collate
 
-from shadowmap.learning.data import FakePairs, batch_to
+from shadowmap.learning.data import batch_to
+from shadowmap.learning.fake import FakePairs
 from shadowmap.learning.train import TrainConfig, Trainer
 from shadowmap.learning.variants import HANDIK, get_variant
 
@@ -41,7 +42,7 @@ def main() -> None:
                 taught = variant != HANDIK and get_variant(variant).two_branch
                 modes = ["joint", "teacher first"] if taught else [""]
                 for mode in modes:
-                    cfg = TrainConfig(
+                    cfg = TrainConfig.of(
                         data="fake:1",
                         out=tempfile.mkdtemp(),
                         variant=variant,

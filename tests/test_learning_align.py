@@ -12,6 +12,7 @@ import torch
 
 from learning_helpers import tiny  # noqa: F401  (fixture)
 from shadowmap.learning.align import Aligner, align_loss, align_targets
+from shadowmap.learning.config import ModelConfig
 from shadowmap.learning.export import export_onnx
 from shadowmap.learning.models import branch_config
 from shadowmap.learning.train import TrainConfig, train
@@ -58,7 +59,7 @@ def test_a_right_prediction_centres_the_hand_and_turns_it_up():
 def test_training_with_align_logs_its_loss_and_exports(tmp_path, tiny):  # noqa: F811
     run = tmp_path / "r"
     base = dict(data="fake:128", out=str(run), model=tiny, epochs=2, batch_size=32, threads=1)
-    train(TrainConfig(**base, variant="hard-late", align=True))
+    train(TrainConfig.of(**base, variant="hard-late", align=True))
     with open(run / "log.csv", newline="") as f:
         log = list(csv.DictReader(f))
     assert float(log[1]["train_align"]) > 0
@@ -66,11 +67,11 @@ def test_training_with_align_logs_its_loss_and_exports(tmp_path, tiny):  # noqa:
 
 @pytest.mark.filterwarnings("ignore::FutureWarning")
 def test_onnx_export_with_align_matches_pytorch(tmp_path):
-    from shadowmap.learning.data import FakePairs
+    from shadowmap.learning.fake import FakePairs
 
     sp = FakePairs(8).joint_space
     torch.manual_seed(0)
-    m = TeachNet(get_variant("single-human"), branch_config("light"), sp, upright=True, align=True)
+    m = TeachNet(get_variant("single-human"), branch_config("light"), sp, ModelConfig(align=True))
     policy = m.policy().eval()
     path = export_onnx(policy, tmp_path / "p.onnx")
     x = np.stack([arm_and_hand(a) for a in (-120.0, 10.0, 65.0)])[:, None].astype(np.float32)

@@ -75,7 +75,7 @@ def test_targets_land_where_the_crop_the_cnn_sees_shows_the_point(angle, align):
 def test_training_logs_the_keypoint_loss_and_the_run_loads(tmp_path, tiny):  # noqa: F811
     run = tmp_path / "r"
     base = dict(data="fake:128", out=str(run), model=tiny, epochs=2, batch_size=32, threads=1)
-    train(TrainConfig(**base, variant="hard-late", keypoint_weight=2.0))
+    train(TrainConfig.of(**base, variant="hard-late", keypoint_weight=2.0))
     with open(run / "log.csv", newline="") as f:
         log = list(csv.DictReader(f))
     assert float(log[1]["train_keypoints"]) > 0
@@ -88,4 +88,4 @@ def test_training_logs_the_keypoint_loss_and_the_run_loads(tmp_path, tiny):  # n
 
 def test_a_negative_weight_is_refused():
     with pytest.raises(ValueError, match="keypoint_weight"):
-        TrainConfig(data="fake:8", out="x", keypoint_weight=-1.0).validate()
+        TrainConfig.of(data="fake:8", out="x", keypoint_weight=-1.0).validate()

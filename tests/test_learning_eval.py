@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from learning_helpers import TINY, fake_retarget, tiny  # noqa: F401  (fixture)
+from learning_helpers import TINY, fake_keypoint_fn, fake_retarget, tiny, toy_space  # noqa: F401  (fixture)
 from shadowmap.learning import models
-from shadowmap.learning.data import FakePairs, fake_keypoint_fn, toy_space
 from shadowmap.learning.evaluate import Predictions, compare, markdown_table, predict, score
+from shadowmap.learning.fake import FakePairs
 from shadowmap.learning.metrics import fraction_below, joint_errors, summary
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.study import evaluate_runs, run_study
@@ -138,18 +138,9 @@ def test_unknown_study_variant_is_refused(tmp_path):
         run_study("fake:16", tmp_path, ["medium"])
 
 
-def test_handik_without_a_retargeter_fails_before_training(tmp_path, monkeypatch):
-    import shadowmap
-
-    monkeypatch.delattr(shadowmap, "retarget", raising=False)
-    with pytest.raises(ImportError, match="retarget"):
-        run_study("fake:16", tmp_path, ["hard-late", "handik"])
-    assert not (tmp_path / "runs").exists()
-
-
 def test_training_config_records_the_study_settings(study):
     c = TrainConfig.from_dict(json.loads((study / "runs" / "handik" / "config.json").read_text()))
-    assert c.epochs == 2 and c.model == "tiny" and c.variant == "handik"
+    assert c.epochs == 2 and c.model.size == "tiny" and c.variant == "handik"
     with pytest.raises(ValueError, match="unknown training config"):
         TrainConfig.from_dict({"data": "x", "out": "y", "colour": 1})
     assert callable(train)

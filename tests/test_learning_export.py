@@ -19,7 +19,9 @@ from shadowmap.learning.train import TrainConfig, train
 def trained(tmp_path, tiny):  # noqa: F811
     run = tmp_path / "run"
     train(
-        TrainConfig(data="fake:128", out=str(run), model=tiny, epochs=1, batch_size=32, threads=1)
+        TrainConfig.of(
+            data="fake:128", out=str(run), model=tiny, epochs=1, batch_size=32, threads=1
+        )
     )
     return load_run(run)
 
@@ -56,13 +58,15 @@ def test_exported_graph_keeps_outputs_in_limits(trained, tmp_path):
 def test_handik_and_missing_branches_are_refused(tmp_path, tiny):  # noqa: F811
     run = tmp_path / "ik"
     train(
-        TrainConfig(data="fake:64", out=str(run), model=tiny, variant="handik", epochs=1, threads=1)
+        TrainConfig.of(
+            data="fake:64", out=str(run), model=tiny, variant="handik", epochs=1, threads=1
+        )
     )
     with pytest.raises(ValueError, match="keypoints"):
         export_run(load_run(run), tmp_path / "x")
     run = tmp_path / "robot"
     train(
-        TrainConfig(
+        TrainConfig.of(
             data="fake:64", out=str(run), model=tiny, variant="single-robot", epochs=1, threads=1
         )
     )

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from shadowmap.learning.data import FakePairs, toy_space
+from learning_helpers import toy_space
 from shadowmap.learning.evaluate import predict
 from shadowmap.learning.export import export_run
+from shadowmap.learning.fake import FakePairs
 from shadowmap.learning.keypose import Keypose, palm_frame
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.train import TrainConfig, train
@@ -53,7 +54,7 @@ def test_the_joint_loss_trains_the_head_only():
     ds = FakePairs(8)
     b = {k: torch.stack([ds[i][k] for i in range(8)]) for k in Keypose.input_keys}
     m = Keypose(ds.joint_space)
-    m.losses(m(b["human"]), b)["joints"].backward()
+    m.loss(m(b["human"]), b)["joints"].backward()
     assert all(p.grad is None for p in m.keypoints.parameters())
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in m.head.parameters())
 
@@ -61,7 +62,7 @@ def test_the_joint_loss_trains_the_head_only():
 @pytest.fixture(scope="module")
 def keypose_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("kp") / "run"
-    cfg = TrainConfig(
+    cfg = TrainConfig.of(
         data="fake:160", out=str(out), variant="keypose", epochs=3, batch_size=16, threads=1
     )
     train(cfg)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from shadowmap.learning.data import toy_space
+from learning_helpers import toy_space
+from shadowmap.learning.config import ModelConfig
 from shadowmap.learning.joints import JointSpace
 from shadowmap.learning.models import Bounded, Branch, branch_config, count_params
 from shadowmap.learning.variants import ALL_VARIANTS, VARIANTS, KeypointNet, TeachNet, get_variant
@@ -115,7 +116,7 @@ def test_shared_head_follows_the_alignment_point():
     sp, cfg = toy_space(), branch_config("light")
     early = TeachNet(get_variant("hard-early"), cfg, sp)
     late = TeachNet(get_variant("hard-late"), cfg, sp)
-    apart = TeachNet(get_variant("hard-late"), cfg, sp, share_head=False)
+    apart = TeachNet(get_variant("hard-late"), cfg, sp, ModelConfig(share_head=False))
     assert early.robot.hidden is early.human.hidden and early.robot.last is early.human.last
     assert late.robot.hidden is not late.human.hidden and late.robot.last is late.human.last
     assert apart.robot.last is not apart.human.last

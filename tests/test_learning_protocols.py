@@ -47,7 +47,7 @@ def setup(tmp_path_factory):
     run = root / "run"
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(models.CONFIGS, "tiny", TINY)
-        cfg = TrainConfig(data=str(subject), out=str(run), variant="single-human", model="tiny",
+        cfg = TrainConfig.of(data=str(subject), out=str(run), variant="single-human", model="tiny",
                           epochs=1, batch_size=32, threads=1)  # fmt: skip
         train(cfg)
     return subject, frame, run

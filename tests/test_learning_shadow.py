@@ -10,8 +10,9 @@ import shadowmap
 from dataset_standin import StandIn
 from learning_helpers import tiny  # noqa: F401  (fixture)
 from shadowmap.dataset import build
-from shadowmap.learning.data import FakePairs, joint_space_of, open_split
+from shadowmap.learning.data import joint_space_of, open_split
 from shadowmap.learning.evaluate import shadow_keypoints
+from shadowmap.learning.fake import FakePairs
 from shadowmap.learning.joints import JointSpace
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.train import TrainConfig, train
@@ -55,7 +56,9 @@ def test_the_zarr_dataset_trains_and_evaluates(store, tmp_path, tiny):  # noqa: 
     assert sp.n_active == 24  # the stand-in varies every joint: nothing inferred as fixed
     run = tmp_path / "run"
     train(
-        TrainConfig(data=str(store), out=str(run), model=tiny, epochs=1, batch_size=16, threads=1)
+        TrainConfig.of(
+            data=str(store), out=str(run), model=tiny, epochs=1, batch_size=16, threads=1
+        )
     )
     r = load_run(run)
     assert r.space == sp

@@ -15,7 +15,7 @@ from shadowmap.learning.train import TrainConfig, train
 
 def cfg(out, model, **kw):
     base = dict(data="fake:128", out=str(out), model=model, epochs=2, batch_size=32, threads=1)
-    return TrainConfig(**{**base, **kw})
+    return TrainConfig.of(**{**base, **kw})
 
 
 def robot_state(path: Path, prefix: str = "robot.") -> dict[str, torch.Tensor]:
@@ -47,12 +47,13 @@ def test_the_teacher_stays_as_it_was_trained(tmp_path, tiny, teacher, variant): 
 
 
 def test_teacher_init_starts_the_student_as_the_teacher(tmp_path, tiny, teacher):  # noqa: F811
+    from shadowmap.learning.config import ModelConfig
     from shadowmap.learning.data import joint_space_of, open_split
     from shadowmap.learning.runs import build_model
     from shadowmap.learning.teacher import attach_teacher
 
     space = joint_space_of(open_split("fake:128", "train", train=True))
-    m = build_model("hard-late", tiny, space, teacher=str(teacher))
+    m = build_model("hard-late", ModelConfig(size=tiny), space, frozen_teacher=True)
     attach_teacher(m, teacher, space, whole=True)
     t = robot_state(teacher / "best.pt")
     h = {k: v for k, v in m.human.state_dict().items() if k in t}

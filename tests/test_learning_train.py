@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def cfg(out, model, **kw):
     base = dict(data="fake:128", out=str(out), model=model, epochs=2, batch_size=32, threads=1)
-    return TrainConfig(**{**base, **kw})
+    return TrainConfig.of(**{**base, **kw})
 
 
 def rows(run):
@@ -72,7 +72,7 @@ def test_cosine_schedule_warms_up_anneals_to_zero_and_resumes(tmp_path, tiny):  
     with pytest.raises(ValueError, match="epochs"):  # the schedule's length is part of the run
         train(cfg(tmp_path / "cut", tiny, epochs=4, **kw), resume=True)
     with pytest.raises(ValueError, match="lr_schedule"):
-        TrainConfig(data="fake:8", out=str(tmp_path), lr_schedule="linear").validate()
+        TrainConfig.of(data="fake:8", out=str(tmp_path), lr_schedule="linear").validate()
 
 
 def test_existing_runs_and_changed_settings_are_refused(tmp_path, tiny):  # noqa: F811
@@ -103,11 +103,11 @@ def test_early_stopping_after_patience(tmp_path, tiny, monkeypatch):  # noqa: F8
 
 def test_bad_settings_name_the_field(tmp_path):
     with pytest.raises(ValueError, match="variant"):
-        TrainConfig(data="fake:8", out=str(tmp_path), variant="hard").validate()
+        TrainConfig.of(data="fake:8", out=str(tmp_path), variant="hard").validate()
     with pytest.raises(ValueError, match="batch_size"):
-        TrainConfig(data="fake:8", out=str(tmp_path), batch_size=0).validate()
+        TrainConfig.of(data="fake:8", out=str(tmp_path), batch_size=0).validate()
     with pytest.raises(ValueError, match="fake:N"):
-        train(TrainConfig(data="fake:many", out=str(tmp_path / "x")))
+        train(TrainConfig.of(data="fake:many", out=str(tmp_path / "x")))
 
 
 def test_light_model_learns_the_fake_world(tmp_path):
@@ -139,7 +139,7 @@ def test_cli_merges_a_config_file_with_options(tmp_path, tiny):  # noqa: F811
         ["train", "--config", str(conf), "--out", str(tmp_path / "r"), "--epochs", "1"]
     )
     c = cli_train.config_from_args(args)
-    assert c.epochs == 1 and c.model == tiny and c.data == "fake:64"
+    assert c.epochs == 1 and c.model.size == tiny and c.data == "fake:64"
     assert args.func(args) == 0
     assert (tmp_path / "r" / "best.pt").is_file()
     conf.write_text(json.dumps({"data": "fake:8", "variant": "no"}))  # --variant has choices
@@ -154,7 +154,7 @@ def test_ddp_two_processes_on_cpu(tmp_path):
     script.write_text(
         "import sys\n"
         "from shadowmap.learning.train import TrainConfig, train\n"
-        "train(TrainConfig(data='fake:128', out=sys.argv[1], variant='hard-late', epochs=1,"
+        "train(TrainConfig.of(data='fake:128', out=sys.argv[1], variant='hard-late', epochs=1,"
         " batch_size=16, threads=1))\n"
     )
     env = {**os.environ, "PYTHONPATH": str(REPO / "python"), "OMP_NUM_THREADS": "1"}

@@ -11,9 +11,10 @@ import pytest
 import torch
 
 from learning_helpers import tiny  # noqa: F401  (fixture)
+from shadowmap.learning.config import ModelConfig
 from shadowmap.learning.export import export_onnx
 from shadowmap.learning.models import branch_config
-from shadowmap.learning.runs import build_model, model_kwargs
+from shadowmap.learning.runs import build_model, run_configs
 from shadowmap.learning.upright import Upright
 from shadowmap.learning.variants import TeachNet, get_variant
 
@@ -96,24 +97,25 @@ def test_no_cue_means_no_turn():
 
 def test_human_branch_turns_and_robot_branch_does_not(tiny):  # noqa: F811
     from learning_helpers import TINY
-    from shadowmap.learning.data import FakePairs
+    from shadowmap.learning.fake import FakePairs
 
     sp = FakePairs(8).joint_space
-    m = TeachNet(get_variant("hard-late"), TINY, sp, upright=True)
+    m = TeachNet(get_variant("hard-late"), TINY, sp, ModelConfig(upright=True))
     assert isinstance(m.human.upright, Upright) and m.robot.upright is None
     assert not list(m.human.upright.parameters())  # state dicts are unchanged
-    old = build_model("hard-late", TINY, sp, **model_kwargs({"bound": "sigmoid"}))
+    rc = run_configs({"data": "d", "out": "o", "variant": "hard-late", "bound": "sigmoid"})
+    old = build_model(rc.variant, rc.model, sp, TINY)
     assert old.human.upright is None  # runs recorded before the option did not turn
     assert set(old.state_dict()) == set(m.state_dict())
 
 
 @pytest.mark.filterwarnings("ignore::FutureWarning")
 def test_onnx_export_turns_like_pytorch(tmp_path):
-    from shadowmap.learning.data import FakePairs
+    from shadowmap.learning.fake import FakePairs
 
     sp = FakePairs(8).joint_space
     policy = TeachNet(
-        get_variant("single-human"), branch_config("light"), sp, upright=True
+        get_variant("single-human"), branch_config("light"), sp, ModelConfig(upright=True)
     ).policy()
     policy.eval()
     path = export_onnx(policy, tmp_path / "p.onnx")

@@ -294,12 +294,13 @@ def test_preview_with_the_depth_renderer(hand):
 
 def test_load_predictor_from_a_training_run(tmp_path, hand):
     import shadowmap.learning as learning
-    from shadowmap.learning.data import _fake_space
+    from shadowmap.learning.config import ModelConfig
+    from shadowmap.learning.fake import shadow_space
     from shadowmap.learning.models import branch_config
     from shadowmap.learning.runs import build_model
 
-    space = _fake_space(hand)
-    model = build_model("hard-late", "light", space)
+    space = shadow_space(hand)
+    model = build_model("hard-late", ModelConfig(), space)
     torch.save(
         {
             "epoch": 0,

@@ -17,6 +17,7 @@ import dataclasses
 import json
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 HELP = {
     "data": "dataset folder from `shadowmap build-dataset`, or fake:N for a synthetic smoke set",
@@ -43,18 +44,16 @@ def choices() -> dict[str, tuple[str, ...]]:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from shadowmap.learning.config import TrainConfig  # no torch: --help runs without it
-
     p = sub.add_parser(
         "train",
         help="train a TeachNet variant (two-branch variants: a 12-epoch teacher first)",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--config", type=Path, help="JSON file of TrainConfig fields")
+    p.add_argument("--config", type=Path, help="JSON file of TrainConfig fields (flat or nested)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     fixed = choices()
-    for f in dataclasses.fields(TrainConfig):
+    for f in flat_fields():
         flag = "--" + f.name.replace("_", "-")
         default = "" if f.default is dataclasses.MISSING else f"default {f.default!r}"
         text = "; ".join(t for t in (HELP.get(f.name, ""), default) if t)
@@ -64,6 +63,27 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
             conv = {"int": int, "float": float, "str": str}[str(f.type)]
             p.add_argument(flag, type=conv, default=None, choices=fixed.get(f.name), help=text)
     p.set_defaults(func=run)
+
+
+class Option(NamedTuple):
+    name: str
+    type: object
+    default: object
+
+
+def flat_fields() -> list[Option]:
+    """The options: TrainConfig's fields, its nested ModelConfig's in their place
+    (``ModelConfig.size`` is ``--model``, the branch size)."""
+    from shadowmap.learning.config import ModelConfig, TrainConfig
+
+    out: list[Option] = []
+    for f in dataclasses.fields(TrainConfig):
+        if f.name != "model":
+            out.append(Option(f.name, f.type, f.default))
+            continue
+        for m in dataclasses.fields(ModelConfig):
+            out.append(Option("model" if m.name == "size" else m.name, m.type, m.default))
+    return out
 
 
 def config_from_args(args: argparse.Namespace):
@@ -79,7 +99,7 @@ def config_from_args(args: argparse.Namespace):
             raise UsageError(f"--config {args.config}: {message(e)}") from None
         if not isinstance(values, dict):
             raise UsageError(f"--config {args.config}: expected a JSON object (TrainConfig fields)")
-    for f in dataclasses.fields(TrainConfig):
+    for f in flat_fields():
         v = getattr(args, f.name, None)
         if v is not None:
             values[f.name] = v

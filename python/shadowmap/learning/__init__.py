@@ -12,7 +12,9 @@ from typing import TYPE_CHECKING
 # Public name -> submodule. Loaded on first use (PEP 562): most submodules import
 # torch, and ``shadowmap.learning.config`` / ``.choices`` (what the CLI reads) do not.
 _LAZY = {
-    "FakePairs": "data",
+    "FakePairs": "fake",
+    "Family": "family",
+    "ModelConfig": "config",
     "open_split": "data",
     "Predictions": "evaluate",
     "compare": "evaluate",
@@ -46,10 +48,12 @@ _LAZY = {
 
 if TYPE_CHECKING:
     from .choices import ALL_VARIANTS, HANDIK, VARIANTS
-    from .config import TrainConfig
-    from .data import FakePairs, open_split
+    from .config import ModelConfig, TrainConfig
+    from .data import open_split
     from .evaluate import Predictions, compare, predict
     from .export import export_onnx, export_run, export_torchscript
+    from .fake import FakePairs
+    from .family import Family
     from .joints import JointSpace
     from .losses import Discriminator, hard_consistency, joint_mse, limit_loss
     from .models import CONFIGS, Branch, BranchConfig, branch_config
@@ -81,9 +85,11 @@ __all__ = [
     "BranchConfig",
     "Discriminator",
     "FakePairs",
+    "Family",
     "JointPolicy",
     "JointSpace",
     "KeypointNet",
+    "ModelConfig",
     "Predictions",
     "Run",
     "TeachNet",

@@ -1,16 +1,56 @@
-"""`TrainConfig`: every setting of a training run, recorded as the run's config.json."""
+"""`TrainConfig`: every setting of a training run, recorded as the run's config.json.
+
+What shapes the network and its losses is one nested `ModelConfig`
+(``config.model``); the rest says how to train it. The CLI and ``--config``
+files use flat keys (``--bound``, ``--upright``): `TrainConfig.from_dict`
+accepts both forms, and a run's config.json holds the nested one.
+"""
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from .choices import ALL_VARIANTS
+from .choices import ALL_VARIANTS, BOUND_MODES
 
 CONFIG_FILE = "config.json"  # runs.CONFIG_FILE (this module imports no torch: the CLI reads it)
+
+
+@dataclass
+class ModelConfig:
+    """The network and its training objective (what a run's checkpoint is rebuilt from)."""
+
+    size: str = "light"  # branch size (models.CONFIGS): light, faithful; `--model` on the CLI
+    bound: str = "sigmoid"  # or "clamp" + the joint-limit loss
+    limit_weight: float = 1.0  # used with bound="clamp"
+    share_head: bool = True
+    upright: bool = True  # human branch turns its crop hand-up (learning/upright.py)
+    align: bool = False  # then a learned turn and shift (learning/align.py)
+    align_weight: float = 1.0
+    consistency_weight: float = 1.0  # hard variants
+    soft_alpha: float = 0.1  # soft variants (the paper's alpha)
+    keypoint_weight: float = 0.0  # > 0: auxiliary crop-keypoint head (learning/crop_keypoints.py)
+    keypoint_scale_mm: float = 125.0  # HandIK target scale (half the crop cube) MERGE-SPEC
+
+    def validate(self) -> None:
+        from .models import branch_config  # torch: only when a run is configured
+
+        branch_config(self.size)
+        if self.bound not in BOUND_MODES:
+            raise ValueError(f"bound must be one of {list(BOUND_MODES)}, got {self.bound!r}")
+        if not (self.keypoint_weight >= 0 and math.isfinite(self.keypoint_weight)):
+            raise ValueError(f"keypoint_weight must be >= 0, got {self.keypoint_weight}")
+
+    #: what a missing key meant in the flat configs runs recorded before `ModelConfig`
+    LEGACY = {"upright": False}
+
+
+#: flat (CLI) key -> ModelConfig field; every other ModelConfig field keeps its name
+_FLAT = {"model": "size"}
+MODEL_FIELDS = tuple(f.name for f in fields(ModelConfig))
 
 
 @dataclass
@@ -18,7 +58,7 @@ class TrainConfig:
     data: str
     out: str
     variant: str = "hard-late"
-    model: str = "light"
+    model: ModelConfig = field(default_factory=ModelConfig)
     epochs: int = 40  # hard-late, light, 15K training pairs: about 25 min on 2 cores
     batch_size: int = 64
     lr: float = 1e-3
@@ -27,21 +67,11 @@ class TrainConfig:
     lr_step: int = 8  # StepLR period in epochs (the paper: 80 of 200)
     lr_gamma: float = 0.5
     warmup_epochs: float = 0.5  # cosine only: linear warm-up from lr/10
-    consistency_weight: float = 1.0  # hard variants
-    soft_alpha: float = 0.1  # soft variants (the paper's alpha)
-    bound: str = "sigmoid"  # or "clamp" + the joint-limit loss
-    limit_weight: float = 1.0  # used with bound="clamp"
-    share_head: bool = True
-    upright: bool = True  # human branch turns its crop hand-up (learning/upright.py)
-    align: bool = False  # then a learned turn and shift (learning/align.py)
-    align_weight: float = 1.0
     # two-branch variants: "auto" trains a single-robot teacher first (OUT/teacher), then
     # freezes it; a run folder uses that run's robot branch; "" trains both jointly (the paper)
     teacher: str = "auto"
     teacher_init: bool = True  # the student starts as a copy of the teacher's branch
     teacher_epochs: int = 12  # "auto" teacher's epochs
-    keypoint_weight: float = 0.0  # > 0: auxiliary crop-keypoint head (learning/crop_keypoints.py)
-    keypoint_scale_mm: float = 125.0  # HandIK target scale (half the crop cube)
     patience: int = 10  # epochs without validation improvement before stopping; 0 = never
     max_minutes: float = 0.0  # wall-clock budget, checked per epoch; 0 = none
     seed: int = 0
@@ -61,9 +91,7 @@ class TrainConfig:
             raise ValueError(
                 f"unknown variant {self.variant!r}; choose one of {list(ALL_VARIANTS)}"
             )
-        from .models import branch_config  # torch: only when a run is configured
-
-        branch_config(self.model)
+        self.model.validate()
         for f in ("epochs", "batch_size"):
             if getattr(self, f) < 1:
                 raise ValueError(f"{f} must be >= 1, got {getattr(self, f)}")
@@ -73,8 +101,6 @@ class TrainConfig:
             raise ValueError(f"lr_schedule must be step or cosine, got {self.lr_schedule!r}")
         if self.teacher_epochs < 1:
             raise ValueError(f"teacher_epochs must be >= 1, got {self.teacher_epochs}")
-        if not (self.keypoint_weight >= 0 and math.isfinite(self.keypoint_weight)):
-            raise ValueError(f"keypoint_weight must be >= 0, got {self.keypoint_weight}")
         if self.amp not in ("auto", "off", "bf16", "fp16"):
             raise ValueError(f"amp must be auto, off, bf16 or fp16, got {self.amp!r}")
 
@@ -82,12 +108,41 @@ class TrainConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
+    def of(cls, **flat: Any) -> TrainConfig:
+        """From flat keys, as the CLI names them: ``TrainConfig.of(data=..., model="light",
+        upright=False)``."""
+        return cls.from_dict(flat)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], legacy: bool = False) -> TrainConfig:
+        """Nested (config.json) or flat (CLI, ``--config``) keys; ``legacy``: a stored flat
+        config of an older run, whose missing model keys take `ModelConfig.LEGACY`."""
+        d = dict(d)
+        model = d.pop("model", None)
+        m: dict[str, Any] = dict(model) if isinstance(model, dict) else {}
+        if isinstance(model, str):
+            m["size"] = model
+        for k in list(d):
+            if k in _FLAT or (k in MODEL_FIELDS and k not in _TRAIN_FIELDS):
+                m[_FLAT.get(k, k)] = d.pop(k)
+        if legacy and not isinstance(model, dict):
+            m = {**ModelConfig.LEGACY, **m}
+            d.setdefault("teacher", "")  # before the "auto" teacher: trained jointly
+        unknown = set(d) - set(_TRAIN_FIELDS)
+        unknown |= {f"model.{k}" for k in set(m) - set(MODEL_FIELDS)}
         if unknown:
             raise ValueError(f"unknown training config keys {sorted(unknown)}")
-        return cls(**d)
+        return cls(**d, model=ModelConfig(**m))
+
+    def flat(self) -> dict[str, Any]:
+        """The flat form (CLI names): train fields, then the model's."""
+        d = {k: v for k, v in self.to_dict().items() if k != "model"}
+        inverse = {v: k for k, v in _FLAT.items()}
+        d.update({inverse.get(k, k): v for k, v in asdict(self.model).items()})
+        return d
+
+
+_TRAIN_FIELDS = tuple(f.name for f in fields(TrainConfig) if f.name != "model")
 
 
 def stored_config(out: Path) -> dict[str, Any]:

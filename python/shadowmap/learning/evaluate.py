@@ -29,7 +29,6 @@ from .metrics import (
 )
 from .protocols import heading, per_subject, spread_table, subject_table
 from .runs import Run
-from .variants import HANDIK
 
 # threshold sweeps of the paper's curves: rad for joints, m for keypoints
 SWEEPS = {
@@ -70,10 +69,6 @@ def shadow_retarget(keypoints_mm: np.ndarray) -> np.ndarray:
     """HandIK's second half: shadowmap's own retargeting of human keypoints."""
     import shadowmap
 
-    if not hasattr(shadowmap, "retarget"):
-        raise ImportError(
-            "HandIK needs shadowmap.retarget (the retargeting package), which this build lacks"
-        )
     kp = np.asarray(keypoints_mm, np.float64)
     try:
         return np.asarray(shadowmap.retarget(kp), np.float64)
@@ -99,12 +94,7 @@ def predict(
     preds, trues = [], []
     for b in make_loader(data, batch_size):
         trues.append(b["joints"].numpy())
-        if run.variant == HANDIK:
-            kp = model(b["human"]).numpy().astype(np.float64)
-            preds.append((retarget or shadow_retarget)(kp))
-            continue
-        side = "robot" if model.human is None else "human"
-        preds.append(model.policy(side)(b[side]).numpy())
+        preds.append(model.joints(b, retarget or shadow_retarget))
     q_pred, q_true = (
         np.concatenate(preds).astype(np.float64),
         np.concatenate(trues).astype(np.float64),

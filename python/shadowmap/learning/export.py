@@ -17,14 +17,9 @@ from shadowmap.data.crop import DEFAULT_CROP
 
 from .models import CROP
 from .runs import Run
-from .variants import HANDIK
 
 
 def policy_of(run: Run, side: str = "human") -> torch.nn.Module:
-    if run.variant == HANDIK:
-        raise ValueError(
-            "HandIK's network predicts keypoints, not joints: export a TeachNet variant"
-        )
     return run.model.policy(side).eval()
 
 

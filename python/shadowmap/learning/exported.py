@@ -7,6 +7,7 @@ The joint space travels inside the ONNX file (metadata written by
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +74,9 @@ class _OnnxModel:
         if side != "human":
             raise ValueError("an exported model has only its human branch")
         return self.human
+
+    def joints(self, b: Mapping[str, torch.Tensor], retarget: object = None) -> np.ndarray:
+        return self.human(b["human"]).numpy()
 
     def eval(self) -> _OnnxModel:
         return self

@@ -29,6 +29,7 @@ from torch.nn import functional as F
 from shadowmap.data.bighand import BIGHAND_JOINTS
 from shadowmap.data.crop import DEFAULT_CROP
 
+from .family import Batch, Family
 from .joints import JointSpace
 from .models import CROP, Bounded
 from .upright import Upright, warp
@@ -154,7 +155,7 @@ class _Chain(nn.Module):
         return self.head.raw(self.keypoints(x))
 
 
-class Keypose(nn.Module):
+class Keypose(Family):
     """The model of the ``keypose`` variant; one human branch, no robot branch.
 
     Trained with both losses at once: the estimator on the true keypoints, the
@@ -176,12 +177,15 @@ class Keypose(nn.Module):
         kp = self.keypoints(human)
         return {"keypoints": kp, "q_human": self.head(kp.detach())}
 
-    def losses(self, out: dict, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def loss(self, out: dict, b: Batch, critic: nn.Module | None = None) -> dict[str, torch.Tensor]:
         target = (b["human_keypoints"] - b["human_center"][:, None]) / HALF_CUBE_MM
         return {
             "keypoints": F.smooth_l1_loss(out["keypoints"], target.float(), beta=0.02),
             "joints": F.mse_loss(out["q_human"], self.space.select(b["joints"]).float()),
         }
+
+    def predict(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+        return self(b["human"])["q_human"], self.space.select(b["joints"])
 
     def policy(self, side: str = "human") -> JointPolicy:
         if side != "human":

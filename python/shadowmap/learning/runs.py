@@ -16,12 +16,11 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torch import nn
 
-from shadowmap.data.bighand import BIGHAND_JOINTS
-
-from .config import CONFIG_FILE
+from .config import CONFIG_FILE, ModelConfig, TrainConfig
+from .family import Family
 from .joints import JointSpace
+from .keypose import Keypose
 from .models import BranchConfig, branch_config
 from .variants import HANDIK, KEYPOSE, KeypointNet, TeachNet, get_variant
 
@@ -35,41 +34,27 @@ def run_started(out: Path) -> bool:
     return (out / LAST).is_file() or (out / TEACHER_DIR / LAST).is_file()
 
 
-def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw: Any) -> nn.Module:
-    cfg = branch_config(model) if isinstance(model, str) else model
+def build_model(
+    variant: str,
+    mc: ModelConfig,
+    space: JointSpace,
+    branch: BranchConfig | None = None,
+    frozen_teacher: bool = False,
+) -> Family:
+    """The family's model for ``variant``; ``branch`` overrides ``mc.size`` (a checkpoint
+    records its own architecture); ``frozen_teacher``: a pretrained teacher will fill the
+    robot branch."""
+    cfg = branch if branch is not None else branch_config(mc.size)
     if variant == HANDIK:
-        return KeypointNet(cfg, scale_mm=kw.get("keypoint_scale_mm", 125.0))
+        return KeypointNet(cfg, scale_mm=mc.keypoint_scale_mm)
     if variant == KEYPOSE:
-        from .keypose import Keypose
-
-        return Keypose(space, upright=kw.get("upright", True))
-    return TeachNet(
-        get_variant(variant),
-        cfg,
-        space,
-        # a frozen teacher keeps its own head; the student trains a copy
-        share_head=kw.get("share_head", True) and not kw.get("teacher", ""),
-        bound=kw.get("bound", "sigmoid"),
-        upright=kw.get("upright", False),  # runs from before `upright` did not turn
-        align=kw.get("align", False),
-        keypoints=len(BIGHAND_JOINTS) if kw.get("keypoint_weight", 0.0) > 0 else 0,
-    )
+        return Keypose(space, upright=mc.upright)
+    return TeachNet(get_variant(variant), cfg, space, mc, frozen_teacher=frozen_teacher)
 
 
-#: TrainConfig fields that shape the model (a run's config rebuilds it from these)
-MODEL_KEYS = (
-    "share_head",
-    "bound",
-    "keypoint_scale_mm",
-    "upright",
-    "align",
-    "keypoint_weight",
-    "teacher",
-)
-
-
-def model_kwargs(config: dict[str, Any]) -> dict[str, Any]:
-    return {k: config[k] for k in MODEL_KEYS if k in config}
+def run_configs(config: dict[str, Any]) -> TrainConfig:
+    """A stored run's config (nested, or the flat form of runs before `ModelConfig`)."""
+    return TrainConfig.from_dict(config, legacy=True)
 
 
 def save_atomic(obj: dict[str, Any], path: Path) -> None:
@@ -97,7 +82,7 @@ class Run:
     path: Path
     config: dict[str, Any]
     space: JointSpace
-    model: nn.Module
+    model: Family
     epoch: int
     metrics: dict[str, float]
 
@@ -128,7 +113,8 @@ def load_run(path: str | Path, which: str = BEST) -> Run:
     cfg = BranchConfig(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in ck["branch"].items()}
     )
-    model = build_model(ck["config"]["variant"], cfg, space, **model_kwargs(ck["config"]))
+    rc = run_configs(ck["config"])
+    model = build_model(rc.variant, rc.model, space, cfg, frozen_teacher=bool(rc.teacher))
     try:
         model.load_state_dict(ck["model"])
     except RuntimeError as e:  # torch lists every key; its first line says enough

@@ -13,7 +13,7 @@ from .protocols import protocol_label
 from .runs import DONE_FILE, Run, run_started
 from .teacher import AUTO_TEACHER
 from .train import TrainConfig, train
-from .variants import ALL_VARIANTS, HANDIK, SINGLE_ROBOT
+from .variants import ALL_VARIANTS, SINGLE_ROBOT
 
 
 def keypoints_for(run: Run, hand: Any = None) -> KeypointFn | None:
@@ -115,11 +115,6 @@ def run_study(
     unknown = [v for v in variants if v not in ALL_VARIANTS]
     if unknown:
         raise ValueError(f"unknown variants {unknown}; choose from {list(ALL_VARIANTS)}")
-    if HANDIK in variants and retarget is None:
-        import shadowmap
-
-        if not hasattr(shadowmap, "retarget"):  # fail before hours of training, not after
-            raise ImportError("HandIK needs shadowmap.retarget, which this build lacks")
     out = Path(out)
     common.setdefault("teacher", "")
     if common["teacher"] == AUTO_TEACHER and SINGLE_ROBOT in variants:
@@ -133,7 +128,9 @@ def run_study(
         else:
             print(f"{v}: training")
             train(
-                TrainConfig(data=data, out=str(rd), variant=v, name=v, **common),
+                TrainConfig.from_dict(
+                    {**common, "data": data, "out": str(rd), "variant": v, "name": v}
+                ),
                 resume=run_started(rd),
             )
         if v == SINGLE_ROBOT and common["teacher"] == AUTO_TEACHER:

@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
@@ -25,13 +24,9 @@ from torch.utils.data import Dataset, DistributedSampler, RandomSampler
 from shadowmap import progress
 from shadowmap.progress import progress_bar
 
-from . import losses
-from .align import align_loss
 from .config import TrainConfig, stored_config
-from .crop_keypoints import crop_keypoint_loss
 from .data import batch_to, check_data, joint_space_of, make_loader, open_split
 from .joints import JointSpace
-from .metrics import joint_errors, summary
 from .models import branch_config
 from .runs import (
     BEST,
@@ -39,7 +34,6 @@ from .runs import (
     DONE_FILE,
     LAST,
     LOG_FILE,
-    MODEL_KEYS,
     append_log,
     build_model,
     format_row,
@@ -50,7 +44,7 @@ from .runs import (
     write_config,
 )
 from .teacher import AUTO_TEACHER, attach_teacher, teacher_path, uses_teacher
-from .variants import HANDIK, SINGLE_ROBOT, TeachNet, discriminator_for
+from .variants import SINGLE_ROBOT
 
 
 def _setup_distributed(cfg: TrainConfig) -> tuple[torch.device, int, int]:
@@ -93,6 +87,8 @@ def _amp_dtype(cfg: TrainConfig, device: torch.device) -> torch.dtype | None:
 
 
 class Trainer:
+    """Generic over model families (`family.Family`): the model names its inputs and losses."""
+
     def __init__(
         self,
         cfg: TrainConfig,
@@ -107,13 +103,9 @@ class Trainer:
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         torch.manual_seed(cfg.seed)  # identical initial weights on every rank
-        self.model = build_model(
-            cfg.variant,
-            cfg.model,
-            space,
-            **{k: getattr(cfg, k) for k in MODEL_KEYS},
-        )
-        if uses_teacher(cfg):  # resuming: last.pt holds the teacher's weights already
+        teacher = uses_teacher(cfg)
+        self.model = build_model(cfg.variant, cfg.model, space, frozen_teacher=bool(cfg.teacher))
+        if teacher:  # resuming: last.pt holds the teacher's weights already
             if resuming:
                 self.model.freeze_robot()
             else:
@@ -121,11 +113,7 @@ class Trainer:
         self.model.to(self.device)
         if cfg.channels_last:
             self.model.to(memory_format=torch.channels_last)
-        self.disc = (
-            discriminator_for(self.model.variant, branch_config(cfg.model))
-            if isinstance(self.model, TeachNet)
-            else None
-        )
+        self.disc = self.model.make_critic()
         if self.disc is not None:
             self.disc.to(self.device)
         self.opt = torch.optim.Adam(
@@ -147,7 +135,7 @@ class Trainer:
                 self.disc_net = nn.parallel.DistributedDataParallel(self.disc, device_ids=ids)
         self.out = Path(cfg.out)
         self.start_epoch, self.best, self.bad_epochs = 0, math.inf, 0
-        self.keys = self._input_keys()
+        self.keys = list(self.model.input_keys)
         self.stop_reason = "all epochs done"
 
     def _drop_last(self) -> bool:
@@ -182,72 +170,12 @@ class Trainer:
 
         return torch.optim.lr_scheduler.LambdaLR(self.opt, factor)
 
-    def _input_keys(self) -> list[str]:
-        if hasattr(self.model, "input_keys"):  # a family that owns its losses
-            return list(self.model.input_keys)
-        if self.cfg.variant == HANDIK:
-            return ["human", "human_keypoints"]
-        v = self.model.variant
-        keys = [k for k, on in (("human", v.human), ("robot", v.robot)) if on] + ["joints"]
-        human = self.model.human
-        if human is not None and (human.aligner is not None or human.keypoint_head is not None):
-            keys.append("human_crop_keypoints")
-        if human is not None and human.keypoint_head is not None:
-            keys.append("human_crop_depth")
-        return keys
-
     # -- one optimisation step ---------------------------------------------------------
-    def _losses(self, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        cfg = self.cfg
-        if hasattr(self.model, "losses"):
-            return self.model.losses(self.net(b["human"]), b)
-        if cfg.variant == HANDIK:
-            m = self.model
-            pred = self.net(b["human"]) / m.scale_mm
-            return {
-                "keypoints": losses.joint_mse(pred, m.target(b["human_keypoints"]) / m.scale_mm)
-            }
-        target = self.space.select(b["joints"])
-        out = self.net(b.get("human"), b.get("robot"))
-        terms: dict[str, torch.Tensor] = {}
-        for side in ("human", "robot"):
-            if f"q_{side}" in out and not (side == "robot" and self.model.robot_frozen):
-                terms[side] = losses.joint_mse(out[f"q_{side}"], target)
-        if "align_human" in out and "human_crop_keypoints" in b:
-            terms["align"] = cfg.align_weight * align_loss(
-                out["align_human"], b["human_crop_keypoints"], out["turn_human"]
-            )
-        if "keypoints_human" in out and "human_crop_depth" in b:
-            terms["keypoints"] = cfg.keypoint_weight * crop_keypoint_loss(
-                out["keypoints_human"],
-                b["human_crop_keypoints"],
-                b["human_crop_depth"],
-                out["crop_turn_human"],
-                out["crop_shift_human"],
-            )
-        v = self.model.variant
-        if v.consistency == "hard":
-            terms["consistency"] = cfg.consistency_weight * losses.hard_consistency(
-                out["z_human"], out["z_robot"]
-            )
-        elif v.consistency == "soft":
-            # the critic's own module (not its DDP wrapper): these critic grads are discarded
-            terms["adversarial"] = cfg.soft_alpha * losses.soft_generator_loss(
-                self.disc, out["z_human"]
-            )
-            self._z = (out["z_human"].detach(), out["z_robot"].detach())
-        if cfg.bound == "clamp":
-            lo, hi = self.model.bound.lower, self.model.bound.upper
-            terms["limits"] = cfg.limit_weight * sum(
-                losses.limit_loss(out[k], lo, hi) for k in ("q_human", "q_robot") if k in out
-            )
-        return terms
-
     def _step(self, b: dict[str, torch.Tensor]) -> dict[str, float]:
         with torch.autocast(
             self.device.type, dtype=self.amp or torch.float32, enabled=self.amp is not None
         ):
-            terms = self._losses(b)
+            terms = self.model.loss(self.model.run(self.net, b), b, critic=self.disc)
             total = sum(terms.values())
         self.opt.zero_grad(set_to_none=True)
         self.scaler.scale(total).backward()
@@ -258,7 +186,7 @@ class Trainer:
             with torch.autocast(
                 self.device.type, dtype=self.amp or torch.float32, enabled=self.amp is not None
             ):
-                critic = losses.soft_critic_loss(self.disc_net, *self._z)
+                critic = self.model.critic_loss(self.disc_net)
             self.scaler.scale(critic).backward()
             self.scaler.step(self.disc_opt)
             logs["critic"] = float(critic.detach())
@@ -277,23 +205,11 @@ class Trainer:
         loader = make_loader(self.val_set, 256, workers=self.cfg.workers)
         preds, trues = [], []
         for raw in loader:
-            b = batch_to(raw, self.device, self.keys, self.cfg.channels_last)
-            if self.cfg.variant == HANDIK:
-                preds.append(self.model(b["human"]).float().cpu())
-                trues.append(self.model.target(b["human_keypoints"]).cpu())
-                continue
-            side = "robot" if self.model.human is None else "human"
-            out = self.model(b.get("human"), b.get("robot"))
-            preds.append(out[f"q_{side}"].float().cpu())
-            trues.append(self.space.select(b["joints"]).cpu())
+            p, t = self.model.predict(batch_to(raw, self.device, self.keys, self.cfg.channels_last))
+            preds.append(p.float().cpu())
+            trues.append(t.float().cpu())
         self.model.train()
-        p, t = torch.cat(preds).numpy(), torch.cat(trues).numpy()
-        if self.cfg.variant == HANDIK:
-            err = np.linalg.norm(p - t, axis=-1)
-            return {"val_kp_err_mm": float(err.mean()), "score": float(err.mean())}
-        m = {f"val_{k}": v for k, v in summary(joint_errors(p, t, range(p.shape[1]))).items()}
-        m["score"] = m["val_mean_abs_err"]
-        return m
+        return self.model.val_metrics(torch.cat(preds).numpy(), torch.cat(trues).numpy())
 
     # -- checkpoints --------------------------------------------------------------------
     def _state(self, epoch: int, metrics: dict[str, float]) -> dict[str, Any]:
@@ -301,7 +217,7 @@ class Trainer:
             "epoch": epoch,
             "config": self.cfg.to_dict(),
             "joint_space": self.space.to_dict(),
-            "branch": branch_config(self.cfg.model).to_dict(),
+            "branch": branch_config(self.cfg.model.size).to_dict(),
             "model": self.model.state_dict(),
             "metrics": metrics,
         }
@@ -440,8 +356,7 @@ def _train_auto_teacher(cfg: TrainConfig, resume: bool, hand: Any) -> None:
             out=str(tdir),
             epochs=cfg.teacher_epochs,
             teacher="",
-            align=False,
-            keypoint_weight=0.0,
+            model=dataclasses.replace(cfg.model, align=False, keypoint_weight=0.0),
             patience=0,
             max_minutes=0.0,
             name=f"{cfg.name}-teacher" if cfg.name else "",
@@ -463,10 +378,10 @@ def _refuse_existing(out: Path) -> None:
 def _train(cfg: TrainConfig, resume: bool, hand: Any) -> dict[str, float]:
     out = Path(cfg.out)
     if resume:
-        stored = stored_config(out)
+        stored = TrainConfig.from_dict(stored_config(out), legacy=True).flat()
         changed = {
             k
-            for k, v in cfg.to_dict().items()
+            for k, v in cfg.flat().items()
             if stored.get(k) != v and k not in TrainConfig.RESUMABLE
         }
         if cfg.lr_schedule == "cosine" and stored.get("epochs") != cfg.epochs:

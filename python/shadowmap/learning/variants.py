@@ -9,8 +9,12 @@ student embedding is read by the teacher's regressor.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
+
+from . import losses
+from .align import align_loss
 
 # the variant table lives in .choices (no torch, for the CLI); its names stay importable here
 from .choices import (  # noqa: F401
@@ -22,16 +26,22 @@ from .choices import (  # noqa: F401
     Variant,
     get_variant,
 )
+from .config import ModelConfig
+from .crop_keypoints import crop_keypoint_loss
+from .family import Batch, Family, RetargetFn
 from .joints import JointSpace
 from .losses import Discriminator
 from .models import Bounded, Branch, BranchConfig
 
+BIGHAND_JOINTS = 21  # MERGE-SPEC
 
-class TeachNet(nn.Module):
+
+class TeachNet(Family):
     """Both branches (as the variant needs), bounded outputs over the active joints.
 
-    `upright`: the human branch turns its crop hand-up first (`Upright`); robot
-    views are upright already.
+    `mc.upright`: the human branch turns its crop hand-up first (`Upright`);
+    robot views are upright already. `frozen_teacher`: the robot branch will be
+    a pretrained teacher, so the student trains its own copy of the head.
     """
 
     def __init__(
@@ -39,25 +49,25 @@ class TeachNet(nn.Module):
         variant: Variant,
         cfg: BranchConfig,
         space: JointSpace,
-        share_head: bool = True,
-        bound: str = "sigmoid",
-        upright: bool = False,
-        align: bool = False,
-        keypoints: int = 0,
+        mc: ModelConfig | None = None,
+        frozen_teacher: bool = False,
     ) -> None:
         super().__init__()
-        self.variant, self.space = variant, space
+        mc = mc if mc is not None else ModelConfig()
+        self.variant, self.space, self.mc, self.branch_cfg = variant, space, mc, cfg
         self.robot_frozen = False
         lo, hi = space.active_limits()
-        self.bound = Bounded(lo, hi, bound)
+        self.bound = Bounded(lo, hi, mc.bound)
         n = space.n_active
+        keypoints = BIGHAND_JOINTS if mc.keypoint_weight > 0 else 0
         self.human = (
-            Branch(cfg, n, upright=upright, align=align, keypoints=keypoints)
+            Branch(cfg, n, upright=mc.upright, align=mc.align, keypoints=keypoints)
             if variant.human
             else None
         )
         self.robot = Branch(cfg, n) if variant.robot else None
-        if self.human is not None and self.robot is not None and share_head:
+        share = mc.share_head and not frozen_teacher
+        if self.human is not None and self.robot is not None and share:
             for name in variant.shared_layers:
                 setattr(self.robot, name, getattr(self.human, name))
 
@@ -100,14 +110,82 @@ class TeachNet(nn.Module):
             raise ValueError(f"variant {self.variant.name} has no {side} branch")
         return JointPolicy(branch, self.bound, self.space)
 
+    # -- the Family interface ---------------------------------------------------------
+    @property
+    def input_keys(self) -> tuple[str, ...]:  # type: ignore[override]
+        v, human = self.variant, self.human
+        keys = [k for k, on in (("human", v.human), ("robot", v.robot)) if on] + ["joints"]
+        if human is not None and (human.aligner is not None or human.keypoint_head is not None):
+            keys.append("human_crop_keypoints")
+        if human is not None and human.keypoint_head is not None:
+            keys.append("human_crop_depth")
+        return tuple(keys)
 
-def discriminator_for(variant: Variant, cfg: BranchConfig) -> Discriminator | None:
-    """The soft variants' critic over the alignment features (own optimiser, not in TeachNet)."""
-    if variant.consistency != "soft":
-        return None
-    return Discriminator(
-        cfg.embedding if variant.point == "early" else (cfg.hidden or (cfg.embedding,))[-1]
-    )
+    @property
+    def side(self) -> str:
+        """The branch that is scored: human, or robot for Single Robot."""
+        return "robot" if self.human is None else "human"
+
+    def run(self, net: nn.Module, b: Batch) -> dict[str, torch.Tensor]:
+        return net(b.get("human"), b.get("robot"))
+
+    def loss(
+        self, out: dict[str, torch.Tensor], b: Batch, critic: nn.Module | None = None
+    ) -> dict[str, torch.Tensor]:
+        mc, target = self.mc, self.space.select(b["joints"])
+        terms: dict[str, torch.Tensor] = {}
+        for side in ("human", "robot"):
+            if f"q_{side}" in out and not (side == "robot" and self.robot_frozen):
+                terms[side] = losses.joint_mse(out[f"q_{side}"], target)
+        if "align_human" in out and "human_crop_keypoints" in b:
+            terms["align"] = mc.align_weight * align_loss(
+                out["align_human"], b["human_crop_keypoints"], out["turn_human"]
+            )
+        if "keypoints_human" in out and "human_crop_depth" in b:
+            terms["keypoints"] = mc.keypoint_weight * crop_keypoint_loss(
+                out["keypoints_human"],
+                b["human_crop_keypoints"],
+                b["human_crop_depth"],
+                out["crop_turn_human"],
+                out["crop_shift_human"],
+            )
+        if self.variant.consistency == "hard":
+            terms["consistency"] = mc.consistency_weight * losses.hard_consistency(
+                out["z_human"], out["z_robot"]
+            )
+        elif self.variant.consistency == "soft":
+            if critic is None:
+                raise ValueError(f"variant {self.variant.name} trains with a critic; none given")
+            # the critic's own module (not its DDP wrapper): these critic grads are discarded
+            terms["adversarial"] = mc.soft_alpha * losses.soft_generator_loss(
+                critic, out["z_human"]
+            )
+            self._z = (out["z_human"].detach(), out["z_robot"].detach())
+        if mc.bound == "clamp":
+            lo, hi = self.bound.lower, self.bound.upper
+            terms["limits"] = mc.limit_weight * sum(
+                losses.limit_loss(out[k], lo, hi) for k in ("q_human", "q_robot") if k in out
+            )
+        return terms
+
+    def predict(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+        out = self(b.get("human"), b.get("robot"))
+        return out[f"q_{self.side}"], self.space.select(b["joints"])
+
+    def joints(self, b: Batch, retarget: RetargetFn | None = None) -> np.ndarray:
+        return self.policy(self.side)(b[self.side]).numpy()
+
+    def make_critic(self) -> Discriminator | None:
+        """The soft variants' critic over the alignment features (not part of the model)."""
+        v, cfg = self.variant, self.branch_cfg
+        if v.consistency != "soft":
+            return None
+        return Discriminator(
+            cfg.embedding if v.point == "early" else (cfg.hidden or (cfg.embedding,))[-1]
+        )
+
+    def critic_loss(self, critic: nn.Module) -> torch.Tensor:
+        return losses.soft_critic_loss(critic, *self._z)
 
 
 class JointPolicy(nn.Module):
@@ -134,14 +212,19 @@ class JointPolicy(nn.Module):
         return full
 
 
-class KeypointNet(nn.Module):
+class KeypointNet(Family):
     """HandIK's first half: 21 human keypoints from the crop, in mm relative to the wrist.
 
     Targets are scaled by `scale_mm` (half the crop cube) so they are O(1).
     Retargeting only uses relative vectors, so the wrist offset is not needed.
+    Evaluation retargets the predicted keypoints (the paper's HandIK).
     """
 
-    def __init__(self, cfg: BranchConfig, n_keypoints: int = 21, scale_mm: float = 125.0) -> None:
+    input_keys = ("human", "human_keypoints")
+
+    def __init__(
+        self, cfg: BranchConfig, n_keypoints: int = BIGHAND_JOINTS, scale_mm: float = 125.0
+    ) -> None:
         super().__init__()
         self.branch = Branch(cfg, 3 * n_keypoints)
         self.n_keypoints, self.scale_mm = n_keypoints, float(scale_mm)
@@ -151,3 +234,26 @@ class KeypointNet(nn.Module):
 
     def target(self, keypoints_mm: torch.Tensor) -> torch.Tensor:
         return keypoints_mm - keypoints_mm[:, :1]
+
+    def loss(
+        self, out: torch.Tensor, b: Batch, critic: nn.Module | None = None
+    ) -> dict[str, torch.Tensor]:
+        s = self.scale_mm
+        return {"keypoints": losses.joint_mse(out / s, self.target(b["human_keypoints"]) / s)}
+
+    def predict(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+        return self(b["human"]), self.target(b["human_keypoints"])
+
+    def val_metrics(self, pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
+        err = float(np.linalg.norm(pred - true, axis=-1).mean())
+        return {"val_kp_err_mm": err, "score": err}
+
+    def joints(self, b: Batch, retarget: RetargetFn | None = None) -> np.ndarray:
+        if retarget is None:
+            raise ValueError("HandIK predicts keypoints: evaluating it needs a retarget function")
+        return retarget(self(b["human"]).numpy().astype(np.float64))
+
+    def policy(self, side: str = "human") -> nn.Module:
+        raise ValueError(
+            "HandIK's network predicts keypoints, not joints: export a TeachNet variant"
+        )
