@@ -76,7 +76,6 @@ def test_runs_recorded_flat_before_model_config_rebuild_as_they_were():
 
 def test_each_family_validates_with_its_own_metric(tmp_path):
     from learning_helpers import TINY
-
     from shadowmap.learning.runs import build_model
 
     space = open_split("fake:16", "train", train=True).joint_space
