@@ -63,12 +63,8 @@ def main() -> int:
 
         producer = StandIn(args.pairs, size=100)
     else:
-        from shadowmap.dataset.pipeline import PipelineConfig, TeachNetPairs, missing_components
+        from shadowmap.dataset.pipeline import PipelineConfig, TeachNetPairs
 
-        missing = missing_components()
-        if missing:
-            print("real pipeline not available in this build; missing: " + ", ".join(missing))
-            return 1
         producer = TeachNetPairs(PipelineConfig("synthetic", n=args.pairs))
     t = time.perf_counter()
     s = build(out, producer, chunk=args.chunk, progress=False)

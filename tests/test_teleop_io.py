@@ -300,7 +300,7 @@ def test_load_predictor_from_a_training_run(tmp_path, hand):
     from shadowmap.learning.runs import build_model
 
     space = shadow_space(hand)
-    model = build_model("hard-late", ModelConfig(), space)
+    model = build_model("hard-late", ModelConfig(upright=False), space)  # as its old config says
     torch.save(
         {
             "epoch": 0,

@@ -94,13 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks for every error")
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
     for verb in VERBS:
-        try:
-            module = importlib.import_module(f"{__name__}.{verb}")
-        except ModuleNotFoundError as e:
-            if e.name == f"{__name__}.{verb}":
-                continue  # verb not part of this build
-            raise
-        module.add_parser(sub)
+        importlib.import_module(f"{__name__}.{verb}").add_parser(sub)
     for p in sub.choices.values():  # also after the verb; SUPPRESS keeps a leading --debug
         p.add_argument(
             "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks"

@@ -81,33 +81,10 @@ class PipelineConfig:
             raise ValueError("a BigHand build needs root (the dataset folder)")
 
 
-def missing_components() -> list[str]:
-    """Which pieces the real pipeline needs that this build of shadowmap lacks."""
-    import shadowmap
-
-    need = {
-        "shadowmap.retarget / Retargeter": hasattr(shadowmap, "Retargeter"),
-        "shadowmap.teachnet_views": hasattr(shadowmap, "teachnet_views"),
-        "ShadowHand.render_depth": hasattr(shadowmap.ShadowHand, "render_depth"),
-    }
-    try:
-        from shadowmap.data import synthetic  # noqa: F401
-
-        need["shadowmap.data.synthetic"] = True
-    except ImportError:
-        need["shadowmap.data.synthetic"] = False
-    return [name for name, ok in need.items() if not ok]
-
-
 class TeachNetPairs:
     """The dataset producer (see the module docstring)."""
 
     def __init__(self, config: PipelineConfig):
-        missing = missing_components()
-        if missing:
-            raise RuntimeError(
-                "this build of shadowmap cannot make datasets yet; missing: " + ", ".join(missing)
-            )
         self.config = config
         self._state: dict[str, Any] | None = None
         if config.source == "synthetic":

@@ -54,7 +54,7 @@ def build_model(
 
 def run_configs(config: dict[str, Any]) -> TrainConfig:
     """A stored run's config (nested, or the flat form of runs before `ModelConfig`)."""
-    return TrainConfig.from_dict(config, legacy=True)
+    return TrainConfig.from_dict({"data": "", "out": "", **config}, legacy=True)
 
 
 def save_atomic(obj: dict[str, Any], path: Path) -> None:

@@ -4,6 +4,7 @@
 ``shadowmap teleop --help`` for the command line.
 """
 
+from .command import Command, Sink
 from .filters import JointLimits, OneEuroFilter, VelocityLimiter, coupled_pairs
 from .loop import LoopOptions, TeleopLoop
 from .predictor import (
@@ -25,11 +26,9 @@ from .safety import (
     make_guard,
 )
 from .sinks import (
-    Command,
     JsonLinesSink,
     Ros2Sink,
     RosOptions,
-    Sink,
     UdpSink,
     joint_state,
     joint_trajectories,

@@ -28,11 +28,11 @@ from numpy.typing import NDArray
 
 from shadowmap.data.crop import DEFAULT_CROP, CropSpec
 
+from .command import Command, Sink
 from .pipeline import Pipeline
 from .predictor import Predictor
 from .record import Recorder
 from .safety import SafetyGuard, Verdict
-from .sinks import Command, Sink
 from .sources import Frame, Source
 from .stats import STAGES, JointErrors, Ring, Summary
 from .workers import END, Capture, Late, SinkWorker, SourceError, Stages

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .sinks import Command, Sink
+from .command import Command, Sink
 
 Renderer = Callable[[NDArray[np.float64]], NDArray[np.uint8]]  # q -> (S, S, 3) BGR
 

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from shadowmap.data.camera import Intrinsics
 
-from .sinks import Command
+from .command import Command
 from .sources import ArraySource
 
 META, COMMANDS, ARRAYS = "meta.json", "commands.jsonl", "arrays.zarr"

@@ -13,7 +13,7 @@ from collections import deque
 
 import numpy as np
 
-from .sinks import Command, Sink
+from .command import Command, Sink
 from .sources import Frame, Source
 from .stats import Ring
 
