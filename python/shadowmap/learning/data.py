@@ -19,6 +19,8 @@ import numpy as np
 import torch
 from torch.utils.data import BatchSampler, DataLoader, Dataset
 
+from shadowmap.hand import JOINT_NAMES
+
 from .joints import JointSpace
 
 FAKE_PREFIX = "fake:"
@@ -99,12 +101,10 @@ def _store_attrs(ds: Dataset) -> dict[str, Any]:
 
 
 def _inferred_space(joints: np.ndarray, hand: Any) -> JointSpace:
-    import shadowmap
-
-    if joints.ndim != 2 or joints.shape[1] != len(shadowmap.JOINT_NAMES) or not len(joints):
+    if joints.ndim != 2 or joints.shape[1] != len(JOINT_NAMES) or not len(joints):
         raise ValueError(f"dataset joints have shape {joints.shape}, expected (N, 24)")
     constant = np.ptp(joints, axis=0) < 1e-6
-    names = shadowmap.JOINT_NAMES
+    names = JOINT_NAMES
     active = [n for n, c in zip(names, constant, strict=True) if not c]
     fixed = {n: float(joints[0, i]) for i, n in enumerate(names) if constant[i]}
     return JointSpace.from_hand(active, fixed, hand)

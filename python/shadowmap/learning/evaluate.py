@@ -18,6 +18,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from shadowmap._core import ShadowmapError
+from shadowmap.hand import JOINT_NAMES, KEYPOINT_LINKS, KEYPOINT_NAMES, ShadowHand
+from shadowmap.retarget import retarget as retarget_keypoints
+
 from .data import make_loader
 from .metrics import (
     HIGH_PRECISION,
@@ -54,12 +58,10 @@ class Predictions:
 
 def shadow_keypoints(hand: Any = None) -> KeypointFn:
     """FK to the paper's 15 keypoints (TIP, PIP, MCP per finger) in the palm frame."""
-    import shadowmap
-
-    hand = shadowmap.ShadowHand() if hand is None else hand
+    hand = ShadowHand() if hand is None else hand
     links = [
         link
-        for name, link in zip(shadowmap.KEYPOINT_NAMES, shadowmap.KEYPOINT_LINKS, strict=True)
+        for name, link in zip(KEYPOINT_NAMES, KEYPOINT_LINKS, strict=True)
         if not name.endswith("_dip")
     ]
     return lambda q: np.asarray(hand.link_positions(np.asarray(q, np.float64), links, frame="palm"))
@@ -67,20 +69,18 @@ def shadow_keypoints(hand: Any = None) -> KeypointFn:
 
 def shadow_retarget(keypoints_mm: np.ndarray) -> np.ndarray:
     """HandIK's second half: shadowmap's own retargeting of human keypoints."""
-    import shadowmap
-
     kp = np.asarray(keypoints_mm, np.float64)
     try:
-        return np.asarray(shadowmap.retarget(kp), np.float64)
-    except shadowmap.ShadowmapError:
+        return np.asarray(retarget_keypoints(kp), np.float64)
+    except ShadowmapError:
         pass
     # A predicted hand can be degenerate (a zero-length bone, say): the robot
     # then holds its home pose for that frame, which the metrics count as wrong.
-    out = np.zeros((len(kp), len(shadowmap.JOINT_NAMES)))
+    out = np.zeros((len(kp), len(JOINT_NAMES)))
     for j, frame in enumerate(kp):
         try:
-            out[j] = shadowmap.retarget(frame)
-        except shadowmap.ShadowmapError:
+            out[j] = retarget_keypoints(frame)
+        except ShadowmapError:
             pass
     return out
 

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from shadowmap._core import __version__
 from shadowmap.data.crop import DEFAULT_CROP
+from shadowmap.hand import JOINT_NAMES
 
 from .models import CROP
 from .runs import Run
@@ -123,17 +125,15 @@ def export_run(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     policy = policy_of(run, side)
-    import shadowmap
-
     about = {
         "name": run.name,
         "variant": run.variant,
-        "joint_names": list(shadowmap.JOINT_NAMES),
+        "joint_names": list(JOINT_NAMES),
         "units": "rad",
         "output": "joints: float32 (N, 24), shadowmap.JOINT_NAMES order, within the limits",
         "input": INPUT_ENCODING,
         "joint_space": run.space.to_dict(),
-        "version": shadowmap.__version__,
+        "version": __version__,
     }
     onnx_path = export_onnx(policy, out / "policy.onnx", metadata=about) if onnx else None
     ts_path = export_torchscript(policy, out / "policy.pt") if torchscript else None

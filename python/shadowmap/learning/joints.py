@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from shadowmap.hand import JOINT_NAMES, ShadowHand
+
 
 @dataclass(frozen=True)
 class JointSpace:
@@ -111,15 +113,11 @@ class JointSpace:
         tied: Mapping[str, Sequence[Any]] | None = None,
     ) -> JointSpace:
         """Limits from shadowmap's hand model (ShadowHand() unless one is given)."""
-        import shadowmap
-
-        hand = shadowmap.ShadowHand() if hand is None else hand
-        names = list(getattr(hand, "joint_names", shadowmap.JOINT_NAMES))
+        hand = ShadowHand() if hand is None else hand
+        names = list(getattr(hand, "joint_names", JOINT_NAMES))
         lower, upper = np.asarray(hand.lower, float), np.asarray(hand.upper, float)
-        order = [names.index(n) for n in shadowmap.JOINT_NAMES]
-        return cls.build(
-            shadowmap.JOINT_NAMES, lower[order], upper[order], active_names, fixed, tied
-        )
+        order = [names.index(n) for n in JOINT_NAMES]
+        return cls.build(JOINT_NAMES, lower[order], upper[order], active_names, fixed, tied)
 
     @property
     def active_names(self) -> list[str]:

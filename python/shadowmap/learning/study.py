@@ -6,6 +6,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from shadowmap.hand import JOINT_NAMES
+
 from .data import open_split
 from .evaluate import KeypointFn, RetargetFn, compare, predict, shadow_keypoints
 from .exported import load_model
@@ -18,16 +20,7 @@ from .variants import ALL_VARIANTS, SINGLE_ROBOT
 
 def keypoints_for(run: Run, hand: Any = None) -> KeypointFn | None:
     """Shadow FK if the run predicts the Shadow hand's joints, else None (no keypoint metrics)."""
-    try:
-        import shadowmap
-    except ImportError:
-        return None
-    names = getattr(shadowmap, "JOINT_NAMES", None)
-    return (
-        shadow_keypoints(hand)
-        if names is not None and tuple(run.space.names) == tuple(names)
-        else None
-    )
+    return shadow_keypoints(hand) if tuple(run.space.names) == JOINT_NAMES else None
 
 
 def _unique_names(runs: list[Run]) -> None:
