@@ -36,12 +36,12 @@ demo: build
 lint: $(STAMP)
 	cargo fmt --check
 	cargo clippy --release --all-targets --features python -- -D warnings
-	$(VENV)/bin/ruff check python tests bench
-	$(VENV)/bin/ruff format --check python tests bench
+	$(VENV)/bin/ruff check python tests bench studies
+	$(VENV)/bin/ruff format --check python tests bench studies
 
 fmt: $(STAMP)
 	cargo fmt
-	$(VENV)/bin/ruff format python tests bench
+	$(VENV)/bin/ruff format python tests bench studies
 
 bench: build
 	cargo bench --bench fk

@@ -297,7 +297,7 @@ def test_fitted_palm_frame_is_far_less_noise_sensitive_than_the_papers(hand):
         rt = Retargeter(palm_frame=frame)
         q0, q1 = rt.retarget(kp, independent=True), rt.retarget(noisy, independent=True)
         moved[frame] = (np.abs(q1 - q0).max(axis=1) > 0.1).mean()
-    # Measured on 1,500 frames (bench/label_stability.py): 4.7 % against 18.7 %.
+    # Measured on 1,500 frames (studies/label_stability.py): 4.7 % against 18.7 %.
     assert moved["fit"] < 0.5 * moved["paper"], moved
 
 

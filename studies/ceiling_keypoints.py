@@ -1,6 +1,6 @@
 """Ceiling of the mapping: how well the TRUE human keypoints predict the robot joint targets.
 
-    PYTHONPATH=python python bench/ceiling_keypoints.py DATASET [--epochs 60]
+    PYTHONPATH=python python studies/ceiling_keypoints.py DATASET [--epochs 60]
 
 An MLP (63 -> 512 -> 512 -> 512 -> active joints) from the 21 ground-truth
 keypoints, wrist-relative in the camera frame and in a palm frame, trained on

@@ -1,6 +1,6 @@
 """Accuracy against training compute: the high-precision table of runs, by pairs seen.
 
-    PYTHONPATH=python python bench/scaling_curve.py --data DATASET RUN [RUN ...] [--out DIR]
+    PYTHONPATH=python python studies/scaling_curve.py --data DATASET RUN [RUN ...] [--out DIR]
 
 Evaluates each run's best checkpoint on DATASET's test split (as
 ``shadowmap evaluate`` does) and plots the fractions under 0.1 / 0.15 / 0.2

@@ -8,7 +8,7 @@ training label. On a frame split of sequences the first is a temporal
 neighbour a few frames away; the table shows how much of the high-precision
 score that alone earns.
 
-    PYTHONPATH=python python bench/protocol_leak.py --data DIR [--split test]
+    PYTHONPATH=python python studies/protocol_leak.py --data DIR [--split test]
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ that turns the fitted frame removed ("fit frame exact"), and the same noise
 on every keypoint but the palm points (wrist, IMCP, MMCP, RMCP: "palm
 points exact", which leaves either frame exact).
 
-    PYTHONPATH=python python bench/label_stability.py --frames 1500
+    PYTHONPATH=python python studies/label_stability.py --frames 1500
 """
 
 from __future__ import annotations
