@@ -1,6 +1,6 @@
 """A stand-in chunk producer for the dataset tests (never shipped).
 
-It has the real pipeline's fields and reject bookkeeping but makes its
+It has the real pipeline's fields (`dataset.schema`) and reject bookkeeping but makes its
 images and joints from a seeded generator, so store, resume, determinism,
 splits and the Dataset are tested without the retargeter and renderer.
 """
@@ -13,22 +13,9 @@ import cv2
 import numpy as np
 
 from shadowmap.dataset.build import ChunkResult
-from shadowmap.dataset.store import Field
+from shadowmap.dataset.schema import pair_fields
 
-
-def fields(size: int) -> list[Field]:
-    return [
-        Field("human", (size, size), "float16", image=True),
-        Field("robot", (9, size, size), "float16", image=True),
-        Field("joints", (24,), "float32"),
-        Field("human_keypoints", (21, 3), "float32"),
-        Field("human_center", (3,), "float32"),
-        Field("robot_keypoints", (20, 3), "float32"),
-        Field("subject", (), "int32"),
-        Field("source_index", (), "int64"),
-        Field("valid", (), "bool"),
-        Field("residual", (), "float32"),
-    ]
+VIEWS = 9  # the dataset's robot views
 
 
 def _blob(rng: np.random.Generator, size: int) -> np.ndarray:
@@ -67,7 +54,7 @@ class StandIn:
             finite,
         )
         self.size, self.split, self.motion = size, split, motion
-        self.fields = fields(size)
+        self.fields = pair_fields(size, VIEWS)
 
     def spec(self):
         spec = {
@@ -91,6 +78,7 @@ class StandIn:
 
     def produce(self, k: int, slots: range) -> ChunkResult:
         rng = np.random.default_rng([self.seed, k])
+        extra = np.random.default_rng([self.seed, k, 1])  # its own stream: rng's stays as it was
         time.sleep(self.delay)
         out: dict[str, list] = {f.name: [] for f in self.fields}
         rejects = {"not_collision_free": 0, "empty_human_crop": 0}
@@ -106,7 +94,7 @@ class StandIn:
                 rejects["empty_human_crop"] += 1
                 continue
             out["human"].append(human)
-            out["robot"].append(np.stack([_blob(rng, self.size) for _ in range(9)]))
+            out["robot"].append(np.stack([_blob(rng, self.size) for _ in range(VIEWS)]))
             out["joints"].append(rng.uniform(-1, 1, 24))
             out["human_keypoints"].append(rng.normal(0, 50, (21, 3)) + [0, 0, 500])
             out["human_center"].append([0.0, 0.0, 500.0])
@@ -117,6 +105,9 @@ class StandIn:
             )
             out["valid"].append(True)
             out["residual"].append(rng.exponential(2.0))
+            out["iterations"].append(extra.integers(1, 40))
+            out["converged"].append(True)
+            out["min_distance"].append(extra.uniform(0.001, 0.02))
         arrays = {
             f.name: np.asarray(out[f.name], dtype=f.dtype).reshape(-1, *f.shape)
             for f in self.fields

@@ -23,30 +23,12 @@ from typing import Any
 import numpy as np
 
 from .build import ChunkResult
+from .schema import pair_fields
 from .splits import default_protocol
-from .store import Field
 
 #: Frames reserved per slot of a synthetic chunk (a chunk may reject 3 of 4).
 STRIDE = 4
 REJECTS = ("empty_human_crop", "not_collision_free", "out_of_limits", "empty_robot_view")
-
-
-def pair_fields(size: int, views: int) -> list[Field]:
-    return [
-        Field("human", (size, size), "float16", image=True),
-        Field("robot", (views, size, size), "float16", image=True),
-        Field("joints", (24,), "float32"),
-        Field("human_keypoints", (21, 3), "float32"),
-        Field("human_center", (3,), "float32"),
-        Field("robot_keypoints", (20, 3), "float32"),
-        Field("subject", (), "int32"),
-        Field("source_index", (), "int64"),
-        Field("valid", (), "bool"),
-        Field("residual", (), "float32"),
-        Field("iterations", (), "int32"),
-        Field("converged", (), "bool"),
-        Field("min_distance", (), "float32"),
-    ]
 
 
 @dataclass(frozen=True)
