@@ -3,12 +3,12 @@
 //! Pure Rust; the Python bindings live in [`py`] behind the `python` feature.
 pub mod collision;
 pub mod error;
-pub mod joint_order;
 pub mod kinematics;
 pub mod limits;
 pub mod model;
 pub mod render;
 pub mod retarget;
+pub mod spec;
 
 #[cfg(feature = "python")]
 mod py;

@@ -7,7 +7,7 @@ use nalgebra::{Unit, Vector3};
 use super::geometry::{build_shape, origin_isometry, ShapeError};
 use super::{Drive, HandModel, Joint, JointKind, Link, LoadOptions};
 use crate::error::{Error, Result};
-use crate::joint_order::{detect_shadow_prefix, SHADOW_JOINTS};
+use crate::spec::{detect_shadow_prefix, SHADOW_JOINTS};
 
 pub fn from_robot(robot: &urdf_rs::Robot, opts: &LoadOptions) -> Result<HandModel> {
     if robot.links.is_empty() {

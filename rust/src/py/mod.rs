@@ -5,6 +5,7 @@ pub mod convert;
 mod hand;
 mod render;
 mod retarget;
+mod spec;
 
 use pyo3::prelude::*;
 
@@ -19,18 +20,12 @@ pyo3::create_exception!(
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ShadowmapError", m.py().get_type::<ShadowmapError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("SHADOW_JOINTS", crate::joint_order::SHADOW_JOINTS.to_vec())?;
-    m.add(
-        "TEACHNET_JOINTS",
-        crate::joint_order::TEACHNET_JOINTS.to_vec(),
-    )?;
-    m.add("FINGERS", crate::joint_order::FINGERS.to_vec())?;
+    spec::register(m)?;
     m.add("SHADOW_HAND_URDF", crate::model::SHADOW_HAND_URDF)?;
     m.add_class::<hand::HandModel>()?;
     m.add_class::<collision::SelfCollision>()?;
     m.add_class::<retarget::Retargeter>()?;
     m.add_function(wrap_pyfunction!(retarget::retarget_defaults, m)?)?;
-    m.add("BIGHAND_NAMES", crate::retarget::BIGHAND_NAMES.to_vec())?;
     render::register(m)?;
     Ok(())
 }

@@ -4,25 +4,9 @@ use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::problem::{Goal, GoalKind};
 use crate::error::{Error, Result};
-use crate::joint_order::FINGERS;
 use crate::kinematics::Data;
 use crate::model::HandModel;
-
-/// Number of BigHand keypoints.
-pub const BIGHAND_JOINTS: usize = 21;
-/// BigHand names, in file order.
-pub const BIGHAND_NAMES: [&str; 21] = [
-    "Wrist", "TMCP", "IMCP", "MMCP", "RMCP", "PMCP", "TPIP", "TDIP", "TTIP", "IPIP", "IDIP",
-    "ITIP", "MPIP", "MDIP", "MTIP", "RPIP", "RDIP", "RTIP", "PPIP", "PDIP", "PTIP",
-];
-/// BigHand indices (MCP, PIP, DIP, TIP) per Shadow finger, in `FINGERS` order.
-pub const BIGHAND_OF_FINGER: [[usize; 4]; 5] = [
-    [2, 9, 10, 11],  // ff: index
-    [3, 12, 13, 14], // mf: middle
-    [4, 15, 16, 17], // rf: ring
-    [5, 18, 19, 20], // lf: little
-    [1, 6, 7, 8],    // th: thumb (CMC, MCP, IP, tip)
-];
+use crate::spec::{BIGHAND_NAMES, BIGHAND_OF_FINGER, FINGERS, KEYPOINT_KINDS};
 
 /// How the human palm frame is built from the keypoints (docs/mapping.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -140,7 +124,7 @@ impl Mapping {
         let (mut goals, mut names, mut slots) = (Vec::new(), Vec::new(), Vec::new());
         for (fi, f) in FINGERS.iter().enumerate() {
             let mut links = [0; 4];
-            for (k, kind) in ["proximal", "middle", "distal", "tip"].iter().enumerate() {
+            for (k, (_, kind)) in KEYPOINT_KINDS.iter().enumerate() {
                 links[k] = model.link_index(&format!("{f}{kind}")).map_err(|_| {
                     Error::Invalid(format!(
                         "retargeting needs a Shadow hand: the model has no link '{f}{kind}'"
@@ -476,7 +460,7 @@ pub fn robot_keypoints(model: &HandModel, palm: usize, data: &Data) -> Result<[[
     let inv = data.poses[palm].inverse();
     let mut out = [[0.0; 3]; 21];
     for (fi, f) in FINGERS.iter().enumerate() {
-        for (k, kind) in ["proximal", "middle", "distal", "tip"].iter().enumerate() {
+        for (k, (_, kind)) in KEYPOINT_KINDS.iter().enumerate() {
             let l = model.link_index(&format!("{f}{kind}"))?;
             let p = inv.transform_point(&Point3::from(data.poses[l].translation.vector)) * 1e3;
             out[BIGHAND_OF_FINGER[fi][k]] = [p.x, p.y, p.z];

@@ -17,7 +17,8 @@ use rayon::prelude::*;
 use crate::collision::SelfCollision;
 use crate::error::{Error, Result};
 use crate::model::HandModel;
-pub use mapping::{check_keypoints, Anchor, PalmFrame, Weights, BIGHAND_JOINTS, BIGHAND_NAMES};
+use crate::spec::{DistalRole, DISTAL_JOINTS, DISTAL_MODES, WRIST_JOINTS};
+pub use mapping::{check_keypoints, Anchor, PalmFrame, Weights};
 pub use problem::{Goal, GoalKind, Problem};
 pub use solver::{Report, SolverSettings};
 use solver::{Scratch, Solver};
@@ -32,6 +33,14 @@ pub enum Distal {
     /// distal segment its label is the least stable of all (docs/mapping.md).
     Coupled,
     Free,
+}
+
+impl Distal {
+    /// What this mode does with each finger's J1 (its row of
+    /// [`DISTAL_MODES`], which lists the modes in this enum's order).
+    pub fn roles(self) -> [DistalRole; 5] {
+        DISTAL_MODES[self as usize].1
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -96,14 +105,6 @@ pub struct Diagnostics {
 /// Frames per warm-started run in a batch (fixed, for determinism).
 pub const BATCH_CHUNK: usize = 256;
 
-const DISTAL: [(&str, &str); 5] = [
-    ("FFJ1", "FFJ2"),
-    ("MFJ1", "MFJ2"),
-    ("RFJ1", "RFJ2"),
-    ("LFJ1", "LFJ2"),
-    ("THJ1", "THJ2"),
-];
-
 /// Everything fixed for a model and options; shareable across threads.
 pub struct Engine {
     pub model: Arc<HandModel>,
@@ -116,6 +117,9 @@ pub struct Engine {
     safety: Problem,
     /// Wrist and fixed distal values; variables are overwritten.
     base: Vec<f64>,
+    /// Per dof: solved (not held, not tied); and the (J1, J2, ratio) ties.
+    free: Vec<bool>,
+    ties: Vec<(usize, usize, f64)>,
     /// The palm in the root frame: fixed while the wrist is held.
     palm_pose: nalgebra::Isometry3<f64>,
 }
@@ -189,23 +193,23 @@ impl Engine {
         let mut base = vec![0.0; m.dof()];
         let mut free = vec![true; m.dof()];
         let mut ties = Vec::new();
-        for (k, name) in ["WRJ2", "WRJ1"].iter().enumerate() {
+        for (k, name) in WRIST_JOINTS.iter().enumerate() {
             let d = m.dof_index(name)?;
             base[d] = opts.wrist[k];
             free[d] = false;
         }
-        for (j1, j2) in DISTAL {
+        for ((j1, j2), role) in DISTAL_JOINTS.iter().zip(opts.distal.roles()) {
             let (d1, d2) = (m.dof_index(j1)?, m.dof_index(j2)?);
-            match (opts.distal, j1) {
-                (Distal::Fixed, _) | (Distal::Coupled, "THJ1") => {
+            match role {
+                DistalRole::Held => {
                     base[d1] = opts.distal_angle;
                     free[d1] = false;
                 }
-                (Distal::Coupled, _) => {
+                DistalRole::FollowsJ2 => {
                     free[d1] = false;
                     ties.push((d1, d2, opts.coupling_ratio));
                 }
-                (Distal::Free, _) => {}
+                DistalRole::Solved => {}
             }
         }
         for d in 0..m.dof() {
@@ -247,6 +251,8 @@ impl Engine {
             problem,
             safety,
             base,
+            free,
+            ties,
         })
     }
 
@@ -349,27 +355,7 @@ impl Engine {
 
     /// Robot-frame goals: a problem with this engine's fixed dofs.
     pub fn problem_for(&self, goals: Vec<Goal>) -> Problem {
-        let m = &self.model;
-        let mut free = vec![true; m.dof()];
-        let mut ties = Vec::new();
-        for name in ["WRJ2", "WRJ1"] {
-            if let Ok(d) = m.dof_index(name) {
-                free[d] = false;
-            }
-        }
-        for (j1, j2) in DISTAL {
-            if let (Ok(d1), Ok(d2)) = (m.dof_index(j1), m.dof_index(j2)) {
-                match (self.opts.distal, j1) {
-                    (Distal::Fixed, _) | (Distal::Coupled, "THJ1") => free[d1] = false,
-                    (Distal::Coupled, _) => {
-                        free[d1] = false;
-                        ties.push((d1, d2, self.opts.coupling_ratio));
-                    }
-                    (Distal::Free, _) => {}
-                }
-            }
-        }
-        Problem::new(m, goals, &free, &ties)
+        Problem::new(&self.model, goals, &self.free, &self.ties)
     }
 
     /// Solves user goals (targets in the palm frame, or the root frame if

@@ -60,7 +60,7 @@ fn tip_errors(e: &Engine, a: &[f64], b: &[f64]) -> Vec<f64> {
     let (mut da, mut db) = (Data::new(m), Data::new(m));
     m.forward(a, &mut da);
     m.forward(b, &mut db);
-    crate::joint_order::FINGERS
+    crate::spec::FINGERS
         .iter()
         .map(|f| {
             let l = m.link_index(&format!("{f}tip")).unwrap();
@@ -376,5 +376,14 @@ fn distal_modes() {
                 }
             }
         }
+    }
+}
+
+#[test]
+fn distal_modes_are_listed_in_enum_order() {
+    for d in [Distal::Fixed, Distal::Coupled, Distal::Free] {
+        let (name, roles) = crate::spec::DISTAL_MODES[d as usize];
+        assert_eq!(name, format!("{d:?}").to_lowercase());
+        assert_eq!(d.roles(), roles);
     }
 }
