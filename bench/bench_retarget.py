@@ -14,9 +14,10 @@ import time
 import numpy as np
 
 from shadowmap import JOINT_NAMES, Retargeter, ShadowHand
+from shadowmap.spec import DISTAL_JOINTS
 
 TIPS = ["fftip", "mftip", "rftip", "lftip", "thtip"]
-J1 = [JOINT_NAMES.index(f"{f}J1") for f in ("FF", "MF", "RF", "LF", "TH")]
+J1 = [JOINT_NAMES.index(j1) for j1, _ in DISTAL_JOINTS]
 
 
 def random_free(hand, rng, n):

@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 import shadowmap
+from shadowmap.spec import active_joints
 from shadowmap.teleop import (
     ArraySource,
     ConstantPredictor,
@@ -85,7 +86,7 @@ def run(predictor, guard, depth, seconds, fps=None, sampler=None, truth=None):
     errors = None
     if truth is not None:  # the paper's 17 active joints: no wrist, no J1
         names = guard.limits.names
-        active = [i for i, n in enumerate(names) if not n.startswith("WR") and not n.endswith("J1")]
+        active = [i for i, n in enumerate(names) if n in active_joints("fixed")]
         errors = JointErrors(names, 0.2, active)
     loop = TeleopLoop(
         src,

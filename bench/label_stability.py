@@ -24,9 +24,9 @@ import numpy as np
 
 import shadowmap
 from shadowmap.data.synthetic import SyntheticHands
-from shadowmap.retarget import BIGHAND_NAMES
+from shadowmap.spec import BIGHAND_PALM
 
-PALM_POINTS = [BIGHAND_NAMES.index(n) for n in ("Wrist", "IMCP", "MMCP", "RMCP")]
+PALM_POINTS = list(BIGHAND_PALM)
 
 
 def _value(v: str) -> float | str:

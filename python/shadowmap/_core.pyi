@@ -1,15 +1,31 @@
 # Hand-checked stub of the Rust extension `shadowmap._core`.
 from collections.abc import Sequence
 from os import PathLike
-from typing import Any, Literal
+from typing import Any, Literal, TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __version__: str
-SHADOW_JOINTS: list[str]
-TEACHNET_JOINTS: list[str]
-FINGERS: list[str]
+
+class _Spec(TypedDict):
+    """rust/src/spec.rs, read by shadowmap.spec."""
+
+    shadow_joints: list[str]
+    teachnet_joints: list[str]
+    fingers: list[str]
+    keypoint_kinds: list[tuple[str, str]]
+    keypoints: list[tuple[str, str]]
+    wrist_joints: list[str]
+    distal_joints: list[tuple[str, str]]
+    coupled_pairs: list[tuple[str, str]]
+    held_joints: dict[str, dict[str, Literal["distal_angle", "follows_j2"]]]
+    bighand_joints: list[str]
+    bighand_fingers: list[str]
+    bighand_of_finger: list[list[int]]
+    bighand_palm: list[int]
+
+SPEC: _Spec
 SHADOW_HAND_URDF: str
 
 class ShadowmapError(ValueError): ...
@@ -72,8 +88,6 @@ class HandModel:
         return_labels: bool = False,
         units: Literal["m", "mm"] = "m",
     ) -> NDArray[Any] | tuple[NDArray[Any], NDArray[np.int32]]: ...
-
-BIGHAND_NAMES: list[str]
 
 def retarget_defaults() -> dict[str, Any]: ...
 

@@ -5,21 +5,22 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
 from ._core import HandModel
 from .collision import CollisionMixin
+from .spec import FINGERS, JOINT_NAMES, KEYPOINT_LINKS, KEYPOINT_NAMES
+from .spec import TEACHNET_JOINTS as TEACHNET_JOINT_NAMES
 
-#: Canonical joint order of the whole project (24 joints).
-JOINT_NAMES: tuple[str, ...] = tuple(_core.SHADOW_JOINTS)
-#: Output order of the released TeachNet network (22 joints, no wrist).
-TEACHNET_JOINT_NAMES: tuple[str, ...] = tuple(_core.TEACHNET_JOINTS)
-#: Finger prefixes, thumb last.
-FINGERS: tuple[str, ...] = tuple(_core.FINGERS)
-_KINDS = (("mcp", "proximal"), ("pip", "middle"), ("dip", "distal"), ("tip", "tip"))
-#: The 20 named keypoints, per finger MCP, PIP, DIP, TIP.
-KEYPOINT_NAMES: tuple[str, ...] = tuple(f"{f}_{k}" for f in FINGERS for k, _ in _KINDS)
-#: The Shadow link whose origin marks each keypoint.
-KEYPOINT_LINKS: tuple[str, ...] = tuple(f"{f}{link}" for f in FINGERS for _, link in _KINDS)
+__all__ = [
+    "FINGERS",
+    "JOINT_NAMES",
+    "KEYPOINT_LINKS",
+    "KEYPOINT_NAMES",
+    "TEACHNET_JOINT_NAMES",
+    "ShadowHand",
+    "as_real",
+    "from_teachnet",
+    "to_teachnet",
+]
 
 _TEACHNET_INDEX = np.array([JOINT_NAMES.index(n) for n in TEACHNET_JOINT_NAMES])
 

@@ -17,11 +17,11 @@ from typing import Any, Literal, overload
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
+from . import _core, spec
 from .hand import ShadowHand, as_real
 
-#: BigHand2.2M joint names, in file order.
-BIGHAND_NAMES: tuple[str, ...] = tuple(_core.BIGHAND_NAMES)
+#: BigHand2.2M joint names, in file order (``spec.BIGHAND_JOINTS``).
+BIGHAND_NAMES: tuple[str, ...] = spec.BIGHAND_JOINTS
 _D: dict[str, Any] = _core.retarget_defaults()
 
 
@@ -97,19 +97,12 @@ class RetargetOptions:
         paper's 17 active joints). ``"coupled"`` holds THJ1; the other J1s
         follow their J2 (:meth:`tied_joints`), so it has the same 17.
         """
-        from .hand import JOINT_NAMES
-
-        fixed = {"WRJ2": float(self.wrist[0]), "WRJ1": float(self.wrist[1])}
-        held = {"fixed": ("FF", "MF", "RF", "LF", "TH"), "coupled": ("TH",)}.get(self.distal, ())
-        fixed.update({f"{f}J1": float(self.distal_angle) for f in held})
-        tied = self.tied_joints()
-        return [n for n in JOINT_NAMES if n not in fixed and n not in tied], fixed
+        fixed = spec.fixed_joints(self.distal, self.distal_angle, self.wrist)
+        return spec.active_joints(self.distal), fixed
 
     def tied_joints(self) -> dict[str, tuple[str, float]]:
         """Joints that follow another: ``{joint: (source, ratio)}``, q[joint] = ratio * q[src]."""
-        if self.distal != "coupled":
-            return {}
-        return {f"{f}J1": (f"{f}J2", float(self.coupling_ratio)) for f in ("FF", "MF", "RF", "LF")}
+        return spec.tied_joints(self.distal, self.coupling_ratio)
 
     @classmethod
     def of(cls, options: RetargetOptions | None = None, **overrides: Any) -> RetargetOptions:

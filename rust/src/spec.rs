@@ -105,6 +105,12 @@ pub const BIGHAND_OF_FINGER: [[usize; 4]; 5] = [
     [1, 6, 7, 8],    // th: thumb (CMC, MCP, IP, tip)
 ];
 
+/// BigHand keypoints rigid with the palm: the wrist and the index, middle
+/// and ring MCPs (the points the fitted palm frame aligns). The thumb's base
+/// moves with the thumb and the little finger's with its metacarpal (LFJ5
+/// on the robot, the mobile fifth CMC joint on a human).
+pub const BIGHAND_PALM: [usize; 4] = [0, 2, 3, 4];
+
 /// Keypoint names (`ff_mcp`, ...) and the link each one is the origin of.
 pub fn shadow_keypoints() -> Vec<(String, String)> {
     let mut out = Vec::with_capacity(20);
@@ -167,6 +173,8 @@ mod tests {
             seen.iter().all(|&s| s),
             "every BigHand keypoint belongs to a finger"
         );
+        let palm = BIGHAND_PALM.map(|i| BIGHAND_NAMES[i]);
+        assert_eq!(palm, ["Wrist", "IMCP", "MMCP", "RMCP"]);
     }
 
     #[test]

@@ -31,16 +31,11 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import spec
 from .camera import BIGHAND_INTRINSICS, Intrinsics
 
-#: BigHand2.2M joint order (docs/reference.md section 4); thumb MCP/PIP/DIP are
-#: anatomically CMC/MCP/IP.
-BIGHAND_JOINTS: tuple[str, ...] = (
-    "Wrist", "TMCP", "IMCP", "MMCP", "RMCP", "PMCP",
-    "TPIP", "TDIP", "TTIP", "IPIP", "IDIP", "ITIP",
-    "MPIP", "MDIP", "MTIP", "RPIP", "RDIP", "RTIP",
-    "PPIP", "PDIP", "PTIP",
-)  # fmt: skip
+#: BigHand2.2M joint order: ``shadowmap.spec.BIGHAND_JOINTS``, kept here by name.
+BIGHAND_JOINTS: tuple[str, ...] = spec.BIGHAND_JOINTS
 
 _TOKENS = 1 + 3 * len(BIGHAND_JOINTS)
 _SUBJECT = re.compile(r"subject[_\s-]*(\d+)", re.IGNORECASE)

@@ -21,9 +21,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._core import HandModel
-from .bighand import BIGHAND_JOINTS
+from ..spec import BIGHAND_FINGERS, BIGHAND_JOINTS
 
-FINGERS = ("I", "M", "R", "P")  # index, middle, ring, little (pinky)
+FINGERS = BIGHAND_FINGERS[:-1]  # index, middle, ring, little (pinky); the thumb is last
 _D = np.pi / 180.0
 
 #: Bone lengths (mm): finger proximal / middle / distal + soft tip; thumb

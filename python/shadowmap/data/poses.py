@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from ..spec import bighand_index
 from .human_hand import (
     ARTICULATION_JOINTS,
     FINGER_RANGES,
@@ -129,10 +130,8 @@ def _touch(hand: HumanHand, pose: NDArray[np.float64], fingers: str) -> NDArray[
     Damped Gauss-Newton on finite differences; tips end about one pad width
     (``gap``) apart, the pads touching rather than interpenetrating.
     """
-    from .bighand import BIGHAND_JOINTS
-
-    tt = BIGHAND_JOINTS.index("TTIP")
-    tips = [BIGHAND_JOINTS.index(f"{f}TIP") for f in fingers]
+    tt = bighand_index("TTIP")
+    tips = [bighand_index(f"{f}TIP") for f in fingers]
     free = list(_THUMB) + [i for f in fingers for i in (_IDX[f"{f}_mcp"], _IDX[f"{f}_pip"])]
     base = np.array([0, 0, 0.5, 0, 0, 0])  # any fixed base: distances are invariant
     gap = 12.0 * hand.params.scale * hand.params.thickness  # mm

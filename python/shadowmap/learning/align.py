@@ -15,7 +15,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from shadowmap.data.bighand import BIGHAND_JOINTS
+from shadowmap.spec import BIGHAND_JOINTS
 
 from .upright import pixel_grid, rotation_to_up, warp
 

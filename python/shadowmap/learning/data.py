@@ -19,6 +19,8 @@ import numpy as np
 import torch
 from torch.utils.data import BatchSampler, DataLoader, Dataset
 
+from shadowmap.spec import active_joints
+
 from .joints import JointSpace
 
 FAKE_PREFIX = "fake:"
@@ -137,7 +139,7 @@ def _fake_space(hand: Any) -> JointSpace:
         import shadowmap
 
         names = list(shadowmap.JOINT_NAMES)
-        active = [n for n in names if n[:2] != "WR" and not n.endswith("J1")]
+        active = active_joints("fixed")
         h = shadowmap.ShadowHand() if hand is None else hand
         mid = 0.5 * (
             np.asarray(h.lower, float) + np.asarray(h.upper, float)

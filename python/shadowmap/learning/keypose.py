@@ -26,8 +26,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from shadowmap.data.bighand import BIGHAND_JOINTS
 from shadowmap.data.crop import DEFAULT_CROP
+from shadowmap.spec import BIGHAND_JOINTS, BIGHAND_PALM
 
 from .joints import JointSpace
 from .models import CROP, Bounded
@@ -37,8 +37,8 @@ from .variants import JointPolicy
 KEYPOINTS = len(BIGHAND_JOINTS)
 HALF_CUBE_MM = DEFAULT_CROP.cube[2] / 2.0  # keypoint unit: the crop's depth encoding
 STRIDE = 4  # crop pixels per feature pixel
-# the fitted palm frame's points (rust/src/retarget/mapping.rs, PALM_POINTS)
-WRIST, IMCP, MMCP, RMCP = (BIGHAND_JOINTS.index(n) for n in ("Wrist", "IMCP", "MMCP", "RMCP"))
+# the fitted palm frame's points
+WRIST, IMCP, MMCP, RMCP = BIGHAND_PALM
 
 
 def norm(c: int) -> nn.GroupNorm:

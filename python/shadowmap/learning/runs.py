@@ -18,7 +18,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from shadowmap.data.bighand import BIGHAND_JOINTS
+from shadowmap.spec import BIGHAND_JOINTS
 
 from .config import CONFIG_FILE
 from .joints import JointSpace

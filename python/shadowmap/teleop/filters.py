@@ -12,21 +12,17 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..spec import COUPLED
+
 
 def coupled_pairs(
     names: Sequence[str], fingers: Sequence[str] | None = None
 ) -> list[tuple[int, int]]:
-    """(J1, J2) index pairs of the tendon-coupled fingers: FF, MF, RF, LF (not the thumb)."""
-    if fingers is None:
-        from shadowmap.hand import FINGERS
-
-        fingers = [f.upper() for f in FINGERS[:-1]]  # thumb last, and not coupled
+    """(J1, J2) index pairs of the tendon-coupled fingers (``spec.COUPLED``: FF, MF,
+    RF, LF, not the thumb), or of ``fingers`` (``"FF"``, ...) if given."""
+    pairs = COUPLED if fingers is None else [(f"{f}J1", f"{f}J2") for f in fingers]
     names = list(names)
-    return [
-        (names.index(f"{f}J1"), names.index(f"{f}J2"))
-        for f in fingers
-        if f"{f}J1" in names and f"{f}J2" in names
-    ]
+    return [(names.index(a), names.index(b)) for a, b in pairs if a in names and b in names]
 
 
 class JointLimits:

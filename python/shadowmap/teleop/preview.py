@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ..spec import FINGERS
 from .sinks import Command, Sink
 
 Renderer = Callable[[NDArray[np.float64]], NDArray[np.uint8]]  # q -> (S, S, 3) BGR
@@ -44,11 +45,8 @@ def depth_renderer(hand, size: int = 200) -> Renderer | None:
 
 def skeleton_renderer(hand, size: int = 200) -> Renderer:
     """Keypoint chains from FK, looking at the palm (palm frame x right, z up)."""
-    import shadowmap
-
     chains = [
-        [f"{f}{k}" for k in ("knuckle", "proximal", "middle", "distal", "tip")]
-        for f in shadowmap.FINGERS
+        [f"{f}{k}" for k in ("knuckle", "proximal", "middle", "distal", "tip")] for f in FINGERS
     ]
     chains = [[link for link in c if link in hand.link_names] for c in chains]
     links = ["palm"] + [link for c in chains for link in c]

@@ -19,6 +19,7 @@ from typing import IO
 import numpy as np
 from numpy.typing import NDArray
 
+from ..spec import WRIST_JOINTS
 from .specs import SpecError
 
 
@@ -164,8 +165,8 @@ class RosOptions:
             return {self.topic(hand): list(range(len(names)))}
         wrist = self.wrist_controller or f"{self.prefix}wr_trajectory_controller"
         out = {
-            self.topic(hand): [i for i, n in enumerate(names) if not n.startswith("WR")],
-            self.topic(wrist): [i for i, n in enumerate(names) if n.startswith("WR")],
+            self.topic(hand): [i for i, n in enumerate(names) if n not in WRIST_JOINTS],
+            self.topic(wrist): [i for i, n in enumerate(names) if n in WRIST_JOINTS],
         }
         return {t: idx for t, idx in out.items() if idx}
 

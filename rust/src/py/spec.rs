@@ -33,5 +33,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "bighand_of_finger",
         s::BIGHAND_OF_FINGER.map(|f| f.to_vec()).to_vec(),
     )?;
+    d.set_item("bighand_palm", s::BIGHAND_PALM.to_vec())?;
     m.add("SPEC", d)
 }

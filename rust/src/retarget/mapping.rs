@@ -6,7 +6,7 @@ use super::problem::{Goal, GoalKind};
 use crate::error::{Error, Result};
 use crate::kinematics::Data;
 use crate::model::HandModel;
-use crate::spec::{BIGHAND_NAMES, BIGHAND_OF_FINGER, FINGERS, KEYPOINT_KINDS};
+use crate::spec::{BIGHAND_NAMES, BIGHAND_OF_FINGER, BIGHAND_PALM, FINGERS, KEYPOINT_KINDS};
 
 /// How the human palm frame is built from the keypoints (docs/mapping.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,11 +79,9 @@ pub struct Mapping {
     palm_ref: [Vector3<f64>; 4],
 }
 
-/// BigHand indices of the points the fitted palm frame aligns: the wrist
-/// and the index, middle and ring MCPs. The thumb's base moves with the
-/// thumb and the little finger's with its metacarpal (LFJ5 on the robot,
-/// the mobile fifth CMC joint on a human), so neither is rigid with the palm.
-const PALM_POINTS: [usize; 4] = [0, 2, 3, 4];
+/// BigHand indices of the points the fitted palm frame aligns: those rigid
+/// with the palm (the wrist and the index, middle and ring MCPs).
+const PALM_POINTS: [usize; 4] = BIGHAND_PALM;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Slot {
