@@ -14,9 +14,9 @@ import time
 import numpy as np
 
 from shadowmap import JOINT_NAMES, Retargeter, ShadowHand
-from shadowmap.spec import DISTAL_JOINTS
+from shadowmap.spec import DISTAL_JOINTS, FINGERS
 
-TIPS = ["fftip", "mftip", "rftip", "lftip", "thtip"]
+TIPS = [f"{f}tip" for f in FINGERS]
 J1 = [JOINT_NAMES.index(j1) for j1, _ in DISTAL_JOINTS]
 
 

@@ -24,6 +24,7 @@ from .._core import HandModel
 from ..spec import BIGHAND_FINGERS, BIGHAND_JOINTS
 
 FINGERS = BIGHAND_FINGERS[:-1]  # index, middle, ring, little (pinky); the thumb is last
+_THUMB_FIRST = (BIGHAND_FINGERS[-1], *FINGERS)  # BigHand's own order of the MCPs
 _D = np.pi / 180.0
 
 #: Bone lengths (mm): finger proximal / middle / distal + soft tip; thumb
@@ -91,7 +92,7 @@ ARTICULATION_JOINTS: tuple[str, ...] = (
 #: BigHand skeleton bones as (parent, child) keypoint indices.
 BIGHAND_BONES: tuple[tuple[int, int], ...] = tuple(
     (BIGHAND_JOINTS.index(a), BIGHAND_JOINTS.index(b))
-    for f in ("T", "I", "M", "R", "P")
+    for f in _THUMB_FIRST
     for a, b in zip(
         ("Wrist", f"{f}MCP", f"{f}PIP", f"{f}DIP"),
         (f"{f}MCP", f"{f}PIP", f"{f}DIP", f"{f}TIP"),
@@ -378,7 +379,7 @@ class HumanHand:
         """The claimed length (mm) of each of ``BIGHAND_BONES`` for this subject."""
         lay, bones = palm_layout(self.params), bones_m(self.params)
         out = []
-        for f in ("T", "I", "M", "R", "P"):
+        for f in _THUMB_FIRST:
             out.append(np.linalg.norm(lay[f + "MCP"]))
             out.extend(bones[f])
         return np.array(out) * 1000.0
