@@ -157,7 +157,7 @@ mod tests {
     #[test]
     fn bighand_indices_match_the_names() {
         let kinds = ["MCP", "PIP", "DIP", "TIP"];
-        let mut seen = vec![false; BIGHAND_JOINTS];
+        let mut seen = [false; BIGHAND_JOINTS];
         seen[0] = BIGHAND_NAMES[0] == "Wrist";
         for (f, idx) in BIGHAND_OF_FINGER.iter().enumerate() {
             for (k, &i) in idx.iter().enumerate() {
