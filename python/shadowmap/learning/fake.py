@@ -10,7 +10,8 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from shadowmap.hand import JOINT_NAMES, ShadowHand
+from shadowmap.hand import ShadowHand
+from shadowmap.spec import JOINT_NAMES, active_joints
 
 from .joints import JointSpace
 
@@ -18,7 +19,7 @@ from .joints import JointSpace
 def shadow_space(hand: ShadowHand | None = None) -> JointSpace:
     """The Shadow hand with the paper's 17 active joints (wrist and J1s fixed mid-range)."""
     names = list(JOINT_NAMES)
-    active = [n for n in names if n[:2] != "WR" and not n.endswith("J1")]
+    active = active_joints("fixed")
     h = ShadowHand() if hand is None else hand
     mid = 0.5 * (np.asarray(h.lower, float) + np.asarray(h.upper, float))  # any in-range value
     return JointSpace.from_hand(active, dict(zip(names, mid.tolist(), strict=True)), h)

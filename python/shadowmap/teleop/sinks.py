@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO
 
+from ..spec import WRIST_JOINTS
 from .command import Command, Sink
 from .specs import SpecError
 
@@ -106,8 +107,8 @@ class RosOptions:
             return {self.topic(hand): list(range(len(names)))}
         wrist = self.wrist_controller or f"{self.prefix}wr_trajectory_controller"
         out = {
-            self.topic(hand): [i for i, n in enumerate(names) if not n.startswith("WR")],
-            self.topic(wrist): [i for i, n in enumerate(names) if n.startswith("WR")],
+            self.topic(hand): [i for i, n in enumerate(names) if n not in WRIST_JOINTS],
+            self.topic(wrist): [i for i, n in enumerate(names) if n in WRIST_JOINTS],
         }
         return {t: idx for t, idx in out.items() if idx}
 
