@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from shadowmap.data.crop import keypoint_center, locate_hand
 from shadowmap.data.synthetic import SyntheticHands
+from shadowmap.vision import keypoint_center, locate_hand
 
 
 def rate(fn, n_items: int, repeats: int = 3) -> float:
@@ -30,7 +30,7 @@ def rate(fn, n_items: int, repeats: int = 3) -> float:
 def hand_centre_error(gen: SyntheticHands, f) -> np.ndarray:
     """Distance (mm) from each depth-located crop centre to the keypoints' centre."""
     k = gen.intrinsics
-    located = k.backproject(f.center)
+    located = k.back_project(f.center)
     truth = keypoint_center(f.keypoints)
     e = np.linalg.norm(located - truth, axis=1)
     return np.where(np.isfinite(e), e, np.inf)

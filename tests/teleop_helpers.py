@@ -8,9 +8,9 @@ import time
 import numpy as np
 
 import shadowmap
-from shadowmap.data.camera import BIGHAND_INTRINSICS
 from shadowmap.teleop import Command, JointLimits, SafetyGuard, Sink, command_violations
 from shadowmap.teleop.filters import OneEuroFilter
+from shadowmap.vision import BIGHAND_INTRINSICS
 
 
 class BallCollision:

@@ -13,7 +13,7 @@ from shadowmap.data.bighand import (
     BigHandReader,
     write_bighand,
 )
-from shadowmap.data.camera import Intrinsics
+from shadowmap.vision import Intrinsics
 
 
 def _frames(rng, n):

@@ -14,7 +14,7 @@ import pytest
 
 import shadowmap
 from shadowmap import Camera, HandModel, Retargeter, ShadowmapError
-from shadowmap.data.camera import Intrinsics
+from shadowmap.vision import Intrinsics
 
 URDF = shadowmap._core.SHADOW_HAND_URDF
 

@@ -10,11 +10,11 @@ import pytest
 import torch
 
 from learning_helpers import tiny  # noqa: F401  (fixture)
-from shadowmap.dataset.torch_dataset import crop_depths
 from shadowmap.learning.crop_keypoints import crop_keypoint_loss, crop_keypoint_targets
 from shadowmap.learning.models import Branch, branch_config
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.train import TrainConfig, train
+from shadowmap.vision import crop_depths
 from test_learning_upright import arm_and_hand
 
 C = 49.5

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from shadowmap.data.camera import BIGHAND_INTRINSICS as INTR
 from shadowmap.data.noise import DepthNoise, composite, plane_depth
+from shadowmap.vision import BIGHAND_INTRINSICS as INTR
 
 F = INTR.fx
 QUIET = dict(lateral_px=0.0, edge_dropout=0.0, disparity_step=0.0)

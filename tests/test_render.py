@@ -8,8 +8,6 @@ import pytest
 
 import shadowmap
 from shadowmap import Camera, ShadowmapError, render_shapes, teachnet_views
-from shadowmap.data.camera import Intrinsics
-from shadowmap.data.crop import CropSpec, crop_depth
 from shadowmap.render import (
     cameras_from_dict,
     contact_sheet,
@@ -22,6 +20,7 @@ from shadowmap.render import (
     save_cameras,
     save_depth_png,
 )
+from shadowmap.vision import CropSpec, Intrinsics, crop_depth
 
 
 def small_cam(w=81, h=61, f=120.0, pose=None):

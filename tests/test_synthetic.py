@@ -6,8 +6,8 @@ import pytest
 import shadowmap
 from shadowmap.data import poses
 from shadowmap.data.bighand import BIGHAND_JOINTS, BigHandReader
-from shadowmap.data.crop import DEFAULT_CROP, crop_from_keypoints
 from shadowmap.data.synthetic import CLIP_FRAMES, CLIP_TURN_DEG, SyntheticHands, Viewpoints
+from shadowmap.vision import DEFAULT_CROP, crop_from_keypoints
 
 K = {n: i for i, n in enumerate(BIGHAND_JOINTS)}
 
@@ -224,7 +224,7 @@ def test_synth_cli_writes_a_bighand_folder(tmp_path, capsys):
 
 def test_depth_located_crops_match_locating_in_the_full_frame():
     """The dataset's crops centre where the teleop loop would (from depth alone)."""
-    from shadowmap.data.crop import crop_depth, locate_hand
+    from shadowmap.vision import crop_depth, locate_hand
 
     gen = SyntheticHands(seed=3, subjects=2, noise=None)
     full = gen.frames(0, 6)
@@ -244,10 +244,10 @@ def test_depth_located_centre_finds_the_hand_not_the_forearm():
     """With the forearm in view, the located centre sits on the hand."""
     gen = SyntheticHands(seed=5)
     f = gen.crops(0, 200, center="depth")
-    from shadowmap.data.crop import keypoint_center
+    from shadowmap.vision import keypoint_center
 
     err = np.linalg.norm(
-        gen.intrinsics.backproject(f.center) - keypoint_center(f.keypoints), axis=1
+        gen.intrinsics.back_project(f.center) - keypoint_center(f.keypoints), axis=1
     )
     err = np.where(np.isfinite(err), err, np.inf)
     # Before the hand-end step: median 55 mm, 42 % over 60 mm (half the cube is 125).

@@ -100,7 +100,7 @@ def test_the_recording_is_plain_compressed_zarr(tmp_path):
     zarr = pytest.importorskip("zarr")
     lim = limits()
     frames = blob_sequence(21)
-    intr = shadowmap.data.camera.BIGHAND_INTRINSICS
+    intr = shadowmap.vision.BIGHAND_INTRINSICS
     meta = {
         "intrinsics": {k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")}
     }

@@ -174,7 +174,7 @@ def test_record_and_replay(tmp_path):
     )
     from shadowmap.teleop import FunctionPredictor
 
-    intr = shadowmap.data.camera.BIGHAND_INTRINSICS
+    intr = shadowmap.vision.BIGHAND_INTRINSICS
     meta = {
         "intrinsics": {k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")}
     }
@@ -249,7 +249,7 @@ def test_cli_dry_run(tmp_path, hand):
 
 
 def test_a_killed_session_loads_up_to_its_last_whole_record(tmp_path):
-    intr = shadowmap.data.camera.BIGHAND_INTRINSICS
+    intr = shadowmap.vision.BIGHAND_INTRINSICS
     meta = {
         "intrinsics": {k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")}
     }

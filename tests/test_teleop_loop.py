@@ -6,7 +6,6 @@ import time
 import numpy as np
 import pytest
 
-from shadowmap.data.camera import BIGHAND_INTRINSICS
 from shadowmap.teleop import (
     ArraySource,
     ConstantPredictor,
@@ -16,6 +15,7 @@ from shadowmap.teleop import (
     Source,
     TeleopLoop,
 )
+from shadowmap.vision import BIGHAND_INTRINSICS
 from teleop_helpers import (
     BallCollision,
     BlockingSink,

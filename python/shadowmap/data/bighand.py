@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .camera import BIGHAND_INTRINSICS, Intrinsics
+from ..vision import BIGHAND_INTRINSICS, Intrinsics
 
 #: BigHand2.2M joint order (docs/reference.md section 4); thumb MCP/PIP/DIP are
 #: anatomically CMC/MCP/IP.

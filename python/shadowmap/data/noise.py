@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .camera import Intrinsics
+from ..vision import Intrinsics
 
 
 @dataclass(frozen=True)

@@ -17,9 +17,17 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ..vision import (
+    BIGHAND_INTRINSICS,
+    DEFAULT_CROP,
+    CropSpec,
+    Intrinsics,
+    crop_depth,
+    crop_window,
+    keypoint_center,
+    locate_hand,
+)
 from .bighand import BigHandWriter
-from .camera import BIGHAND_INTRINSICS, Intrinsics
-from .crop import DEFAULT_CROP, CropSpec, crop_depth, crop_window, keypoint_center, locate_hand
 from .human_hand import HandParams, HumanHand, base_from_pose
 from .noise import DepthNoise, composite, plane_depth
 from .poses import library, min_jerk, pose_sequence, random_poses
@@ -196,7 +204,7 @@ class SyntheticHands:
         hand = self.hands[s]
         q = hand.q(poses, base_from_pose(rots, np.zeros((len(poses), 3))))
         kp0 = hand.keypoints(q)
-        shift = self.intrinsics.backproject(targets) - keypoint_center(kp0)
+        shift = self.intrinsics.back_project(targets) - keypoint_center(kp0)
         q[:, hand._base[:3]] = shift / 1000.0
         return q, kp0 + shift[:, None, :]
 
@@ -299,9 +307,9 @@ class SyntheticHands:
     ) -> SyntheticFrames:
         """The fast path: only the (size, size) crop around each hand, float32 mm (0 = none).
 
-        ``center="keypoints"``: the crop :func:`shadowmap.data.crop.crop_from_keypoints`
+        ``center="keypoints"``: the crop :func:`shadowmap.vision.crop_from_keypoints`
         would cut from the full frame. ``center="depth"``: the crop around the
-        centre :func:`shadowmap.data.crop.locate_hand` finds from depth alone,
+        centre :func:`shadowmap.vision.locate_hand` finds from depth alone,
         as the teleop loop crops (it has no keypoints); it is located in a
         window of three cubes, room for the sphere of one cube it looks in. Frames
         where no hand is found get an empty crop and a NaN centre.
@@ -311,11 +319,7 @@ class SyntheticHands:
         idx = np.arange(start, start + count, dtype=np.int64)
         subject, poses, q, kp = self._plan(idx)
         centers = keypoint_center(kp)
-        window = (
-            spec
-            if center == "keypoints"
-            else CropSpec(tuple(3 * c for c in spec.cube), 3 * spec.size)
-        )
+        window = spec if center == "keypoints" else spec.scaled(3, 3 * spec.size)
         clean = self._render(subject, q, centers / 1000.0, window)
         if self.noise is not None:
             f = self.intrinsics.fx

@@ -22,6 +22,15 @@ from typing import Any
 
 import numpy as np
 
+from shadowmap.spec import CROP
+from shadowmap.vision import (
+    BIGHAND_INTRINSICS,
+    CropSpec,
+    crop_depth,
+    locate_hand,
+    normalize_depth,
+)
+
 from .build import ChunkResult
 from .splits import default_protocol
 from .store import Field
@@ -57,8 +66,8 @@ class PipelineConfig:
     seed: int = 0
     subjects: int = 8  # synthetic hand shapes
     noise: str = "structured_light"  # synthetic sensor noise, or "none"
-    cube_mm: float = 250.0
-    size: int = 100
+    cube_mm: float = CROP.cube_mm
+    size: int = CROP.size
     min_hand_pixels: int = 100
     retarget: dict[str, Any] = field(default_factory=dict)
     motion: str = "frames"  # synthetic: i.i.d. "frames" or 30 Hz "sequences"
@@ -126,8 +135,6 @@ class TeachNetPairs:
     def _get(self) -> dict[str, Any]:
         if self._state is None:
             import shadowmap
-            from shadowmap.data.camera import BIGHAND_INTRINSICS
-            from shadowmap.data.crop import CropSpec
 
             c = self.config
             state: dict[str, Any] = {
@@ -234,8 +241,6 @@ class TeachNetPairs:
 
     def _pairs(self, crop_mm, center_uvz, keypoints, subject, index):
         """Accepted pairs of one batch, and a reject code per frame (-1: kept)."""
-        from shadowmap.data.crop import normalize_depth
-
         state, c = self._get(), self.config
         n = len(crop_mm)
         reason = np.full(n, -1, np.int8)
@@ -265,7 +270,7 @@ class TeachNetPairs:
         reason[ok[empty]] = REJECTS.index("empty_robot_view")
         sel = ~empty
         q, ok, robot = q[sel], ok[sel], robot[sel]
-        centers = state["crop_intrinsics"].backproject(np.asarray(center_uvz, np.float64)[ok])
+        centers = state["crop_intrinsics"].back_project(np.asarray(center_uvz, np.float64)[ok])
         per_frame = {
             k: np.asarray(_diag(diag, k))[keep][sel]
             for k in ("iterations", "converged", "min_distance")
@@ -294,7 +299,6 @@ class TeachNetPairs:
         keypoints (the robot's counterpart of ``keypoint_center``).
         """
         from shadowmap import KEYPOINT_LINKS
-        from shadowmap.data.crop import normalize_depth
 
         state, c = self._get(), self.config
         cams, cube = state["cameras"], c.cube_mm / 1000.0
@@ -311,8 +315,6 @@ class TeachNetPairs:
         return out
 
     def _bighand(self, start: int, count: int):
-        from shadowmap.data.crop import crop_depth, locate_hand
-
         reader, spec = self._get()["reader"], self._get()["crop"]
         crops, centers, kps, subjects = [], [], [], []
         for i in range(start, start + count):

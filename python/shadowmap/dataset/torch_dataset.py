@@ -16,16 +16,17 @@ in-plane rotation about the crop centre, with nearest-neighbour resampling
 (no depths invented across the silhouette) and the rotated-in corners set to
 the background value, and a depth shift of the hand pixels; the human
 keypoints get the same rotation and shift, so they stay consistent with the
-image. Joint angles are unchanged by either.
+image. Joint angles are unchanged by either (``shadowmap.vision.augment``).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
+
+from shadowmap.vision import DEFAULT_CROP, augment_batch, crop_depths, crop_pixels
 
 from .finalize import load_summary
 from .reader import ImageReader
@@ -34,100 +35,6 @@ from .store import PairStore, StoreError
 
 #: The robot view used at evaluation when one view is asked for.
 EVAL_VIEW = 0
-BACKGROUND = 1.0
-
-
-def augment(
-    human: np.ndarray,
-    keypoints: np.ndarray | None,
-    center: np.ndarray | None,
-    angle_deg: float,
-    shift_mm: float,
-    cube_z_mm: float,
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Rotates the normalised crop ``human`` by ``angle_deg`` (counter-clockwise
-    as displayed) and shifts its hand depths by ``shift_mm``.
-
-    ``keypoints`` (21, 3) mm and the crop centre ``center`` (3,) mm, both in
-    the camera frame, are moved the same way (see :func:`augment_batch`).
-    """
-    imgs = np.array(human, np.float32)[None]
-    kp = None if keypoints is None else np.asarray(keypoints, np.float32)[None]
-    c = None if center is None else np.asarray(center, np.float64)[None]
-    kp = augment_batch(imgs, kp, c, np.array([angle_deg]), np.array([shift_mm]), cube_z_mm)
-    return imgs[0], None if kp is None else kp[0]
-
-
-def augment_batch(
-    images: np.ndarray,
-    keypoints: np.ndarray | None,
-    centers: np.ndarray | None,
-    angles_deg: np.ndarray,
-    shifts_mm: np.ndarray,
-    cube_z_mm: float,
-) -> np.ndarray | None:
-    """In place on ``images`` (n, H, W); returns the moved keypoints (n, 21, 3).
-
-    Nearest-neighbour rotation about the crop centre (no depths invented
-    across the silhouette), rotated-in corners set to background, then the
-    hand pixels shifted in depth (past the far face they become background).
-    A crop pixel's offset from the crop centre is ``n*zc/cube`` times
-    ``(x/z - xc/zc, y/z - yc/zc)`` on both axes, so rotating those ratios
-    moves the keypoints exactly with the image; the shift adds to z at fixed
-    pixel.
-    """
-    n, h, w = images.shape
-    mats = np.empty((n, 2, 3))
-    for j in range(n):
-        mats[j] = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), float(angles_deg[j]), 1.0)
-        images[j] = cv2.warpAffine(
-            images[j],
-            mats[j],
-            (w, h),
-            flags=cv2.INTER_NEAREST,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=BACKGROUND,
-        )
-    shift = (np.asarray(shifts_mm, np.float32) / np.float32(cube_z_mm / 2.0))[:, None, None]
-    hand = images < BACKGROUND
-    images += np.where(hand, shift, np.float32(0.0))
-    np.clip(images, -1.0, BACKGROUND, out=images)
-    if keypoints is None or centers is None:
-        return None
-    kp = np.asarray(keypoints, np.float64)
-    c = np.asarray(centers, np.float64)
-    z = kp[..., 2:3]
-    ratio = _view_ratios(kp, c)
-    rotated = np.einsum("nij,nkj->nki", mats[:, :, :2], ratio)
-    dz = np.asarray(shifts_mm, np.float64)[:, None, None]
-    xy = (rotated + (c[:, :2] / c[:, 2:3])[:, None, :]) * (z + dz)
-    return np.concatenate([xy, z + dz], axis=-1).astype(np.float32)
-
-
-def crop_pixels(
-    keypoints: np.ndarray, centers: np.ndarray, cube_xy_mm: tuple[float, float], size: int
-) -> np.ndarray:
-    """(n, 21, 2) crop pixel coordinates (u, v) of camera-frame keypoints (n, 21, 3) mm.
-
-    A crop pixel's offset from the crop centre is ``size*zc/cube`` times
-    ``(x/z - xc/zc)`` (see :func:`augment_batch`); pixel i covers [i-0.5, i+0.5].
-    """
-    c = np.asarray(centers, np.float64)
-    scale = size * c[:, 2:3, None] / np.asarray(cube_xy_mm, np.float64)
-    return ((size - 1) / 2.0 + scale * _view_ratios(keypoints, c)).astype(np.float32)
-
-
-def crop_depths(keypoints: np.ndarray, centers: np.ndarray, cube_z_mm: float) -> np.ndarray:
-    """(n, 21) keypoint depths in the crop's encoding, ``(z - zc) / (cube_z / 2)`` (unclipped)."""
-    kp, c = np.asarray(keypoints, np.float64), np.asarray(centers, np.float64)
-    return ((kp[..., 2] - c[:, 2:3]) / (cube_z_mm / 2.0)).astype(np.float32)
-
-
-def _view_ratios(keypoints: np.ndarray, centers: np.ndarray) -> np.ndarray:
-    """(n, 21, 2) ``x/z - xc/zc`` (and y): the crop offset up to the scale ``size*zc/cube``."""
-    kp = np.asarray(keypoints, np.float64)
-    c = np.asarray(centers, np.float64)
-    return kp[..., :2] / kp[..., 2:3] - (c[:, :2] / c[:, 2:3])[:, None, :]
 
 
 class PairDataset(torch.utils.data.Dataset):
@@ -179,7 +86,7 @@ class PairDataset(torch.utils.data.Dataset):
             "sequences" if attrs.get("source") == "bighand" else "frames"
         )
         crop = attrs.get("crop", {})
-        cube = crop.get("cube", (250.0,) * 3)
+        cube = crop.get("cube", DEFAULT_CROP.cube)
         self.cube_xy_mm, self.cube_z_mm = (float(cube[0]), float(cube[1])), float(cube[2])
         take = self.slots
         self.joints = group["joints"][:][take].astype(np.float32)

@@ -8,6 +8,8 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from shadowmap.spec import CROP
+
 from .choices import ALL_VARIANTS
 
 CONFIG_FILE = "config.json"  # runs.CONFIG_FILE (this module imports no torch: the CLI reads it)
@@ -41,7 +43,7 @@ class TrainConfig:
     teacher_init: bool = True  # the student starts as a copy of the teacher's branch
     teacher_epochs: int = 12  # "auto" teacher's epochs
     keypoint_weight: float = 0.0  # > 0: auxiliary crop-keypoint head (learning/crop_keypoints.py)
-    keypoint_scale_mm: float = 125.0  # HandIK target scale (half the crop cube)
+    keypoint_scale_mm: float = CROP.cube_mm / 2  # HandIK target scale (half the crop cube)
     patience: int = 10  # epochs without validation improvement before stopping; 0 = never
     max_minutes: float = 0.0  # wall-clock budget, checked per epoch; 0 = none
     seed: int = 0

@@ -19,6 +19,8 @@ import numpy as np
 import torch
 from torch.utils.data import BatchSampler, DataLoader, Dataset
 
+from shadowmap.spec import CROP
+
 from .joints import JointSpace
 
 FAKE_PREFIX = "fake:"
@@ -213,7 +215,9 @@ class FakePairs(Dataset):
             "human_center": torch.full((3,), 500.0),
             "robot_keypoints": torch.from_numpy((u @ self._kp_r).reshape(20, 3).astype(np.float32)),
             "human_crop_keypoints": torch.from_numpy((50.0 + kp[:, :2] / 8.0).astype(np.float32)),
-            "human_crop_depth": torch.from_numpy((kp[:, 2] / 125.0).astype(np.float32)),
+            "human_crop_depth": torch.from_numpy(
+                (kp[:, 2] / (CROP.cube_mm / 2)).astype(np.float32)
+            ),
         }
 
 

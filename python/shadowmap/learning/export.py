@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from shadowmap.data.crop import DEFAULT_CROP
+from shadowmap.vision import DEFAULT_CROP
 
 from .models import CROP
 from .runs import Run

@@ -27,7 +27,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from shadowmap.data.bighand import BIGHAND_JOINTS
-from shadowmap.data.crop import DEFAULT_CROP
+from shadowmap.vision import DEFAULT_CROP
 
 from .joints import JointSpace
 from .models import CROP, Bounded

@@ -16,11 +16,13 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from shadowmap import spec
+
 from .align import Aligner
 from .choices import BOUND_MODES
 from .upright import Upright, warp
 
-CROP = 100  # network input size in pixels (the dataset's crop size)
+CROP = spec.CROP.size  # network input size in pixels (the dataset's crop size)
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ import torch
 from torch import nn
 
 from shadowmap.data.bighand import BIGHAND_JOINTS
+from shadowmap.spec import CROP
 
 from .config import CONFIG_FILE
 from .joints import JointSpace
@@ -38,7 +39,7 @@ def run_started(out: Path) -> bool:
 def build_model(variant: str, model: str | BranchConfig, space: JointSpace, **kw: Any) -> nn.Module:
     cfg = branch_config(model) if isinstance(model, str) else model
     if variant == HANDIK:
-        return KeypointNet(cfg, scale_mm=kw.get("keypoint_scale_mm", 125.0))
+        return KeypointNet(cfg, scale_mm=kw.get("keypoint_scale_mm", CROP.cube_mm / 2))
     if variant == KEYPOSE:
         from .keypose import Keypose
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from shadowmap.spec import CROP
+
 # the variant table lives in .choices (no torch, for the CLI); its names stay importable here
 from .choices import (  # noqa: F401
     ALL_VARIANTS,
@@ -141,7 +143,9 @@ class KeypointNet(nn.Module):
     Retargeting only uses relative vectors, so the wrist offset is not needed.
     """
 
-    def __init__(self, cfg: BranchConfig, n_keypoints: int = 21, scale_mm: float = 125.0) -> None:
+    def __init__(
+        self, cfg: BranchConfig, n_keypoints: int = 21, scale_mm: float = CROP.cube_mm / 2
+    ) -> None:
         super().__init__()
         self.branch = Branch(cfg, 3 * n_keypoints)
         self.n_keypoints, self.scale_mm = n_keypoints, float(scale_mm)

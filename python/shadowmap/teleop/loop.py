@@ -26,7 +26,7 @@ from typing import IO
 import numpy as np
 from numpy.typing import NDArray
 
-from shadowmap.data.crop import DEFAULT_CROP, CropSpec
+from shadowmap.vision import DEFAULT_CROP, CropSpec
 
 from .pipeline import Pipeline
 from .predictor import Predictor
@@ -89,6 +89,8 @@ class TeleopLoop:
                 raise ValueError(f"deadline {k}={d}: stages are {list(DEADLINES)}, deadlines > 0")
         if not (np.isfinite(self.opt.hold_period) and self.opt.hold_period > 0):
             raise ValueError(f"hold_period must be positive, got {self.opt.hold_period}")
+        if not np.isfinite(self.opt.track_scale):
+            raise ValueError(f"track_scale must be finite, got {self.opt.track_scale}")
         self.recorder, self.truth, self.errors = recorder, truth, errors
         self.log = log if log is not None else sys.stderr
         self.names = guard.limits.names

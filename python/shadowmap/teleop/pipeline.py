@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from shadowmap.data.crop import crop_depth, locate_hand, normalize_depth
+from shadowmap.vision import HandTracker
 
 from .predictor import Predictor
 from .safety import SafetyGuard
@@ -25,7 +25,8 @@ class Pipeline:
     ) -> None:
         self.source, self.predictor, self.guard, self.opt = source, predictor, guard, opt
         self.clock, self.verify = clock, verify
-        self.centre: NDArray[np.float64] | None = None
+        scale = opt.track_scale if opt.track_scale > 0 else 0.0  # <= 0: no tracking window
+        self.tracker = HandTracker(source.intrinsics, opt.crop, opt.near, opt.far, scale)
         self.errors = 0
 
     def __call__(self, frame: Frame, mark: Callable[[str], None]) -> tuple:
@@ -43,12 +44,11 @@ class Pipeline:
             reason = depth
         else:
             try:
-                c = self.locate(depth)
-                if c is None:
+                found = self.tracker.crop(depth)
+                if found is None:
                     reason = "hand lost (no hand-sized object in range)"
                 else:
-                    cut, _ = crop_depth(depth, c, self.source.intrinsics, self.opt.crop)
-                    crop = normalize_depth(cut, c[2], self.opt.crop.cube[2])
+                    crop, _ = found
             except Exception as e:  # noqa: BLE001
                 reason = f"crop failed ({type(e).__name__}: {e})"
         t1 = time.perf_counter()
@@ -75,27 +75,6 @@ class Pipeline:
         times["filter"] = time.perf_counter() - ts
         # checked here, so a hanging collision checker is the watchdog's, not the loop's
         return v, t, frame, crop, raw, times, self.verify(v.q, t)
-
-    def locate(self, depth: NDArray) -> NDArray[np.float64] | None:
-        """Hand centre; while tracking, searched first in a window around the last one."""
-        intr, spec, o = self.source.intrinsics, self.opt.crop, self.opt
-        c = None
-        if o.track_scale > 0 and self.centre is not None:
-            u, v, z = self.centre
-            hu = o.track_scale * spec.cube[0] / 2 * intr.fx / z
-            hv = o.track_scale * spec.cube[1] / 2 * intr.fy / z
-            u0, v0 = max(int(u - hu), 0), max(int(v - hv), 0)
-            u1, v1 = min(int(u + hu) + 1, depth.shape[1]), min(int(v + hv) + 1, depth.shape[0])
-            if u1 > u0 and v1 > v0:
-                # The window is a camera of its own: the principal point moves.
-                win = replace(intr, cx=intr.cx - u0, cy=intr.cy - v0, width=u1 - u0, height=v1 - v0)
-                c = locate_hand(depth[v0:v1, u0:u1], win, spec, o.near, o.far)
-                if c is not None:
-                    c = c + np.array([u0, v0, 0.0])
-        if c is None:
-            c = locate_hand(depth, intr, spec, o.near, o.far)
-        self.centre = c
-        return c
 
     def check(self, frame: Frame) -> NDArray | str:
         """The frame's depth, or why it is unusable."""

@@ -1,7 +1,7 @@
 """The network behind one small interface: crop in, 24 joints out.
 
 ``Predictor.predict(crop)`` takes a (H, W) float32 normalised crop
-(``shadowmap.data.crop.normalize_depth``) and returns (24,) float64 joint
+(``shadowmap.vision.normalize_depth``) and returns (24,) float64 joint
 angles in the canonical order. Adapters wrap a torch module (a checkpoint's
 human branch, or an exported TorchScript file) and an ONNX model
 (onnxruntime); :func:`load_predictor` times the ones it can build and keeps

@@ -22,7 +22,7 @@ import numpy as np
 import zarr
 from numpy.typing import NDArray
 
-from shadowmap.data.camera import Intrinsics
+from shadowmap.vision import Intrinsics
 
 from .sinks import Command
 from .sources import ArraySource

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from shadowmap.data.camera import BIGHAND_INTRINSICS, Intrinsics
+from shadowmap.vision import BIGHAND_INTRINSICS, Intrinsics
 
 from .specs import SpecError
 

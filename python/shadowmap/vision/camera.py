@@ -1,11 +1,18 @@
-"""Pinhole intrinsics of depth sensors, and the BigHand2.2M camera."""
+"""Pinhole intrinsics of depth sensors (camera frame), and the named sensors.
+
+``Intrinsics`` is the camera-frame pinhole the crops are cut with; the posed
+renderer camera is ``shadowmap.Camera`` (``_core``). Both map with
+``project`` / ``back_project``.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from .. import spec
 
 #: Accepted focal lengths and largest |cx|, |cy| (pixels), as the Rust Camera.
 FOCAL_RANGE = (1e-3, 1e8)
@@ -62,16 +69,27 @@ class Intrinsics:
             [self.cx + self.fx * p[..., 0] / z, self.cy + self.fy * p[..., 1] / z, z], -1
         )
 
-    def backproject(self, uvz: ArrayLike) -> NDArray[np.float64]:
+    def back_project(self, uvz: ArrayLike) -> NDArray[np.float64]:
         """Pixel coordinates and depth (..., 3) back to camera-frame points (..., 3)."""
-        p = _real(uvz, "Intrinsics.backproject")
+        p = _real(uvz, "Intrinsics.back_project")
         z = p[..., 2]
         return np.stack(
             [(p[..., 0] - self.cx) * z / self.fx, (p[..., 1] - self.cy) * z / self.fy, z], -1
         )
 
+    def window(self, u0: int, v0: int, u1: int, v1: int) -> Intrinsics:
+        """The camera of the pixel window [u0, u1) x [v0, v1): the principal point moves."""
+        return replace(self, cx=self.cx - u0, cy=self.cy - v0, width=u1 - u0, height=v1 - v0)
 
-#: BigHand2.2M depth camera (docs/reference.md section 4).
-BIGHAND_INTRINSICS = Intrinsics(
-    fx=475.065948, fy=475.065857, cx=315.944855, cy=245.287079, width=640, height=480
-)
+    @classmethod
+    def of(cls, name: str) -> Intrinsics:
+        """The named sensor of ``shadowmap.spec.SENSORS``."""
+        if name not in spec.SENSORS:
+            raise ValueError(f"unknown sensor {name!r}; known: {sorted(spec.SENSORS)}")
+        return cls(**spec.SENSORS[name]._asdict())
+
+
+#: BigHand2.2M depth camera.
+BIGHAND_INTRINSICS = Intrinsics.of("bighand")
+#: TeachNet's simulated depth camera (the robot views' intrinsics).
+TEACHNET_INTRINSICS = Intrinsics(**spec.TEACHNET._asdict())

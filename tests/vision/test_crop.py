@@ -3,15 +3,15 @@
 import numpy as np
 import pytest
 
-from shadowmap.data.camera import BIGHAND_INTRINSICS as INTR
-from shadowmap.data.crop import (
+from shadowmap.data.noise import DepthNoise, composite, plane_depth
+from shadowmap.vision import BIGHAND_INTRINSICS as INTR
+from shadowmap.vision import (
     DEFAULT_CROP,
     crop_from_keypoints,
     keypoint_center,
     locate_hand,
     normalize_depth,
 )
-from shadowmap.data.noise import DepthNoise, composite, plane_depth
 
 
 def _scene(center_uv=(400.0, 200.0), z=550.0, radius_px=60, clutter=True):

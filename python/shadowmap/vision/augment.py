@@ -1,0 +1,79 @@
+"""Training augmentation of normalised hand crops (the paper's): in-plane
+rotation about the crop centre and a depth shift of the hand pixels, with the
+camera-frame keypoints moved the same way so they stay consistent with the image.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .crop import view_ratios
+from .normalise import BACKGROUND
+
+
+def augment(
+    human: np.ndarray,
+    keypoints: np.ndarray | None,
+    center: np.ndarray | None,
+    angle_deg: float,
+    shift_mm: float,
+    cube_z_mm: float,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Rotates the normalised crop ``human`` by ``angle_deg`` (counter-clockwise
+    as displayed) and shifts its hand depths by ``shift_mm``.
+
+    ``keypoints`` (21, 3) mm and the crop centre ``center`` (3,) mm, both in
+    the camera frame, are moved the same way (see :func:`augment_batch`).
+    """
+    imgs = np.array(human, np.float32)[None]
+    kp = None if keypoints is None else np.asarray(keypoints, np.float32)[None]
+    c = None if center is None else np.asarray(center, np.float64)[None]
+    kp = augment_batch(imgs, kp, c, np.array([angle_deg]), np.array([shift_mm]), cube_z_mm)
+    return imgs[0], None if kp is None else kp[0]
+
+
+def augment_batch(
+    images: np.ndarray,
+    keypoints: np.ndarray | None,
+    centers: np.ndarray | None,
+    angles_deg: np.ndarray,
+    shifts_mm: np.ndarray,
+    cube_z_mm: float,
+) -> np.ndarray | None:
+    """In place on ``images`` (n, H, W); returns the moved keypoints (n, 21, 3).
+
+    Nearest-neighbour rotation about the crop centre (no depths invented
+    across the silhouette), rotated-in corners set to background, then the
+    hand pixels shifted in depth (past the far face they become background).
+    A crop pixel's offset from the crop centre is ``n*zc/cube`` times
+    ``(x/z - xc/zc, y/z - yc/zc)`` on both axes, so rotating those ratios
+    moves the keypoints exactly with the image; the shift adds to z at fixed
+    pixel.
+    """
+    n, h, w = images.shape
+    mats = np.empty((n, 2, 3))
+    for j in range(n):
+        mats[j] = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), float(angles_deg[j]), 1.0)
+        images[j] = cv2.warpAffine(
+            images[j],
+            mats[j],
+            (w, h),
+            flags=cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=BACKGROUND,
+        )
+    shift = (np.asarray(shifts_mm, np.float32) / np.float32(cube_z_mm / 2.0))[:, None, None]
+    hand = images < BACKGROUND
+    images += np.where(hand, shift, np.float32(0.0))
+    np.clip(images, -1.0, BACKGROUND, out=images)
+    if keypoints is None or centers is None:
+        return None
+    kp = np.asarray(keypoints, np.float64)
+    c = np.asarray(centers, np.float64)
+    z = kp[..., 2:3]
+    ratio = view_ratios(kp, c)
+    rotated = np.einsum("nij,nkj->nki", mats[:, :, :2], ratio)
+    dz = np.asarray(shifts_mm, np.float64)[:, None, None]
+    xy = (rotated + (c[:, :2] / c[:, 2:3])[:, None, :]) * (z + dz)
+    return np.concatenate([xy, z + dz], axis=-1).astype(np.float32)
