@@ -28,13 +28,14 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
+from . import spec
 from ._core import Camera, render_shapes
 from .hand import JOINT_NAMES, KEYPOINT_LINKS, as_real
 
 __all__ = [
     "GESTURES",
     "Camera",
+    "camera_set",
     "cameras_from_dict",
     "cameras_to_dict",
     "contact_sheet",
@@ -115,9 +116,14 @@ def save_cameras(path: str | Path, cameras: Sequence[Camera], names=None) -> Non
     Path(path).write_text(json.dumps(cameras_to_dict(cameras, names), indent=1))
 
 
+def camera_set(name: str) -> list[Camera]:
+    """The cameras of a named set of ``shadowmap.spec.CAMERA_SETS``."""
+    return cameras_from_dict(spec.camera_set(name))
+
+
 def teachnet_views() -> list[Camera]:
     """TeachNet's nine depth cameras (640x480), from the shipped camera set."""
-    return cameras_from_dict(json.loads(_core.TEACHNET_VIEWS_JSON))
+    return camera_set("teachnet")
 
 
 def look_at(
@@ -175,8 +181,8 @@ def random_views(
 
 
 def _teachnet_intrinsics() -> dict:
-    data = json.loads(_core.TEACHNET_VIEWS_JSON)
-    return {**data["intrinsics"], "near": data["near"], "far": data["far"]}
+    data = spec.camera_set("teachnet")
+    return {**spec.TEACHNET._asdict(), "near": data["near"], "far": data["far"]}
 
 
 #: Named poses as joint values (rad); joints not named are 0. Clamped to

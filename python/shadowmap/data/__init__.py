@@ -1,4 +1,4 @@
-"""Human hand data: BigHand2.2M, synthetic hands, crops, sensor noise."""
+"""Human hand data: BigHand2.2M, synthetic hands, sensor noise (crops: ``shadowmap.vision``)."""
 
 from .bighand import (
     BIGHAND_JOINTS,

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from shadowmap.spec import CROP
+from shadowmap.render import camera_set
+from shadowmap.spec import CROP, ROBOT_VIEWS
 from shadowmap.vision import (
     BIGHAND_INTRINSICS,
     CropSpec,
@@ -139,7 +140,7 @@ class TeachNetPairs:
             c = self.config
             state: dict[str, Any] = {
                 "hand": shadowmap.ShadowHand(),
-                "cameras": shadowmap.teachnet_views(),
+                "cameras": camera_set(ROBOT_VIEWS),
                 "retargeter": shadowmap.Retargeter(**c.retarget),
                 "crop": CropSpec((c.cube_mm,) * 3, c.size),
             }
