@@ -154,7 +154,7 @@ def test_fingertip_moves_where_projection_predicts(hand):
 
 def test_crop_camera_agrees_with_cropping_full_render(hand):
     cams = teachnet_views()
-    intr = Intrinsics(cams[0].fx, cams[0].fy, cams[0].cx, cams[0].cy, 640, 480)
+    intr = Intrinsics.of_camera(cams[0])
     spec = CropSpec(cube=(0.25, 0.25, 0.25), size=100)
     for name in ("zero", "fist"):
         q = gesture(name, hand)

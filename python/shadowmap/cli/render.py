@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from shadowmap.cli import UsageError, need_dir, need_file, need_writable
+from shadowmap.spec import CROP
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -24,11 +25,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "NAME=VALUE pairs (others 0), e.g. FFJ3=1.2,THJ4=0.8",
     )
     p.add_argument("--views", type=Path, help="camera-set JSON file (default: TeachNet's nine)")
-    p.add_argument(
-        "--crop", action="store_true", help="render hand-centred crops (cube 250 mm, 100x100)"
-    )
-    p.add_argument("--cube", type=float, default=0.25, help="crop cube side, m")
-    p.add_argument("--size", type=int, default=100, help="crop side, pixels")
+    crop = f"cube {CROP.cube_mm:g} mm, {CROP.size}x{CROP.size}"
+    p.add_argument("--crop", action="store_true", help=f"render hand-centred crops ({crop})")
+    p.add_argument("--cube", type=float, default=CROP.cube_mm / 1000, help="crop cube side, m")
+    p.add_argument("--size", type=int, default=CROP.size, help="crop side, pixels")
     p.add_argument("--urdf", help="URDF file (default: the bundled Shadow hand)")
     p.add_argument("--package-path", action="append", default=[], help="package:// search dir")
     p.add_argument("--out", type=Path, default=Path("out/render"), help="output folder")

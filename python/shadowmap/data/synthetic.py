@@ -236,10 +236,7 @@ class SyntheticHands:
 
             if not hasattr(_core, "Camera"):
                 raise RuntimeError("this build of shadowmap has no renderer (shadowmap.Camera)")
-            i = self.intrinsics
-            self._camera = _core.Camera(
-                i.fx, i.fy, i.cx, i.cy, i.width, i.height, near=0.05, far=3.0
-            )
+            self._camera = self.intrinsics.camera(near=0.05, far=3.0)
         return self._camera
 
     def _render(self, subject, q, centers_m=None, spec: CropSpec = DEFAULT_CROP):

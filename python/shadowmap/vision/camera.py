@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import spec
+from .._core import Camera
 
 #: Accepted focal lengths and largest |cx|, |cy| (pixels), as the Rust Camera.
 FOCAL_RANGE = (1e-3, 1e8)
@@ -80,6 +81,17 @@ class Intrinsics:
     def window(self, u0: int, v0: int, u1: int, v1: int) -> Intrinsics:
         """The camera of the pixel window [u0, u1) x [v0, v1): the principal point moves."""
         return replace(self, cx=self.cx - u0, cy=self.cy - v0, width=u1 - u0, height=v1 - v0)
+
+    def camera(self, pose: ArrayLike | None = None, near: float = 0.05, far: float = 3.0) -> Camera:
+        """The renderer camera with these intrinsics at ``pose`` (camera-to-root, 4x4;
+        default: at the root)."""
+        k = (self.fx, self.fy, self.cx, self.cy, self.width, self.height)
+        return Camera(*k, pose=pose, near=near, far=far)
+
+    @classmethod
+    def of_camera(cls, camera: Camera) -> Intrinsics:
+        """The intrinsics of a renderer camera."""
+        return cls(camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height)
 
     @classmethod
     def of(cls, name: str) -> Intrinsics:
