@@ -1,6 +1,6 @@
-"""Facts the whole package shares, each defined once."""
-
 # --- crop and cameras ---
+# The hand crop and the cameras, defined once: shadowmap.vision, dataset builds,
+# training and teleop read them from here.
 import json
 from types import MappingProxyType
 from typing import NamedTuple
