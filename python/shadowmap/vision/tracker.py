@@ -27,7 +27,7 @@ class HandTracker:
     whole frame, where dataset builds look. The previous centre is on the hand,
     so the arm still leaves that window first. A frame without a hand ends the
     track: the next one is searched whole. ``near``/``far``: the depth band the
-    hand is looked for in, in the depth unit (mm).
+    hand is looked for in, in the depth unit (mm). Settings are fixed once made.
     """
 
     def __init__(
@@ -42,6 +42,7 @@ class HandTracker:
             raise ValueError(f"track_scale must be finite and >= 0, got {track_scale}")
         self.intrinsics, self.spec = intrinsics, crop
         self.near, self.far, self.track_scale = near, far, track_scale
+        self._window = crop.scaled(track_scale) if track_scale > 0 else None  # once, not per frame
         self.centre: NDArray[np.float64] | None = None  # (u, v, z) of the last frame
 
     def reset(self) -> None:
@@ -51,8 +52,8 @@ class HandTracker:
         """Hand centre (u, v, z) in ``depth`` (H, W), or None; updates the track."""
         intr, spec = self.intrinsics, self.spec
         c = None
-        if self.track_scale > 0 and self.centre is not None:
-            u0, v0, u1, v1 = crop_window(self.centre, intr, spec.scaled(self.track_scale))
+        if self._window is not None and self.centre is not None:
+            u0, v0, u1, v1 = crop_window(self.centre, intr, self._window)
             u0, v0 = max(int(u0), 0), max(int(v0), 0)
             u1, v1 = min(int(u1) + 1, depth.shape[1]), min(int(v1) + 1, depth.shape[0])
             if u1 > u0 and v1 > v0:
