@@ -8,8 +8,6 @@ import pytest
 
 import shadowmap
 from shadowmap import Camera, ShadowmapError, render_shapes, teachnet_views
-from shadowmap.data.camera import Intrinsics
-from shadowmap.data.crop import CropSpec, crop_depth
 from shadowmap.render import (
     cameras_from_dict,
     contact_sheet,
@@ -22,6 +20,7 @@ from shadowmap.render import (
     save_cameras,
     save_depth_png,
 )
+from shadowmap.vision import CropSpec, Intrinsics, crop_depth
 
 
 def small_cam(w=81, h=61, f=120.0, pose=None):
@@ -155,7 +154,7 @@ def test_fingertip_moves_where_projection_predicts(hand):
 
 def test_crop_camera_agrees_with_cropping_full_render(hand):
     cams = teachnet_views()
-    intr = Intrinsics(cams[0].fx, cams[0].fy, cams[0].cx, cams[0].cy, 640, 480)
+    intr = Intrinsics.of_camera(cams[0])
     spec = CropSpec(cube=(0.25, 0.25, 0.25), size=100)
     for name in ("zero", "fist"):
         q = gesture(name, hand)

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import spec
-from .camera import BIGHAND_INTRINSICS, Intrinsics
+from ..vision import BIGHAND_INTRINSICS, Intrinsics
 
 #: BigHand2.2M joint order: ``shadowmap.spec.BIGHAND_JOINTS``, kept here by name.
 BIGHAND_JOINTS: tuple[str, ...] = spec.BIGHAND_JOINTS

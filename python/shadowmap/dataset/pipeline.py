@@ -22,6 +22,16 @@ from typing import Any
 
 import numpy as np
 
+from shadowmap.render import camera_set
+from shadowmap.spec import CROP, ROBOT_VIEWS
+from shadowmap.vision import (
+    BIGHAND_INTRINSICS,
+    CropSpec,
+    crop_depth,
+    locate_hand,
+    normalize_depth,
+)
+
 from .build import ChunkResult
 from .schema import pair_fields
 from .splits import default_protocol
@@ -39,8 +49,8 @@ class PipelineConfig:
     seed: int = 0
     subjects: int = 8  # synthetic hand shapes
     noise: str = "structured_light"  # synthetic sensor noise, or "none"
-    cube_mm: float = 250.0
-    size: int = 100
+    cube_mm: float = CROP.cube_mm
+    size: int = CROP.size
     min_hand_pixels: int = 100
     retarget: dict[str, Any] = field(default_factory=dict)
     motion: str = "frames"  # synthetic: i.i.d. "frames" or 30 Hz "sequences"
@@ -85,13 +95,11 @@ class TeachNetPairs:
     def _get(self) -> dict[str, Any]:
         if self._state is None:
             import shadowmap
-            from shadowmap.data.camera import BIGHAND_INTRINSICS
-            from shadowmap.data.crop import CropSpec
 
             c = self.config
             state: dict[str, Any] = {
                 "hand": shadowmap.ShadowHand(),
-                "cameras": shadowmap.teachnet_views(),
+                "cameras": camera_set(ROBOT_VIEWS),
                 "retargeter": shadowmap.Retargeter(**c.retarget),
                 "crop": CropSpec((c.cube_mm,) * 3, c.size),
             }
@@ -193,8 +201,6 @@ class TeachNetPairs:
 
     def _pairs(self, crop_mm, center_uvz, keypoints, subject, index):
         """Accepted pairs of one batch, and a reject code per frame (-1: kept)."""
-        from shadowmap.data.crop import normalize_depth
-
         state, c = self._get(), self.config
         n = len(crop_mm)
         reason = np.full(n, -1, np.int8)
@@ -224,7 +230,7 @@ class TeachNetPairs:
         reason[ok[empty]] = REJECTS.index("empty_robot_view")
         sel = ~empty
         q, ok, robot = q[sel], ok[sel], robot[sel]
-        centers = state["crop_intrinsics"].backproject(np.asarray(center_uvz, np.float64)[ok])
+        centers = state["crop_intrinsics"].back_project(np.asarray(center_uvz, np.float64)[ok])
         per_frame = {
             k: np.asarray(_diag(diag, k))[keep][sel]
             for k in ("iterations", "converged", "min_distance")
@@ -253,7 +259,6 @@ class TeachNetPairs:
         keypoints (the robot's counterpart of ``keypoint_center``).
         """
         from shadowmap import KEYPOINT_LINKS
-        from shadowmap.data.crop import normalize_depth
 
         state, c = self._get(), self.config
         cams, cube = state["cameras"], c.cube_mm / 1000.0
@@ -270,8 +275,6 @@ class TeachNetPairs:
         return out
 
     def _bighand(self, start: int, count: int):
-        from shadowmap.data.crop import crop_depth, locate_hand
-
         reader, spec = self._get()["reader"], self._get()["crop"]
         crops, centers, kps, subjects = [], [], [], []
         for i in range(start, start + count):

@@ -76,7 +76,7 @@ def align_targets(crop_kp: torch.Tensor, turn: torch.Tensor, size: int = 100) ->
     """(N, 4) targets from (N, 21, 2) keypoints in crop pixels and the turn R already applied."""
     c = (size - 1) / 2.0
     kp = crop_kp.float() - c
-    centre = kp.mean(1) / c  # data.crop.keypoint_center's definition, in crop pixels
+    centre = kp.mean(1) / c  # vision.crop.keypoint_center's definition, in crop pixels
     d = kp[:, MIDDLE_MCP] - kp[:, WRIST]
     d = d / torch.linalg.vector_norm(d, dim=1, keepdim=True).clamp_min(1e-6)
     rot = turn.float()

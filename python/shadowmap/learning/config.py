@@ -14,6 +14,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from shadowmap.spec import CROP
+
 from .choices import ALL_VARIANTS, BOUND_MODES
 
 CONFIG_FILE = "config.json"  # runs.CONFIG_FILE (this module imports no torch: the CLI reads it)
@@ -33,7 +35,7 @@ class ModelConfig:
     consistency_weight: float = 1.0  # hard variants
     soft_alpha: float = 0.1  # soft variants (the paper's alpha)
     keypoint_weight: float = 0.0  # > 0: auxiliary crop-keypoint head (learning/crop_keypoints.py)
-    keypoint_scale_mm: float = 125.0  # HandIK target scale (half the crop cube) MERGE-SPEC
+    keypoint_scale_mm: float = CROP.cube_mm / 2  # HandIK target scale (half the crop cube)
 
     def validate(self) -> None:
         from .models import branch_config  # torch: only when a run is configured

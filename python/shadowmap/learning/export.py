@@ -14,8 +14,8 @@ import numpy as np
 import torch
 
 from shadowmap._core import __version__
-from shadowmap.data.crop import DEFAULT_CROP
 from shadowmap.hand import JOINT_NAMES
+from shadowmap.vision import DEFAULT_CROP
 
 from .models import CROP
 from .runs import Run
@@ -34,7 +34,7 @@ def _example(batch: int = 2) -> torch.Tensor:
 _CUBE = DEFAULT_CROP.cube[2]
 INPUT_ENCODING = (
     f"crop: float32 (N, 1, {CROP}, {CROP}), the hand's {_CUBE:g} mm cube around its "
-    f"depth-located centre (shadowmap.data.crop.locate_hand), depth normalised "
+    f"depth-located centre (shadowmap.vision.locate_hand), depth normalised "
     f"(d - zc) / {_CUBE / 2:g} mm, clipped to [-1, 1], background and missing depth +1"
 )
 

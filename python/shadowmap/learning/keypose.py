@@ -26,8 +26,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from shadowmap.data.crop import DEFAULT_CROP
 from shadowmap.spec import BIGHAND_JOINTS, BIGHAND_PALM
+from shadowmap.vision import DEFAULT_CROP
 
 from .family import Batch, Family
 from .joints import JointSpace

@@ -13,6 +13,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from shadowmap.spec import BIGHAND_JOINTS, CROP
+
 from . import losses
 from .align import align_loss
 
@@ -32,8 +34,6 @@ from .family import Batch, Family, RetargetFn
 from .joints import JointSpace
 from .losses import Discriminator
 from .models import Bounded, Branch, BranchConfig
-
-BIGHAND_JOINTS = 21  # MERGE-SPEC
 
 
 class TeachNet(Family):
@@ -223,7 +223,10 @@ class KeypointNet(Family):
     input_keys = ("human", "human_keypoints")
 
     def __init__(
-        self, cfg: BranchConfig, n_keypoints: int = BIGHAND_JOINTS, scale_mm: float = 125.0
+        self,
+        cfg: BranchConfig,
+        n_keypoints: int = BIGHAND_JOINTS,
+        scale_mm: float = CROP.cube_mm / 2,
     ) -> None:
         super().__init__()
         self.branch = Branch(cfg, 3 * n_keypoints)
