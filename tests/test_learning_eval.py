@@ -160,7 +160,7 @@ def test_handik_retarget_survives_degenerate_predictions():
 
 def test_scaling_curve_tables_runs_by_pairs_seen(study, tmp_path, monkeypatch, tiny):  # noqa: F811
     spec = importlib.util.spec_from_file_location(
-        "scaling_curve", Path(__file__).parents[1] / "bench" / "scaling_curve.py"
+        "scaling_curve", Path(__file__).parents[1] / "studies" / "scaling_curve.py"
     )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

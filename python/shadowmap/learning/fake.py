@@ -82,5 +82,7 @@ class FakePairs(Dataset):
             "human_center": torch.full((3,), 500.0),
             "robot_keypoints": torch.from_numpy((u @ self._kp_r).reshape(20, 3).astype(np.float32)),
             "human_crop_keypoints": torch.from_numpy((50.0 + kp[:, :2] / 8.0).astype(np.float32)),
-            "human_crop_depth": torch.from_numpy((kp[:, 2] / (CROP.cube_mm / 2)).astype(np.float32)),
+            "human_crop_depth": torch.from_numpy(
+                (kp[:, 2] / (CROP.cube_mm / 2)).astype(np.float32)
+            ),
         }

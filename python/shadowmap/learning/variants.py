@@ -59,7 +59,7 @@ class TeachNet(Family):
         lo, hi = space.active_limits()
         self.bound = Bounded(lo, hi, mc.bound)
         n = space.n_active
-        keypoints = BIGHAND_JOINTS if mc.keypoint_weight > 0 else 0
+        keypoints = len(BIGHAND_JOINTS) if mc.keypoint_weight > 0 else 0
         self.human = (
             Branch(cfg, n, upright=mc.upright, align=mc.align, keypoints=keypoints)
             if variant.human
@@ -225,7 +225,7 @@ class KeypointNet(Family):
     def __init__(
         self,
         cfg: BranchConfig,
-        n_keypoints: int = BIGHAND_JOINTS,
+        n_keypoints: int = len(BIGHAND_JOINTS),
         scale_mm: float = CROP.cube_mm / 2,
     ) -> None:
         super().__init__()
