@@ -58,8 +58,8 @@ def main() -> int:
     if out.exists():
         shutil.rmtree(out)
     if args.store_only:
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-        from dataset_standin import StandIn
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.support
+        from tests.support.standin import StandIn
 
         producer = StandIn(args.pairs, size=100)
     else:

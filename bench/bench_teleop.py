@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 import shadowmap
+from shadowmap.data.synthetic import SyntheticHands
 from shadowmap.spec import active_joints
 from shadowmap.teleop import (
     ArraySource,
@@ -60,20 +61,11 @@ def architecture(name: str):
     return fastest([TorchPredictor(policy), *_onnx_variants(_onnx_of(policy))])
 
 
-def frames(n: int) -> tuple[np.ndarray, np.ndarray | None, str]:
-    """(N, 480, 640) depth, the retargeted truth (N, 24) when available, and what they are."""
-    try:
-        from shadowmap.data.synthetic import SyntheticHands
-
-        fr = SyntheticHands(seed=0).sequence(n / 30.0, 30.0)
-        retarget = getattr(shadowmap, "retarget", None)
-        truth = None if retarget is None else np.asarray(retarget(fr.keypoints), np.float64)
-        return fr.depth, truth, "synthetic hand clip (30 Hz gestures)"
-    except (RuntimeError, ImportError):
-        sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
-        from teleop_helpers import blob_sequence
-
-        return blob_sequence(n), None, "hand-sized discs (no renderer/generator in this build)"
+def frames(n: int) -> tuple[np.ndarray, np.ndarray, str]:
+    """(N, 480, 640) depth, the retargeted truth (N, 24), and what they are."""
+    fr = SyntheticHands(seed=0).sequence(n / 30.0, 30.0)
+    truth = np.asarray(shadowmap.retarget(fr.keypoints), np.float64)
+    return fr.depth, truth, "synthetic hand clip (30 Hz gestures)"
 
 
 def rss_mb() -> float:

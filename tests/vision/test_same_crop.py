@@ -10,7 +10,7 @@ from shadowmap.data.synthetic import SyntheticHands
 from shadowmap.dataset import PairStore, build
 from shadowmap.dataset.pipeline import PipelineConfig, TeachNetPairs
 from shadowmap.teleop import ConstantPredictor, LoopOptions, TeleopLoop, file_source
-from teleop_helpers import BallCollision, ListSink, colliding_pose, guard, limits
+from tests.support.teleop import BallCollision, ListSink, colliding_pose, guard, limits
 
 
 def test_teleop_and_the_dataset_build_cut_the_same_crop(tmp_path):

@@ -16,7 +16,7 @@ from shadowmap.vision import (
     locate_hand,
     normalize_depth,
 )
-from teleop_helpers import blob_frame
+from tests.support.teleop import blob_frame
 
 INTR = BIGHAND_INTRINSICS
 

@@ -1,0 +1,48 @@
+"""Progress bars draw on a terminal only: piped or logged stderr gets no carriage returns."""
+
+from __future__ import annotations
+
+import io
+import sys
+
+from shadowmap.progress import progress_bar, show_progress
+
+
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_piped_stderr_has_no_bar(monkeypatch):
+    monkeypatch.delenv("SHADOWMAP_PROGRESS", raising=False)
+    err = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    assert not show_progress()
+    with progress_bar(total=3, file=err) as bar:
+        for _ in range(3):
+            bar.update(1)
+    assert "\r" not in err.getvalue()
+    assert err.getvalue() == ""
+
+
+def test_terminal_draws_and_env_overrides(monkeypatch):
+    monkeypatch.delenv("SHADOWMAP_PROGRESS", raising=False)
+    monkeypatch.setattr(sys, "stderr", _Tty())
+    assert show_progress()
+    monkeypatch.setenv("SHADOWMAP_PROGRESS", "0")
+    assert not show_progress()
+    monkeypatch.setattr(sys, "stderr", io.StringIO())
+    monkeypatch.setenv("SHADOWMAP_PROGRESS", "1")
+    assert show_progress()
+
+
+def test_build_progress_uses_the_helper(monkeypatch, tmp_path):
+    """The dataset build's bar (on by default) stays silent when stderr is piped."""
+    from shadowmap.dataset import build
+    from tests.support.standin import StandIn
+
+    monkeypatch.delenv("SHADOWMAP_PROGRESS", raising=False)
+    err = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    build(tmp_path / "d", StandIn(40), chunk=20, progress=True)
+    assert "\r" not in err.getvalue()

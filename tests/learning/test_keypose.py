@@ -1,0 +1,90 @@
+"""Keypose: dense keypoint voting, the palm-frame joint head, training and export."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from shadowmap.learning.evaluate import predict
+from shadowmap.learning.export import export_run
+from shadowmap.learning.fake import FakePairs
+from shadowmap.learning.keypose import Keypose, palm_frame
+from shadowmap.learning.runs import load_run
+from shadowmap.learning.train import TrainConfig, train
+from tests.support.learning import toy_space
+
+
+def random_rotation(rng: np.random.Generator) -> torch.Tensor:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] *= -1
+    return torch.tensor(q, dtype=torch.float32)
+
+
+def test_palm_frame_ignores_where_the_hand_is():
+    rng = np.random.default_rng(0)
+    kp = torch.tensor(rng.normal(0, 1, (4, 21, 3)), dtype=torch.float32)
+    r, t = random_rotation(rng), torch.tensor([0.3, -0.2, 1.5])
+    moved = kp @ r.T + t
+    np.testing.assert_allclose(palm_frame(moved), palm_frame(kp), atol=1e-5)
+    p = palm_frame(kp)
+    assert torch.allclose(p[:, 0], torch.zeros(4, 3), atol=1e-6)  # wrist at the origin
+    mcp = p[:, [2, 3, 4]].mean(1)  # IMCP, MMCP, RMCP: their mean lies on +z
+    assert torch.allclose(mcp[:, :2], torch.zeros(4, 2), atol=1e-5) and (mcp[:, 2] > 0).all()
+
+
+def test_policy_outputs_joints_in_limits_and_keypoints_in_crop_units():
+    sp = toy_space()
+    m = Keypose(sp).eval()
+    x = torch.rand(3, 1, 100, 100) * 2 - 1
+    with torch.no_grad():
+        out = m(x)
+        q = m.policy()(x)
+    assert out["keypoints"].shape == (3, 21, 3) and out["q_human"].shape == (3, sp.n_active)
+    assert q.shape == (3, 24)
+    lo, hi = np.asarray(sp.lower), np.asarray(sp.upper)
+    assert np.all((q.numpy() >= lo - 1e-6) & (q.numpy() <= hi + 1e-6))
+    # votes are weighted means of positions inside the crop (+ bounded-ish offsets)
+    assert out["keypoints"].abs().max() < 10
+
+
+def test_the_joint_loss_trains_the_head_only():
+    ds = FakePairs(8)
+    b = {k: torch.stack([ds[i][k] for i in range(8)]) for k in Keypose.input_keys}
+    m = Keypose(ds.joint_space)
+    m.loss(m(b["human"]), b)["joints"].backward()
+    assert all(p.grad is None for p in m.keypoints.parameters())
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in m.head.parameters())
+
+
+@pytest.fixture(scope="module")
+def keypose_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("kp") / "run"
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(out), variant="keypose", epochs=3, batch_size=16, threads=1
+    )
+    train(cfg)
+    return out
+
+
+def test_training_lowers_both_losses_and_the_run_loads(keypose_run):
+    from shadowmap.learning.runs import LOG_FILE, read_log
+
+    rows = read_log(keypose_run / LOG_FILE)
+    assert len(rows) == 3
+    first, last = rows[0], rows[-1]
+    assert float(last["train_keypoints"]) < float(first["train_keypoints"])
+    assert float(last["train_joints"]) < float(first["train_joints"])
+    run = load_run(keypose_run)
+    assert run.variant == "keypose" and isinstance(run.model, Keypose)
+    p = predict(run, FakePairs(40, seed=2, space=run.space))
+    assert p.q_pred.shape == (40, 24) and np.isfinite(p.q_pred).all()
+
+
+def test_export_matches_pytorch(keypose_run, tmp_path):
+    meta = export_run(load_run(keypose_run), tmp_path / "export")
+    assert meta["variant"] == "keypose"
+    assert (tmp_path / "export" / "policy.onnx").is_file()
+    assert max(meta["max_abs_diff"].values()) < 1e-4
