@@ -1,14 +1,28 @@
 """Retargeting from Python, as a teleop loop and a dataset build call it:
-`RAYON_NUM_THREADS=2 python bench/bench_retarget.py` (the Rust core alone:
+`RAYON_NUM_THREADS=1 python bench/bench_retarget.py [part ...]` (parts:
+`floor`, `solve`, `human`, `robot`; default all. The Rust core alone:
 `cargo bench --bench retarget`).
 
-Input: the robot's own keypoints (BigHand order, mm) in a tilted camera
-frame, from random collision-free poses, so the fingertip error of every
-timing is measured against the true pose (frames whose true pose itself
-collides are left out of the error: the answer must differ there).
+- floor: `Retargeter.solve` with ten point goals (five tips, five middles)
+  and the same targets every call, so the solver has nothing to do: what a
+  call costs beyond the solve itself.
+- solve: those goals along a smooth robot trajectory (palm frame), through a
+  compiled goal set (`Retargeter.goals`) and through the dict form; dexi-rs
+  (position retargeting of the same ten links) beside it when importable.
+- human: `Retargeter.retarget` along a smooth 30 Hz synthetic human clip
+  (unreachable targets: the residual at the optimum is not zero), warm, and
+  the same frame repeated.
+- robot: the robot's own keypoints (BigHand order, mm) in a tilted camera
+  frame, from random collision-free poses, so the fingertip error of every
+  timing is measured against the true pose (frames whose true pose itself
+  collides are left out of the error: the answer must differ there).
+
+Every row gives LM iterations per frame, the fingertip error and how many
+outputs were flagged not collision-free beside the time.
 """
 
 import os
+import sys
 import time
 
 import numpy as np
@@ -16,6 +30,7 @@ import numpy as np
 from shadowmap import JOINT_NAMES, Retargeter, ShadowHand
 
 TIPS = ["fftip", "mftip", "rftip", "lftip", "thtip"]
+MIDDLES = ["ffmiddle", "mfmiddle", "rfmiddle", "lfmiddle", "thmiddle"]
 J1 = [JOINT_NAMES.index(f"{f}J1") for f in ("FF", "MF", "RF", "LF", "TH")]
 
 
@@ -48,63 +63,159 @@ def tip_error(hand, q, truth):
     return e.mean() * 1e3, e.max() * 1e3
 
 
-def sequential(hand, r, truth, warm, label):
-    kp = camera(r, truth)
-    out, times = [], []
-    for k in kp:
-        if not warm:
+def stats(times):
+    t = np.asarray(times)
+    return f"median {np.median(t):.1f} us, p99 {np.percentile(t, 99):.1f} us"
+
+
+def goal_set(r):
+    """The ten point goals as a compiled goal set, or None on a build without one."""
+    if not hasattr(r, "goals"):
+        return None
+    return r.goals(TIPS + MIDDLES)
+
+
+def floor(hand):
+    q = random_free(hand, np.random.default_rng(5), 1)[0]
+    pts = hand.link_positions(q, TIPS + MIDDLES, frame="palm")
+    targets = dict(zip(TIPS + MIDDLES, pts, strict=True))
+    for label, opts in [("collision off", {"collision": False}), ("defaults", {})]:
+        r = Retargeter(hand, distal="free", **opts) if opts else Retargeter(hand)
+        gs = goal_set(r)
+        calls = [("dict", lambda: r.solve(targets))]
+        if gs is not None:
+            calls.insert(0, ("goal set", lambda: r.solve(gs, pts)))
+        for name, call in calls:
             r.reset()
+            call()
+            times = []
+            for _ in range(3000):
+                t = time.perf_counter()
+                call()
+                times.append((time.perf_counter() - t) * 1e6)
+            print(f"floor, {label}, {name}: same ten targets each call: {stats(times)}")
+
+
+def solve_path(hand):
+    rng = np.random.default_rng(1)
+    truth = trajectory(hand, rng, 61, 30)
+    pts = hand.link_positions(truth, TIPS + MIDDLES, frame="palm")
+    for label, opts in [
+        ("distal free, collision off", {"distal": "free", "collision": False}),
+        ("distal free, collision on", {"distal": "free"}),
+        ("defaults", {}),
+    ]:
+        r = Retargeter(hand, **opts)
+        gs = goal_set(r)
+        calls = [("dict", lambda p: r.solve(dict(zip(TIPS + MIDDLES, p, strict=True)), "palm", True))]
+        if gs is not None:
+            calls.insert(0, ("goal set", lambda p: r.solve(gs, p, "palm", True)))
+        for name, call in calls:
+            r.reset()
+            out, times, its, flagged = [], [], 0, 0
+            for p in pts:
+                t = time.perf_counter()
+                q, d = call(p)
+                times.append((time.perf_counter() - t) * 1e6)
+                out.append(q)
+                its += int(d.iterations)
+                flagged += int(not d.collision_free)
+            mean, mx = tip_error(hand, np.array(out), truth)
+            print(
+                f"solve, robot trajectory, {label}, {name}: {len(pts)} frames: {stats(times)}; "
+                f"{its / len(pts):.1f} iterations/frame; fingertip error mean {mean:.4f} mm, "
+                f"max {mx:.3f} mm; {flagged} flagged"
+            )
+    dexi(hand, truth, pts)
+
+
+def dexi(hand, truth, pts):
+    """dexi-rs on the same targets (its own position retargeting), if importable."""
+    try:
+        import dexi_rs
+    except ImportError:
+        print("solve, dexi-rs: not importable here (skipped)")
+        return
+    urdf = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "assets")
+    urdf = os.path.join(urdf, "shadow_hand_right.urdf")
+    cfg = dexi_rs.RetargetingConfig(
+        "position",
+        urdf,
+        target_link_names=TIPS + MIDDLES,
+        target_link_human_indices=list(range(10)),
+        has_joint_limits=True,
+        low_pass_alpha=1.0,
+    )
+    seq = cfg.build()
+    names = seq.joint_names
+    order = [names.index(n) if n in names else -1 for n in JOINT_NAMES]
+    # dexi's frame is the URDF root: give it root-frame targets.
+    root = hand.link_positions(truth, TIPS + MIDDLES)
+    out, times = [], []
+    for p in root:
+        flat = p.ravel().tolist()
         t = time.perf_counter()
-        out.append(r.retarget(k))
+        qd = seq.retarget(flat)
         times.append((time.perf_counter() - t) * 1e6)
+        out.append([qd[k] if k >= 0 else 0.0 for k in order])
     mean, mx = tip_error(hand, np.array(out), truth)
     print(
-        f"{label}: {len(kp)} frames, one call each: median {np.median(times):.1f} us, "
-        f"p95 {np.percentile(times, 95):.1f} us; "
-        f"fingertip error mean {mean:.4f} mm, max {mx:.3f} mm"
+        f"solve, robot trajectory, dexi-rs {dexi_rs.__version__} (position, same ten links): "
+        f"{len(root)} frames: {stats(times)}; fingertip error mean {mean:.4f} mm, max {mx:.3f} mm"
     )
 
 
-def humanlike(r, q, rng):
-    """Bone lengths scaled per finger and 3 mm of noise on every keypoint:
-    the targets are then not exactly reachable."""
-    kp = r.robot_keypoints(q)
-    out = kp.copy()
-    for f, s in zip(
-        [[1, 6, 7, 8], [2, 9, 10, 11], [3, 12, 13, 14], [4, 15, 16, 17], [5, 18, 19, 20]],
-        [1.15, 0.9, 1.1, 0.85, 0.95],
-        strict=True,
-    ):
-        out[:, f] = kp[:, f[:1]] + (kp[:, f] - kp[:, f[:1]]) * s
-    return out + rng.normal(0.0, 3.0, out.shape) + [0.0, 0.0, 500.0]
+def human(hand):
+    from shadowmap.data.synthetic import SyntheticHands
+
+    kp = SyntheticHands(seed=3).sequence(8.0, 30.0).keypoints
+    for label, opts in [("defaults", {}), ("distal free, collision off", {"distal": "free", "collision": False})]:
+        r = Retargeter(hand, **opts)
+        tips = [i for i, n in enumerate(r.goal_names) if n.endswith("_tip")]
+        for name, frames in [("30 Hz clip", kp), ("same frame repeated", np.repeat(kp[100:101], 240, 0))]:
+            r.reset()
+            r.retarget(frames[0])
+            times, its, flagged, res = [], 0, 0, []
+            for k in frames:
+                t = time.perf_counter()
+                _, d = r.retarget(k, True)
+                times.append((time.perf_counter() - t) * 1e6)
+                its += int(d.iterations)
+                flagged += int(not d.collision_free)
+                res.append(d.residuals[tips])
+            res = np.array(res) * 1e3
+            print(
+                f"human, {label}, {name}: {len(frames)} frames, warm: {stats(times)}; "
+                f"{its / len(frames):.1f} iterations/frame; fingertip residual mean "
+                f"{res.mean():.3f} mm, max {res.max():.3f} mm; {flagged} flagged"
+            )
 
 
-def cold_humanlike(hand, r, truth, rng):
-    kp = humanlike(r, truth, rng)
-    times, tips = [], []
-    tip_goals = [i for i, n in enumerate(r.goal_names) if n.endswith("_tip")]
-    for k in kp:
-        r.reset()
-        t = time.perf_counter()
-        _, d = r.retarget(k, return_diagnostics=True)
-        times.append((time.perf_counter() - t) * 1e6)
-        tips.append(d.residuals[tip_goals])
-    tips = np.array(tips) * 1e3
-    print(
-        f"cold, human-like (scaled bones, 3 mm noise): {len(kp)} frames: "
-        f"median {np.median(times):.1f} us, "
-        f"p95 {np.percentile(times, 95):.1f} us; fingertip residual to the (not exactly "
-        f"reachable) targets mean {tips.mean():.3f} mm, max {tips.max():.3f} mm"
-    )
-
-
-def main() -> None:
-    hand = ShadowHand()
+def robot(hand):
     r = Retargeter(hand)
     rng = np.random.default_rng(0)
-    sequential(hand, r, trajectory(hand, rng, 101, 30), True, "warm, 60 Hz trajectory")
-    sequential(hand, r, random_free(hand, rng, 2000), False, "cold, random poses")
-    cold_humanlike(hand, r, random_free(hand, rng, 1000), rng)
+    for label, truth, warm in [
+        ("warm, 60 Hz trajectory", trajectory(hand, rng, 101, 30), True),
+        ("cold, random poses", random_free(hand, rng, 2000), False),
+    ]:
+        kp = camera(r, truth)
+        r.reset()
+        out, times, its, flagged = [], [], 0, 0
+        for k in kp:
+            if not warm:
+                r.reset()
+            t = time.perf_counter()
+            q, d = r.retarget(k, True)
+            times.append((time.perf_counter() - t) * 1e6)
+            out.append(q)
+            its += int(d.iterations)
+            flagged += int(not d.collision_free)
+        mean, mx = tip_error(hand, np.array(out), truth)
+        print(
+            f"robot keypoints, {label}: {len(kp)} frames: {stats(times)}; "
+            f"{its / len(kp):.1f} iterations/frame; fingertip error mean {mean:.4f} mm, "
+            f"max {mx:.3f} mm; {flagged} flagged"
+        )
     truth = trajectory(hand, rng, 3335, 30)
     kp = camera(r, truth)
     r.reset()
@@ -114,9 +225,16 @@ def main() -> None:
     mean, mx = tip_error(hand, q, truth)
     threads = os.environ.get("RAYON_NUM_THREADS", f"all {os.cpu_count()}")
     print(
-        f"batch: {len(kp):,} frames (smooth trajectory), {threads} threads: "
+        f"robot keypoints, batch: {len(kp):,} frames (smooth trajectory), {threads} threads: "
         f"{len(kp) / dt:,.0f} frames/s; fingertip error mean {mean:.4f} mm, max {mx:.3f} mm"
     )
+
+
+def main() -> None:
+    parts = sys.argv[1:] or ["floor", "solve", "human", "robot"]
+    hand = ShadowHand()
+    for p in parts:
+        {"floor": floor, "solve": solve_path, "human": human, "robot": robot}[p](hand)
 
 
 if __name__ == "__main__":

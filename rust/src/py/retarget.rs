@@ -309,7 +309,7 @@ impl Retargeter {
                 Some(v)
             }
         };
-        self.stream()?.state.previous = previous;
+        self.stream()?.state.set_previous(previous);
         Ok(())
     }
 
@@ -375,7 +375,7 @@ impl Retargeter {
                     &mut diags,
                     &mut res,
                 )?;
-                state.previous = Some(q[(n - 1) * dof..].to_vec());
+                state.set_previous(Some(q[(n - 1) * dof..].to_vec()));
             }
             Ok((q, diags, res))
         })?

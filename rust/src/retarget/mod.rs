@@ -511,6 +511,13 @@ pub struct State {
 }
 
 impl State {
+    /// Sets the warm start from outside the stream (forgetting what the
+    /// solver remembered of the stream's basins).
+    pub fn set_previous(&mut self, q: Option<Vec<f64>>) {
+        self.previous = q;
+        self.sx.forget();
+    }
+
     /// Per goal of the last solve: position error (m) or direction error (rad).
     pub fn residuals(&self) -> &[f64] {
         &self.residuals

@@ -54,7 +54,12 @@ pub struct Problem {
     pub var_joints: Vec<Vec<(usize, f64)>>,
     /// Per link: bit [`group_bit`] of each group whose variables move it.
     pub link_groups: Vec<u64>,
+    /// Unique per built problem: what the solver's per-group memory of a
+    /// stream belongs to.
+    pub id: u64,
 }
+
+static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 /// A group's bit in [`Problem::link_groups`]; groups past 63 share the last
 /// bit (a superset: never misses a link).
@@ -125,6 +130,7 @@ impl Problem {
             groups: Vec::new(),
             var_joints,
             link_groups: vec![0; model.links.len()],
+            id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
         };
         p.groups = p.split(model);
         let mut vs = Vec::new();

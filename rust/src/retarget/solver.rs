@@ -52,7 +52,29 @@ pub struct Scratch {
     /// A rejected sticky solve: its groups and answer.
     alt_groups: Vec<bool>,
     alt_x: Vec<f64>,
+    /// The stream's memory per group of problem `memo_for`: frames since
+    /// restarts last searched its basins, and its cost on the last frame.
+    memo_for: u64,
+    memo_age: Vec<u32>,
+    memo_cost: Vec<f64>,
 }
+
+impl Scratch {
+    /// Forget the per-group memory (the warm start was set from outside).
+    pub fn forget(&mut self) {
+        self.memo_for = 0;
+    }
+}
+
+/// A warm answer far from goals it cannot reach (RMS above the restart
+/// threshold, as human hands often are) is searched again with restarts
+/// every this many frames, not every frame: along a smooth stream the
+/// restarts keep finding the warm basin. Groups are staggered so that one
+/// frame pays for one group's search at most.
+const RECHECK: u32 = 8;
+/// ...or at once, when its warm cost rose by more than this factor since
+/// the last frame (a jump: the basin it tracks may be gone).
+const JUMP: f64 = 1.5;
 
 fn halton(mut i: usize, base: usize) -> f64 {
     let (mut f, mut r) = (1.0, 0.0);
@@ -129,6 +151,14 @@ impl Solver<'_> {
             sx.groups.iter_mut().for_each(|g| *g = false);
         }
         sx.alt_groups.clear();
+        let ng = p.groups.len();
+        if !warm || sx.memo_for != p.id || sx.memo_age.len() != ng {
+            sx.memo_for = p.id;
+            sx.memo_age.clear();
+            sx.memo_age.resize(ng, u32::MAX);
+            sx.memo_cost.clear();
+            sx.memo_cost.resize(ng, f64::INFINITY);
+        }
         let sticky = sx.groups.iter().any(|&g| g);
         // Whether `sx.groups` hold a coupled optimum at the base weight.
         let mut fresh = false;
@@ -152,6 +182,8 @@ impl Solver<'_> {
         }
         for (gi, g) in p.groups.iter().enumerate() {
             if sx.groups[gi] {
+                // Solved coupled: nothing to trust alone next frame.
+                sx.memo_age[gi] = u32::MAX;
                 continue;
             }
             let n = g.vars.len();
@@ -198,7 +230,15 @@ impl Solver<'_> {
                 best = Some(r);
             }
             let warm_cost = best.map(|r| r.cost);
-            if best.is_none_or(|r| rms(&r) > st.restart_threshold) {
+            let far = best.is_none_or(|r| rms(&r) > st.restart_threshold);
+            let trusted = warm_cost
+                .is_some_and(|w| sx.memo_age[gi] < RECHECK && w <= JUMP * sx.memo_cost[gi]);
+            if far && !trusted {
+                sx.memo_age[gi] = if warm {
+                    0
+                } else {
+                    (gi * RECHECK as usize / ng.max(1)) as u32
+                };
                 let mut cold: Option<LmResult> = None;
                 let mut hits = 0;
                 for s in 0..=st.restarts {
@@ -230,8 +270,11 @@ impl Solver<'_> {
                         break;
                     }
                 }
+            } else {
+                sx.memo_age[gi] = sx.memo_age[gi].saturating_add(1);
             }
             let b = best.unwrap_or_default();
+            sx.memo_cost[gi] = b.cost;
             rep.cost += b.cost;
             rep.converged &= b.converged;
             p.apply(&g.vars, &sx.best, &mut ws.q);
