@@ -17,10 +17,12 @@
   timing is measured against the true pose (frames whose true pose itself
   collides are left out of the error: the answer must differ there).
 
-Every row gives LM iterations per frame, the fingertip error and how many
+Timing loops run with the set-up's objects frozen out of the garbage
+collector (`gc.freeze`). Every row gives LM iterations per frame, the fingertip error and how many
 outputs were flagged not collision-free beside the time.
 """
 
+import gc
 import os
 import sys
 import time
@@ -63,6 +65,14 @@ def tip_error(hand, q, truth):
     return e.mean() * 1e3, e.max() * 1e3
 
 
+def quiet():
+    """Before a timing loop: what the set-up allocated is moved out of the
+    garbage collector's sight, so that its passes (milliseconds over the
+    set-up's objects) do not land in the timings."""
+    gc.collect()
+    gc.freeze()
+
+
 def stats(times):
     t = np.asarray(times)
     return f"median {np.median(t):.1f} us, p99 {np.percentile(t, 99):.1f} us"
@@ -88,6 +98,7 @@ def floor(hand):
         for name, call in calls:
             r.reset()
             call()
+            quiet()
             times = []
             for _ in range(3000):
                 t = time.perf_counter()
@@ -107,11 +118,14 @@ def solve_path(hand):
     ]:
         r = Retargeter(hand, **opts)
         gs = goal_set(r)
-        calls = [("dict", lambda p: r.solve(dict(zip(TIPS + MIDDLES, p, strict=True)), "palm", True))]
+        calls = [
+            ("dict", lambda p: r.solve(dict(zip(TIPS + MIDDLES, p, strict=True)), "palm", True))
+        ]
         if gs is not None:
             calls.insert(0, ("goal set", lambda p: r.solve(gs, p, "palm", True)))
         for name, call in calls:
             r.reset()
+            quiet()
             out, times, its, flagged = [], [], 0, 0
             for p in pts:
                 t = time.perf_counter()
@@ -151,6 +165,7 @@ def dexi(hand, truth, pts):
     order = [names.index(n) if n in names else -1 for n in JOINT_NAMES]
     # dexi's frame is the URDF root: give it root-frame targets.
     root = hand.link_positions(truth, TIPS + MIDDLES)
+    quiet()
     out, times = [], []
     for p in root:
         flat = p.ravel().tolist()
@@ -169,12 +184,19 @@ def human(hand):
     from shadowmap.data.synthetic import SyntheticHands
 
     kp = SyntheticHands(seed=3).sequence(8.0, 30.0).keypoints
-    for label, opts in [("defaults", {}), ("distal free, collision off", {"distal": "free", "collision": False})]:
+    for label, opts in [
+        ("defaults", {}),
+        ("distal free, collision off", {"distal": "free", "collision": False}),
+    ]:
         r = Retargeter(hand, **opts)
         tips = [i for i, n in enumerate(r.goal_names) if n.endswith("_tip")]
-        for name, frames in [("30 Hz clip", kp), ("same frame repeated", np.repeat(kp[100:101], 240, 0))]:
+        for name, frames in [
+            ("30 Hz clip", kp),
+            ("same frame repeated", np.repeat(kp[100:101], 240, 0)),
+        ]:
             r.reset()
             r.retarget(frames[0])
+            quiet()
             times, its, flagged, res = [], 0, 0, []
             for k in frames:
                 t = time.perf_counter()
@@ -200,6 +222,7 @@ def robot(hand):
     ]:
         kp = camera(r, truth)
         r.reset()
+        quiet()
         out, times, its, flagged = [], [], 0, 0
         for k in kp:
             if not warm:

@@ -9,7 +9,7 @@ order; robot-frame goals for :meth:`Retargeter.solve` are metres.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Literal, overload
@@ -153,6 +153,10 @@ class RetargetDiagnostics:
 
 
 Target = ArrayLike | Mapping[str, Any]
+#: A goal for :meth:`Retargeter.goals`: a link name (its position), or
+#: ``(link, "position" | "direction"[, weight])``.
+GoalItem = str | tuple[str, str] | tuple[str, str, float]
+GoalSet = _core.GoalSet
 
 
 class Retargeter:
@@ -175,6 +179,7 @@ class Retargeter:
         self._core = _core.Retargeter(
             self.hand, self.hand.collision_model, dataclasses.asdict(self.options)
         )
+        self._goal_cache: tuple[tuple, GoalSet] | None = None
 
     @classmethod
     def _wrap(
@@ -182,6 +187,7 @@ class Retargeter:
     ) -> Retargeter:
         r = cls.__new__(cls)
         r.hand, r.options, r._core = hand, options, core
+        r._goal_cache = None
         return r
 
     @property
@@ -242,34 +248,90 @@ class Retargeter:
         origin, fingers along +z, palm facing -y as on the robot."""
         return self._core.palm_keypoints(bighand_joints)
 
+    def goals(self, goals: Iterable[GoalItem]) -> GoalSet:
+        """Robot-frame goals compiled once, for :meth:`solve` with one (n, 3)
+        array of targets per frame (no per-call packing or re-validation).
+
+        Each item is a link name (its position, weight 1) or a tuple
+        ``(link, "position" | "direction")`` or ``(link, kind, weight)``; a
+        direction goal is on the link's z axis (default weight
+        ``options.direction_weight``).
+        """
+        links: list[str] = []
+        directions: list[bool] = []
+        weights: list[float] = []
+        for item in goals:
+            link, kind, weight = (
+                (item, "position", None) if isinstance(item, str) else (*item, None)[:3]
+            )
+            if kind not in ("position", "direction"):
+                raise ValueError(
+                    f"goal {link!r}: kind must be 'position' or 'direction', got {kind!r}"
+                )
+            if weight is None:
+                weight = self.options.direction_weight if kind == "direction" else 1.0
+            links.append(link)
+            directions.append(kind == "direction")
+            weights.append(float(as_real(weight, f"goal {link!r} weight")))
+        return self._core.goals(links, directions, weights)
+
+    @overload
     def solve(
+        self,
+        targets: GoalSet,
+        points: ArrayLike,
+        frame: Literal["palm", "root"] = ...,
+        return_diagnostics: bool = ...,
+    ) -> Any: ...
+    @overload
+    def solve(
+        self,
+        targets: Mapping[str, Target],
+        frame: Literal["palm", "root"] = ...,
+        return_diagnostics: bool = ...,
+    ) -> Any: ...
+    def solve(self, targets: Any, *args: Any, **kwargs: Any) -> Any:
+        """Robot-frame goals -> (24,) joint angles (and diagnostics if asked).
+
+        ``solve(goal_set, points, frame="palm", return_diagnostics=False)``:
+        a goal set from :meth:`goals` and its targets, (n, 3) metres (points)
+        or directions, in ``frame`` (the palm, or the model root). The fast
+        form for a stream.
+
+        ``solve(targets, frame="palm", return_diagnostics=False)``: ``targets``
+        maps link names to a position (3,) (weight 1), or to a dict with any
+        of ``position`` (3,), ``weight`` (of the position, default 1),
+        ``direction`` (3,) for the link's z axis and ``direction_weight``
+        (default ``options.direction_weight``).
+        """
+        if isinstance(targets, _core.GoalSet):
+            return self._finish(self._core.solve(targets, *args, **kwargs), args, kwargs, 2)
+        return self._solve_dict(targets, *args, **kwargs)
+
+    def _finish(self, out: Any, args: tuple, kwargs: dict, at: int) -> Any:
+        """Wraps the diagnostics dict of a core call (``return_diagnostics``
+        the ``at``-th positional argument or a keyword)."""
+        rd = args[at] if len(args) > at else kwargs.get("return_diagnostics", False)
+        if rd:
+            q, d = out
+            return q, RetargetDiagnostics._of(d)
+        return out
+
+    def _solve_dict(
         self,
         targets: Mapping[str, Target],
         frame: Literal["palm", "root"] = "palm",
         return_diagnostics: bool = False,
     ) -> Any:
-        """Robot-frame goals -> (24,) joint angles.
-
-        ``targets`` maps link names to a position (3,) (weight 1), or to a
-        dict with any of ``position`` (3,), ``weight`` (of the position,
-        default 1), ``direction`` (3,) for the link's z axis and
-        ``direction_weight`` (default ``options.direction_weight``). Positions
-        in metres in ``frame`` (the palm, or the model root).
-        """
-        links: list[str] = []
-        kinds: list[int] = []
+        items: list[GoalItem] = []
         points: list[NDArray[np.float64]] = []
-        weights: list[float] = []
 
-        def add(link: str, kind: int, value: Any, weight: Any) -> None:
-            what = "direction" if kind else "position"
-            v = as_real(value, f"targets[{link!r}] {what}")
+        def add(link: str, kind: str, value: Any, weight: Any) -> None:
+            v = as_real(value, f"targets[{link!r}] {kind}")
             if v.shape != (3,):
-                raise ValueError(f"targets[{link!r}]: {what} must have shape (3,), got {v.shape}")
-            links.append(link)
-            kinds.append(kind)
+                raise ValueError(f"targets[{link!r}]: {kind} must have shape (3,), got {v.shape}")
+            items.append((link, kind, float(as_real(weight, f"targets[{link!r}] weight"))))
             points.append(v)
-            weights.append(float(as_real(weight, f"targets[{link!r}] weight")))
 
         for link, t in targets.items():
             if isinstance(t, Mapping):
@@ -280,19 +342,23 @@ class Retargeter:
                         f"direction_weight, got {sorted(t)}"
                     )
                 if "position" in t:
-                    add(link, 0, t["position"], t.get("weight", 1.0))
+                    add(link, "position", t["position"], t.get("weight", 1.0))
                 if "direction" in t:
                     add(
                         link,
-                        1,
+                        "direction",
                         t["direction"],
                         t.get("direction_weight", self.options.direction_weight),
                     )
             else:
-                add(link, 0, t, 1.0)
-        if not links:
+                add(link, "position", t, 1.0)
+        if not items:
             raise ValueError("targets: expected at least one goal")
-        out = self._core.solve(links, kinds, np.array(points), weights, frame, return_diagnostics)
+        key = tuple(items)
+        cached = self._goal_cache
+        if cached is None or cached[0] != key:
+            cached = self._goal_cache = (key, self.goals(items))
+        out = self._core.solve(cached[1], np.array(points), frame, return_diagnostics)
         if return_diagnostics:
             q, d = out
             return q, RetargetDiagnostics._of(d)

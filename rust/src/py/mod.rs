@@ -29,6 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<hand::HandModel>()?;
     m.add_class::<collision::SelfCollision>()?;
     m.add_class::<retarget::Retargeter>()?;
+    m.add_class::<retarget::GoalSet>()?;
     m.add_function(wrap_pyfunction!(retarget::retarget_defaults, m)?)?;
     m.add("BIGHAND_NAMES", crate::retarget::BIGHAND_NAMES.to_vec())?;
     render::register(m)?;

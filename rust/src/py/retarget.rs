@@ -1,7 +1,7 @@
 //! `Retargeter`: BigHand keypoints or robot-frame goals to joint angles.
 use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
 
-use nalgebra::Vector3;
+use numpy::{PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -9,9 +9,8 @@ use pyo3::types::{PyDict, PyList};
 use super::collision::{configs, SelfCollision};
 use super::convert::{detached, err, f64_array, filled, to_numpy, value_err, Real};
 use super::hand::HandModel;
-use crate::model::HandModel as Model;
 use crate::retarget::{
-    mapping, Anchor, Diagnostics, Distal, Engine, Goal, GoalKind, PalmFrame, Problem,
+    mapping, Anchor, Diagnostics, Distal, Engine, GoalSet as CoreGoalSet, GoalSpec, PalmFrame,
     RetargetOptions, State,
 };
 
@@ -137,11 +136,30 @@ pub struct Retargeter {
     stream: Mutex<Stream>,
 }
 
-/// What each call changes: the warm start, and the last `solve` goal
-/// structure with its problem, reused when unchanged.
+/// What each call changes: the warm start.
 struct Stream {
     state: State,
-    custom: Option<(Vec<Goal>, Problem)>,
+}
+
+/// Robot-frame goals compiled once by `Retargeter.goals` (links resolved,
+/// weights checked, the problem built) for that retargeter's options.
+#[pyclass(module = "shadowmap._core", frozen)]
+pub struct GoalSet {
+    engine: Arc<Engine>,
+    set: Arc<CoreGoalSet>,
+}
+
+#[pymethods]
+impl GoalSet {
+    /// Per goal: the link name, with `_dir` for a direction goal.
+    #[getter]
+    fn names(&self) -> Vec<String> {
+        self.set.names().to_vec()
+    }
+
+    fn __len__(&self) -> usize {
+        self.set.len()
+    }
 }
 
 impl Retargeter {
@@ -149,10 +167,7 @@ impl Retargeter {
         let state = engine.state();
         Retargeter {
             engine,
-            stream: Mutex::new(Stream {
-                state,
-                custom: None,
-            }),
+            stream: Mutex::new(Stream { state }),
         }
     }
 
@@ -234,21 +249,6 @@ fn keypoint_frames(bighand_joints: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, V
         .map(|c| std::array::from_fn(|i| [c[3 * i], c[3 * i + 1], c[3 * i + 2]]))
         .collect();
     Ok((lead, frames))
-}
-
-/// Link "length" for direction goals: the farthest child joint origin.
-fn link_length(model: &Model, link: usize) -> f64 {
-    let l = model
-        .joints
-        .iter()
-        .filter(|j| j.parent == link)
-        .map(|j| j.origin.translation.vector.norm())
-        .fold(0.0, f64::max);
-    if l > 1e-3 {
-        l
-    } else {
-        0.05
-    }
 }
 
 #[pymethods]
@@ -390,32 +390,56 @@ impl Retargeter {
         Ok((q, d).into_pyobject(py)?.into_any().unbind())
     }
 
-    /// Robot-frame goals. `links[i]` gets a position goal (kind 0, target a
-    /// point) or a direction goal on its z axis (kind 1, target a direction),
-    /// with `weights[i]`; `frame` is "palm" or "root".
-    #[pyo3(signature = (links, kinds, targets, weights, frame="palm", return_diagnostics=false))]
-    #[allow(clippy::too_many_arguments)]
+    /// Compiles robot-frame goals once: `links[i]` gets a position goal, or
+    /// a direction goal on its z axis if `directions[i]`, with `weights[i]`.
+    fn goals(
+        &self,
+        py: Python<'_>,
+        links: Vec<String>,
+        directions: Vec<bool>,
+        weights: Vec<Real>,
+    ) -> PyResult<GoalSet> {
+        let g = links.len();
+        if directions.len() != g || weights.len() != g {
+            return Err(value_err(format!(
+                "goals: {g} links need {g} directions and weights, got {} and {}",
+                directions.len(),
+                weights.len()
+            )));
+        }
+        let specs: Vec<GoalSpec> = links
+            .into_iter()
+            .zip(directions)
+            .zip(weights)
+            .map(|((link, direction), w)| GoalSpec {
+                link,
+                direction,
+                weight: w.0,
+            })
+            .collect();
+        let engine = self.engine.clone();
+        let set = detached(py, || engine.goal_set(&specs))?.map_err(err)?;
+        Ok(GoalSet {
+            engine: self.engine.clone(),
+            set: Arc::new(set),
+        })
+    }
+
+    /// Solves compiled `goals` for `targets` (goals, 3): points (m) or
+    /// directions, in `frame` ("palm" or "root"). Warm-starts from the last call.
+    #[pyo3(signature = (goals, targets, frame="palm", return_diagnostics=false))]
     fn solve<'py>(
         &self,
         py: Python<'py>,
-        links: Vec<String>,
-        kinds: Vec<u8>,
+        goals: &GoalSet,
         targets: &Bound<'py, PyAny>,
-        weights: Vec<Real>,
         frame: &str,
         return_diagnostics: bool,
     ) -> PyResult<Py<PyAny>> {
-        let model = &self.engine.model;
-        let weights: Vec<f64> = weights.iter().map(|w| w.0).collect();
-        let g = links.len();
-        let t = f64_array(targets, "targets")?;
-        if t.shape != [g, 3] || kinds.len() != g || weights.len() != g {
-            return Err(value_err(format!(
-                "solve: {g} links need targets of shape ({g}, 3) and {g} kinds and weights, got {:?}, {}, {}",
-                t.shape,
-                kinds.len(),
-                weights.len()
-            )));
+        if !Arc::ptr_eq(&goals.engine, &self.engine) {
+            return Err(value_err(
+                "goals: compiled by another Retargeter (other options or hand); use this one's goals()",
+            ));
         }
         let root = match frame {
             "palm" => false,
@@ -426,77 +450,49 @@ impl Retargeter {
                 )))
             }
         };
-        let flat = t.slice()?;
-        let mut goals = Vec::with_capacity(g);
-        let mut tv = Vec::with_capacity(g);
-        for i in 0..g {
-            let link = model.link_index(&links[i]).map_err(err)?;
-            if !(weights[i].is_finite() && weights[i] > 0.0) {
-                return Err(value_err(format!(
-                    "weight of goal {i} ({}) must be positive, got {}",
-                    links[i], weights[i]
-                )));
-            }
-            let v = Vector3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]);
-            let kind = match kinds[i] {
-                0 => GoalKind::Position,
-                1 => {
-                    if v.norm() < 1e-9 {
-                        return Err(value_err(format!(
-                            "direction of goal {i} ({}) is zero",
-                            links[i]
-                        )));
-                    }
-                    GoalKind::Direction {
-                        axis: Vector3::z(),
-                        scale: link_length(model, link),
-                    }
+        let n = goals.set.len();
+        let dof = self.engine.model.dof();
+        let mut q = vec![0.0; dof];
+        let (d, res) = {
+            let fast;
+            let slow;
+            let (flat, shape): (&[f64], &[usize]) = match targets.cast::<PyArrayDyn<f64>>() {
+                // A float64 C-contiguous array is read in place (checked in the core).
+                Ok(a) if a.is_c_contiguous() => {
+                    fast = a.readonly();
+                    (
+                        fast.as_slice().map_err(|e| value_err(e.to_string()))?,
+                        fast.shape(),
+                    )
                 }
-                k => {
-                    return Err(value_err(format!(
-                        "kind of goal {i}: expected 0 or 1, got {k}"
-                    )))
+                _ => {
+                    slow = f64_array(targets, "targets")?;
+                    (slow.slice()?, &slow.shape[..])
                 }
             };
-            tv.push(if kinds[i] == 1 { v.normalize() } else { v });
-            goals.push(Goal {
-                link,
-                kind,
-                weight: weights[i],
-            });
-        }
-        let mut stream = self.stream()?;
-        let s = &mut *stream;
-        if s.custom.as_ref().is_none_or(|(gs, _)| *gs != goals) {
-            let p = self.engine.problem_for(goals.clone());
-            s.custom = Some((goals, p));
-        }
-        let engine = self.engine.clone();
-        let (state, custom) = (&mut s.state, &s.custom);
-        let dof = model.dof();
-        let (q, d, res) = detached(py, move || {
-            let p = &custom.as_ref().expect("set above").1;
-            let mut q = vec![0.0; dof];
-            let d = engine.solve(p, &tv, root, state, &mut q);
-            (q, d, state.residuals().to_vec())
-        })?;
+            if shape != [n, 3] {
+                return Err(value_err(format!(
+                    "targets: {n} goals need shape ({n}, 3), got {shape:?}"
+                )));
+            }
+            // Copied while the GIL is held: Python may write the array meanwhile.
+            let flat = flat.to_vec();
+            let mut stream = self.stream()?;
+            let state = &mut stream.state;
+            let (engine, set) = (&*self.engine, &*goals.set);
+            let qm = &mut q;
+            detached(py, move || {
+                let d = engine.solve_set(set, &flat, root, state, qm)?;
+                Ok::<_, crate::Error>((d, return_diagnostics.then(|| state.residuals().to_vec())))
+            })?
+            .map_err(err)?
+        };
         let q = to_numpy(py, q, &[dof])?.into_any();
-        if !return_diagnostics {
+        let Some(res) = res else {
             return Ok(q.unbind());
-        }
-        let names: Vec<String> = links
-            .iter()
-            .zip(&kinds)
-            .map(|(l, k)| {
-                if *k == 1 {
-                    format!("{l}_dir")
-                } else {
-                    l.clone()
-                }
-            })
-            .collect();
-        let d = diag_dict(py, &names, &[], &[d], res)?;
-        Ok((q, d).into_pyobject(py)?.into_any().unbind())
+        };
+        let dg = diag_dict(py, goals.set.names(), &[], &[d], res)?;
+        Ok((q, dg).into_pyobject(py)?.into_any().unbind())
     }
 
     /// Nearest pose within limits free of self-collision: (q_safe, ok) for

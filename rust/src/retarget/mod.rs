@@ -3,7 +3,9 @@
 //!
 //! [`Engine`] is immutable (model, collision set, mapping, problem
 //! structure) and shared across threads; [`State`] is per-thread scratch
-//! plus the warm start; [`Retargeter`] pairs them for a stream.
+//! plus the warm start; [`Retargeter`] pairs them for a stream. Robot-frame
+//! goals are compiled once into a [`GoalSet`].
+mod goals;
 mod lm;
 pub mod mapping;
 pub mod problem;
@@ -17,6 +19,7 @@ use rayon::prelude::*;
 use crate::collision::SelfCollision;
 use crate::error::{Error, Result};
 use crate::model::HandModel;
+pub use goals::{link_length, GoalSet, GoalSpec};
 pub use mapping::{check_keypoints, Anchor, PalmFrame, Weights, BIGHAND_JOINTS, BIGHAND_NAMES};
 pub use problem::{Goal, GoalKind, Problem};
 pub use solver::{Report, SolverSettings};
@@ -118,7 +121,11 @@ pub struct Engine {
     base: Vec<f64>,
     /// The palm in the root frame: fixed while the wrist is held.
     palm_pose: nalgebra::Isometry3<f64>,
+    /// Unique per engine: the goal sets it compiled carry it.
+    id: u64,
 }
+
+static NEXT_ENGINE: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 fn check_options(o: &RetargetOptions) -> Result<()> {
     let w = &o.weights;
@@ -238,6 +245,7 @@ impl Engine {
         m.forward(&q_ref, &mut data);
         let palm_pose = data.poses[palm];
         Ok(Engine {
+            id: NEXT_ENGINE.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             palm_pose,
             model,
             collision,
@@ -270,6 +278,7 @@ impl Engine {
             sx: Scratch::default(),
             targets: vec![Vector3::zeros(); self.problem.goals.len()],
             residuals: Vec::with_capacity(self.problem.goals.len()),
+            custom: Vec::new(),
             previous: None,
         }
     }
@@ -370,23 +379,6 @@ impl Engine {
             }
         }
         Problem::new(m, goals, &free, &ties)
-    }
-
-    /// Solves user goals (targets in the palm frame, or the root frame if
-    /// `root_frame`). Directions are unit vectors.
-    pub fn solve(
-        &self,
-        p: &Problem,
-        targets: &[Vector3<f64>],
-        root_frame: bool,
-        st: &mut State,
-        q: &mut [f64],
-    ) -> Diagnostics {
-        let mut world = targets.to_vec();
-        if !root_frame {
-            self.palm_to_root(p, &mut world);
-        }
-        self.run(p, &world, st, q)
     }
 
     /// Palm-frame targets to the root frame the solver works in.
@@ -507,6 +499,8 @@ pub struct State {
     sx: Scratch,
     targets: Vec<Vector3<f64>>,
     residuals: Vec<f64>,
+    /// Root-frame targets of the last [`GoalSet`] solve.
+    custom: Vec<Vector3<f64>>,
     pub previous: Option<Vec<f64>>,
 }
 
