@@ -92,9 +92,9 @@ def floor(hand):
     for label, opts in [("collision off", {"collision": False}), ("defaults", {})]:
         r = Retargeter(hand, distal="free", **opts) if opts else Retargeter(hand)
         gs = goal_set(r)
-        calls = [("dict", lambda: r.solve(targets))]
+        calls = [("dict", lambda r=r: r.solve(targets))]
         if gs is not None:
-            calls.insert(0, ("goal set", lambda: r.solve(gs, pts)))
+            calls.insert(0, ("goal set", lambda r=r, gs=gs: r.solve(gs, pts)))
         for name, call in calls:
             r.reset()
             call()
@@ -119,10 +119,13 @@ def solve_path(hand):
         r = Retargeter(hand, **opts)
         gs = goal_set(r)
         calls = [
-            ("dict", lambda p: r.solve(dict(zip(TIPS + MIDDLES, p, strict=True)), "palm", True))
+            (
+                "dict",
+                lambda p, r=r: r.solve(dict(zip(TIPS + MIDDLES, p, strict=True)), "palm", True),
+            )
         ]
         if gs is not None:
-            calls.insert(0, ("goal set", lambda p: r.solve(gs, p, "palm", True)))
+            calls.insert(0, ("goal set", lambda p, r=r, gs=gs: r.solve(gs, p, "palm", True)))
         for name, call in calls:
             r.reset()
             quiet()
