@@ -7,7 +7,9 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 use shadowmap::collision::SelfCollision;
-use shadowmap::retarget::{mapping::robot_keypoints, Diagnostics, Engine, RetargetOptions};
+use shadowmap::retarget::{
+    mapping::robot_keypoints, Diagnostics, Distal, Engine, GoalSpec, RetargetOptions,
+};
 use shadowmap::{Data, HandModel};
 
 struct Rng(u64);
@@ -179,7 +181,65 @@ fn batch(e: &Engine, f: &Frames, threads: usize) {
     );
 }
 
-/// Arguments pick parts (`warm`, `cold`, `batch`; default all);
+/// The core's part of `Retargeter.solve`'s floor (bench/bench_retarget.py):
+/// ten point goals (tips, middles), the same palm-frame targets every call.
+fn floor(collision: bool) {
+    let mut opts = RetargetOptions {
+        distal: Distal::Free,
+        ..RetargetOptions::default()
+    };
+    opts.solver.collision = collision;
+    let model = Arc::new(HandModel::shadow_hand());
+    let sc = Arc::new(SelfCollision::new(&model).unwrap());
+    let e = Engine::new(model, sc, opts).unwrap();
+    let f = frames(&e, 2, 1, 5);
+    let links: Vec<String> = ["tip", "middle"]
+        .iter()
+        .flat_map(|k| ["ff", "mf", "rf", "lf", "th"].map(|f| format!("{f}{k}")))
+        .collect();
+    let specs: Vec<GoalSpec> = links
+        .iter()
+        .map(|l| GoalSpec {
+            link: l.clone(),
+            direction: false,
+            weight: 1.0,
+        })
+        .collect();
+    let set = e.goal_set(&specs).unwrap();
+    let mut data = Data::new(&e.model);
+    e.model.forward(&f.truth[0], &mut data);
+    let inv = data.poses[e.palm].inverse();
+    let targets: Vec<f64> = links
+        .iter()
+        .flat_map(|l| {
+            let p = data.poses[e.model.link_index(l).unwrap()]
+                .translation
+                .vector;
+            let v = inv.transform_point(&Point3::from(p));
+            [v.x, v.y, v.z]
+        })
+        .collect();
+    let mut st = e.state();
+    let mut q = vec![0.0; e.model.dof()];
+    e.solve_set(&set, &targets, false, &mut st, &mut q).unwrap();
+    let mut times = Vec::with_capacity(5000);
+    let mut iterations = 0;
+    for _ in 0..5000 {
+        let t = Instant::now();
+        let d = e.solve_set(&set, &targets, false, &mut st, &mut q).unwrap();
+        times.push(t.elapsed().as_secs_f64() * 1e6);
+        iterations += d.iterations;
+    }
+    let (med, p99) = (percentile(&mut times, 0.5), percentile(&mut times, 0.99));
+    println!(
+        "floor, collision {}: solve_set, same ten targets each call, one core: \
+         median {med:.2} us, p99 {p99:.2} us; {:.1} iterations per call",
+        if collision { "on" } else { "off" },
+        iterations as f64 / 5000.0
+    );
+}
+
+/// Arguments pick parts (`floor`, `warm`, `cold`, `batch`; default all);
 /// `no-collision` turns the collision handling off for comparison.
 fn main() {
     let args: Vec<String> = std::env::args()
@@ -187,6 +247,10 @@ fn main() {
         .filter(|a| !a.starts_with("--"))
         .collect();
     let part = |p: &str| args.iter().all(|a| a == "no-collision") || args.iter().any(|a| a == p);
+    if part("floor") {
+        floor(false);
+        floor(true);
+    }
     let mut opts = RetargetOptions::default();
     opts.solver.collision = !args.iter().any(|a| a == "no-collision");
     println!(

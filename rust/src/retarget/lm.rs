@@ -45,6 +45,9 @@ pub struct LmResult {
 pub struct Workspace {
     pub q: Vec<f64>,
     pub data: Data,
+    /// The `q` that `data` was left posed at by the last solve (empty when
+    /// unknown): the next warm start from there skips its FK.
+    pub posed_at: Vec<f64>,
     pub cws: CollisionWorkspace,
     pub pairs: Vec<PairDistance>,
     jp: Vec<Vector3<f64>>,
@@ -71,6 +74,7 @@ impl Workspace {
         Workspace {
             q: vec![0.0; n],
             data: Data::new(model),
+            posed_at: Vec::with_capacity(n),
             cws: sc.workspace(),
             pairs: Vec::with_capacity(sc.pairs.len()),
             jp: vec![Vector3::zeros(); n],

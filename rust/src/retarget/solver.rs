@@ -136,7 +136,11 @@ impl Solver<'_> {
     ) -> Report {
         let (model, st) = (self.model, self.settings);
         model.clamp(&mut ws.q);
-        model.forward(&ws.q, &mut ws.data);
+        // A warm start at the last answer finds `ws.data` still posed there.
+        if ws.posed_at != ws.q {
+            model.forward(&ws.q, &mut ws.data);
+        }
+        ws.posed_at.clear();
         let mut rep = Report {
             cost: 0.0,
             iterations: 0,
@@ -233,7 +237,10 @@ impl Solver<'_> {
             let far = best.is_none_or(|r| rms(&r) > st.restart_threshold);
             let trusted = warm_cost
                 .is_some_and(|w| sx.memo_age[gi] < RECHECK && w <= JUMP * sx.memo_cost[gi]);
+            // Whether `ws.data` may be posed elsewhere than at `sx.best`.
+            let mut moved = !warm;
             if far && !trusted {
+                moved = true;
                 sx.memo_age[gi] = if warm {
                     0
                 } else {
@@ -278,17 +285,30 @@ impl Solver<'_> {
             rep.cost += b.cost;
             rep.converged &= b.converged;
             p.apply(&g.vars, &sx.best, &mut ws.q);
-            model.forward_joints(&g.joints, &ws.q, &mut ws.data);
+            if moved {
+                model.forward_joints(&g.joints, &ws.q, &mut ws.data);
+            }
         }
-        self.verify(ws, &mut rep);
+        // `ws.data` is posed at `ws.q` here and after `separate` (each solve
+        // ends evaluated at its answer): the check needs no FK of its own.
+        self.verify_posed(ws, &mut rep);
         if st.collision && rep.min_distance < 0.0 {
             self.separate(p, targets, fresh, ws, sx, &mut rep);
-            self.verify(ws, &mut rep);
+            self.verify_posed(ws, &mut rep);
         }
         if rep.collision_solve && !self.in_contact(ws, sx) {
             sx.groups.iter_mut().for_each(|g| *g = false);
         }
+        ws.posed_at.clone_from(&ws.q);
         rep
+    }
+
+    /// Final check of `ws.q`, with `ws.data` already posed at it.
+    fn verify_posed(&self, ws: &mut Workspace, rep: &mut Report) {
+        self.sc.pose(&ws.data, &mut ws.cws);
+        let d = self.sc.min_distance(&mut ws.cws).0;
+        rep.min_distance = d;
+        rep.collision_free = d >= -self.settings.penetration_tolerance;
     }
 
     /// Final check on a fully posed `ws.q`.
@@ -455,6 +475,7 @@ impl Solver<'_> {
     /// `p` must have every dof free and no goals. Returns success.
     pub fn make_safe(&self, p: &Problem, ws: &mut Workspace, sx: &mut Scratch) -> bool {
         let (model, st, sc) = (self.model, self.settings, self.sc);
+        ws.posed_at.clear();
         model.clamp(&mut ws.q);
         let mut rep = Report {
             cost: 0.0,
