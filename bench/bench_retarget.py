@@ -89,8 +89,9 @@ def floor(hand):
     q = random_free(hand, np.random.default_rng(5), 1)[0]
     pts = hand.link_positions(q, TIPS + MIDDLES, frame="palm")
     targets = dict(zip(TIPS + MIDDLES, pts, strict=True))
-    for label, opts in [("collision off", {"collision": False}), ("defaults", {})]:
-        r = Retargeter(hand, distal="free", **opts) if opts else Retargeter(hand)
+    # Distal joints free: the targets (from a pose) are then exactly reachable.
+    for label, collision in [("collision off", False), ("collision on", True)]:
+        r = Retargeter(hand, distal="free", collision=collision)
         gs = goal_set(r)
         calls = [("dict", lambda r=r: r.solve(targets))]
         if gs is not None:

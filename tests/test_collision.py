@@ -86,3 +86,23 @@ def test_bad_input(hand):
         hand.self_collision(np.zeros((2, 24)))
     with pytest.raises(ShadowmapError, match="margin"):
         hand.self_collision(np.zeros(24), margin=float("inf"))
+
+
+def test_make_safe_projects_out_of_collision(hand):
+    q = np.zeros(24)
+    q[JOINT_NAMES.index("FFJ4")], q[JOINT_NAMES.index("MFJ4")] = 0.349, -0.349
+    q[JOINT_NAMES.index("THJ4")] = 5.0  # out of limits: clamped
+    safe, ok = hand.make_safe(q)
+    assert ok and hand.min_distance(safe) >= -5e-4
+    assert np.all((safe >= hand.lower) & (safe <= hand.upper))
+    strict, ok = hand.make_safe(q, margin=0.003, tolerance=0.0)
+    assert ok and hand.min_distance(strict) >= 0.0
+    free = np.clip(np.zeros(24), hand.lower, hand.upper)
+    same, ok = hand.make_safe(free)
+    assert ok and np.array_equal(same, free)
+    qs, oks = hand.make_safe(np.stack([q, free]))
+    assert qs.shape == (2, 24) and oks.tolist() == [True, True]
+    with pytest.raises(ShadowmapError, match="margin must be finite and >= 0"):
+        hand.make_safe(q, margin=-1.0)
+    with pytest.raises(ShadowmapError, match="max_iterations"):
+        hand.make_safe(q, max_iterations=0)

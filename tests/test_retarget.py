@@ -323,3 +323,72 @@ def test_palm_frame_option_is_checked():
     assert RetargetOptions().palm_frame == "fit"
     with pytest.raises(ShadowmapError, match="palm_frame"):
         Retargeter(palm_frame="wrist")
+
+
+def test_goal_sets_solve_as_the_dict_form_does(hand, rng):
+    truth = random_free(hand, rng, 5, distal=0.3491)
+    links = TIPS + ["ffmiddle", "thmiddle"]
+    a, b = Retargeter(hand, distal="free"), Retargeter(hand, distal="free")
+    gs = a.goals([*links, ("ffproximal", "direction")])
+    assert gs.names == [*links, "ffproximal_dir"] and len(gs) == 8
+    for q in truth:
+        pts = hand.link_positions(q, links, frame="palm")
+        axis = hand.link_poses(q, "ffproximal", frame="palm")[0][:3, 2]
+        qa, da = a.solve(gs, np.vstack([pts, axis]), return_diagnostics=True)
+        targets = dict(zip(links, pts, strict=True))
+        targets["ffproximal"] = {"direction": axis}
+        qb, db = b.solve(targets, return_diagnostics=True)
+        np.testing.assert_array_equal(qa, qb)
+        np.testing.assert_array_equal(da.residuals, db.residuals)
+        assert da.goal_names == db.goal_names
+    root = a.solve(gs, np.vstack([hand.link_positions(truth[0], links), axis]), "root")
+    assert root.shape == (24,)
+
+
+def test_goal_sets_reject_bad_input(hand):
+    r = Retargeter(hand)
+    gs = r.goals(["fftip", ("thdistal", "direction", 0.5)])
+    with pytest.raises(ShadowmapError, match="unknown link 'fftop'"):
+        r.goals(["fftop"])
+    with pytest.raises(ShadowmapError, match="must be positive"):
+        r.goals([("fftip", "position", 0.0)])
+    with pytest.raises(ShadowmapError, match="at least one goal"):
+        r.goals([])
+    with pytest.raises(ValueError, match="kind must be"):
+        r.goals([("fftip", "orientation")])
+    with pytest.raises(ShadowmapError, match=r"2 goals need shape \(2, 3\)"):
+        r.solve(gs, np.zeros((3, 3)))
+    with pytest.raises(ShadowmapError, match="direction of goal 1 .thdistal_dir. is zero"):
+        r.solve(gs, np.zeros((2, 3)))
+    with pytest.raises(ShadowmapError, match="NaN or inf"):
+        r.solve(gs, [[np.nan, 0, 0], [0, 0, 1]])
+    with pytest.raises(ShadowmapError, match="another Retargeter"):
+        Retargeter(hand).solve(gs, [[0, 0, 0.1], [0, 0, 1]])
+    with pytest.raises(ShadowmapError, match="frame"):
+        r.solve(gs, [[0, 0, 0.1], [0, 0, 1]], "world")
+    # Any real array layout is read (int, non-contiguous), same as float64.
+    t = np.array([[0, 0, 0.1, 9], [0, 0, 1, 9]])[:, :3]
+    q1 = r.solve(gs, t)
+    r.reset()
+    assert np.array_equal(q1, r.solve(gs, np.ascontiguousarray(t)))
+
+
+def test_warm_human_clip_matches_cold_solves():
+    """A smooth human clip (unreachable targets): the warm stream, which
+    searches restarts only now and then, lands where cold solves with
+    restarts do, and flags the same frames."""
+    from shadowmap.data.synthetic import SyntheticHands
+
+    kp = SyntheticHands(seed=3).sequence(8.0, 30.0).keypoints
+    r = Retargeter()
+    tips = [i for i, n in enumerate(r.goal_names) if n.endswith("_tip")]
+    warm = [r.retarget(k, return_diagnostics=True) for k in kp]
+    cold_q, cold = r.retarget(kp, return_diagnostics=True, independent=True)
+    res = np.array([d.residuals[tips] for _, d in warm])
+    assert np.abs(res - cold.residuals[:, tips]).max() < 5e-5  # 0.05 mm
+    assert np.abs(np.array([q for q, _ in warm]) - cold_q).max() < 0.02
+    assert [bool(d.collision_free) for _, d in warm] == cold.collision_free.tolist()
+    # The same frame again: the warm answer stays put.
+    q0, _ = warm[-1]
+    again = r.retarget(kp[-1])
+    assert np.abs(again - q0).max() < 1e-3

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,3 +42,21 @@ class CollisionMixin:
     def self_collision(self, q: ArrayLike, margin: float = 0.0) -> list[tuple[str, str, float]]:
         """Pairs closer than ``margin`` (m) at ``q``: (link, link, distance), closest first."""
         return self.collision_model.contacts(q, margin)
+
+    def make_safe(
+        self,
+        q: ArrayLike,
+        margin: float = 0.0005,
+        tolerance: float = 0.0005,
+        max_iterations: int = 100,
+    ) -> tuple[NDArray[np.float64], Any]:
+        """The nearest pose within limits that is free of self-collision.
+
+        Pairs closer than ``margin`` (m) are pushed apart (a soft penalty,
+        pulled back towards ``q``); a result is free when no pair penetrates
+        deeper than ``tolerance``. Returns (q_safe, ok) for (24,), or
+        ((N, 24), (N,) bools); when ok is False no safe pose was found and
+        q_safe is the best attempt (within limits, possibly colliding): do
+        not send it.
+        """
+        return self.collision_model.make_safe(q, margin, tolerance, max_iterations)

@@ -365,13 +365,11 @@ class Retargeter:
         return out
 
     def make_safe(self, q: ArrayLike) -> tuple[NDArray[np.float64], Any]:
-        """The nearest pose within limits that is free of self-collision.
-
-        Returns (q_safe, ok) for (24,), or ((N, 24), (N,) bools); when ok is
-        False no safe pose was found and q_safe is the best attempt (within
-        limits, possibly colliding): do not send it.
-        """
-        return self._core.make_safe(q)
+        """:meth:`ShadowHand.make_safe` with this retargeter's collision
+        options (``collision_margin``, ``penetration_tolerance``,
+        ``max_iterations``)."""
+        o = self.options
+        return self.hand.make_safe(q, o.collision_margin, o.penetration_tolerance, o.max_iterations)
 
     def robot_keypoints(self, q: ArrayLike) -> NDArray[np.float64]:
         """The robot's own keypoints in BigHand order, mm, palm frame: (..., 21, 3)."""

@@ -29,7 +29,7 @@ class CollisionChecker(Protocol):
 
 
 class CoreCollision:
-    """The Rust core's checker: ``ShadowHand.min_distance`` and ``Retargeter.make_safe``."""
+    """The Rust core's checker: ``ShadowHand.min_distance`` and ``ShadowHand.make_safe``."""
 
     def __init__(self, hand, margin: float = 0.001) -> None:
         if not hasattr(hand, "min_distance"):
@@ -38,24 +38,14 @@ class CoreCollision:
                 "the teleop loop will not command a robot without one"
             )
         self.hand = hand
-        self._retargeter = None
-        try:
-            from shadowmap import Retargeter  # type: ignore[attr-defined]
-
-            # make_safe's margin is a soft penalty: aim past the guard's hard margin
-            self._retargeter = Retargeter(
-                hand, collision_margin=margin + 0.002, penetration_tolerance=0.0
-            )
-        except (ImportError, TypeError):
-            pass  # no projection: the guard backs off along the segment instead
-        if self._retargeter is not None and hasattr(self._retargeter, "make_safe"):
-            self.make_safe = self._make_safe
+        # make_safe's margin is a soft penalty: aim past the guard's hard margin
+        self._safe_margin = margin + 0.002
 
     def min_distance(self, q: NDArray[np.float64]) -> float:
         return float(self.hand.min_distance(q))
 
-    def _make_safe(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], bool]:
-        q_safe, ok = self._retargeter.make_safe(q)  # type: ignore[union-attr]
+    def make_safe(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], bool]:
+        q_safe, ok = self.hand.make_safe(q, margin=self._safe_margin, tolerance=0.0)
         return np.asarray(q_safe, dtype=np.float64), bool(ok)
 
 

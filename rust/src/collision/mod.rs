@@ -2,11 +2,13 @@
 //! true signed distances (negative = penetration depth) with witness points
 //! so that solvers get gradients through `point_jacobian`.
 mod object;
+mod safe;
 mod segment;
 
 use nalgebra::Vector3;
 
 pub use object::{Kind, Object, Separation};
+pub use safe::{SafetyOptions, SafetyWorkspace};
 pub use segment::closest_points as segment_closest_points;
 
 use crate::kinematics::Data;

@@ -259,3 +259,41 @@ fn unknown_allowed_link_is_an_error() {
     let err = SelfCollision::with_options(&m, &opts).err().unwrap();
     assert!(err.to_string().contains("nolink"));
 }
+
+#[test]
+fn make_safe_separates_and_keeps_free_poses() {
+    let (m, sc) = setup();
+    let opts = SafetyOptions::default();
+    let mut sw = sc.safety_workspace(&m);
+    let mut q = vec![0.0; m.dof()];
+    q[m.dof_index("FFJ4").unwrap()] = 0.349;
+    q[m.dof_index("MFJ4").unwrap()] = -0.349;
+    q[m.dof_index("THJ4").unwrap()] = 9.0; // out of limits: clamped
+    let mut before = q.clone();
+    m.clamp(&mut before);
+    assert!(sc.make_safe(&m, &mut q, &opts, &mut sw));
+    assert!(q
+        .iter()
+        .enumerate()
+        .all(|(d, v)| v.is_finite() && *v >= m.lower[d] && *v <= m.upper[d]));
+    let mut data = Data::new(&m);
+    let mut cws = sc.workspace();
+    assert!(sc.min_distance_at(&m, &q, &mut data, &mut cws) >= -0.0005);
+    // Only the joints that had to move moved much.
+    let moved = q
+        .iter()
+        .zip(&before)
+        .filter(|(a, b)| (*a - *b).abs() > 0.05)
+        .count();
+    assert!(moved <= 4, "{q:?}");
+    let mut free = vec![0.0; m.dof()];
+    m.clamp(&mut free);
+    let copy = free.clone();
+    assert!(sc.make_safe(&m, &mut free, &opts, &mut sw));
+    assert_eq!(free, copy);
+    let bad = SafetyOptions {
+        margin: -1.0,
+        ..SafetyOptions::default()
+    };
+    assert!(bad.check().is_err());
+}

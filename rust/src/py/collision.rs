@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use super::convert::{detached, err, f64_array, rows_of, to_numpy, value_err, F64Array, Real};
 use super::hand::HandModel;
-use crate::collision::SelfCollision as Core;
+use crate::collision::{SafetyOptions, SelfCollision as Core};
 use crate::kinematics::Data;
 use crate::model::HandModel as Model;
 
@@ -120,6 +120,48 @@ impl SelfCollision {
                 (a.to_string(), b.to_string(), d.sep.distance)
             })
             .collect())
+    }
+
+    /// Nearest pose within limits free of self-collision: (q_safe, ok) for
+    /// q (dof,), or arrays for (N, dof). `margin`: pairs closer than this are
+    /// pushed apart; `tolerance`: the deepest penetration counted as free.
+    #[pyo3(signature = (q, margin=Real(0.0005), tolerance=Real(0.0005), max_iterations=100))]
+    fn make_safe<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        margin: Real,
+        tolerance: Real,
+        max_iterations: usize,
+    ) -> PyResult<Py<PyAny>> {
+        let opts = SafetyOptions {
+            margin: margin.0,
+            tolerance: tolerance.0,
+            max_iterations,
+        };
+        opts.check().map_err(err)?;
+        let (lead, arr) = configs(&self.model, q)?;
+        let mut qs = arr.slice()?.to_vec();
+        let (model, sc) = (&*self.model, &*self.sc);
+        let dof = model.dof();
+        let ok = detached(py, || {
+            qs.par_chunks_mut(dof)
+                .map_init(
+                    || sc.safety_workspace(model),
+                    |sw, q| sc.make_safe(model, q, &opts, sw),
+                )
+                .collect::<Vec<bool>>()
+        })?;
+        let mut shape = lead.clone();
+        shape.push(dof);
+        let q = to_numpy(py, qs, &shape)?.into_any();
+        if lead.is_empty() {
+            return Ok((q, ok[0]).into_pyobject(py)?.into_any().unbind());
+        }
+        Ok((q, to_numpy(py, ok, &lead)?)
+            .into_pyobject(py)?
+            .into_any()
+            .unbind())
     }
 
     fn __repr__(&self) -> String {

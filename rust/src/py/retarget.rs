@@ -495,31 +495,6 @@ impl Retargeter {
         Ok((q, dg).into_pyobject(py)?.into_any().unbind())
     }
 
-    /// Nearest pose within limits free of self-collision: (q_safe, ok) for
-    /// q (dof,), or arrays for (N, dof).
-    fn make_safe<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
-        let (lead, arr) = configs(&self.engine.model, q)?;
-        let mut qs = arr.slice()?.to_vec();
-        let engine = self.engine.clone();
-        let dof = engine.model.dof();
-        let ok = detached(py, || {
-            use rayon::prelude::*;
-            qs.par_chunks_mut(dof)
-                .map_init(|| engine.state(), |st, q| engine.make_safe(q, st))
-                .collect::<Vec<bool>>()
-        })?;
-        let mut shape = lead.clone();
-        shape.push(dof);
-        let q = to_numpy(py, qs, &shape)?.into_any();
-        if lead.is_empty() {
-            return Ok((q, ok[0]).into_pyobject(py)?.into_any().unbind());
-        }
-        Ok((q, to_numpy(py, ok, &lead)?)
-            .into_pyobject(py)?
-            .into_any()
-            .unbind())
-    }
-
     /// The robot's own keypoints in BigHand order, mm, palm frame: (21, 3) or (N, 21, 3).
     fn robot_keypoints<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
         let model = &self.engine.model;

@@ -306,6 +306,12 @@ fn cholesky_solve(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     true
 }
 
+/// Solves with a collision term (coupled solves, `make_safe`): goals pushed
+/// against a contact converge only linearly. Stopping at 1e-4 left the
+/// benchmark's fingertip errors unchanged to 1 um (1e-3 did not); the final
+/// check, not this stop, guards the penetration.
+pub const CONTACT_STOP_GAIN: f64 = 1e-4;
+
 /// Largest change of any variable in one iteration (rad).
 const MAX_STEP: f64 = 0.25;
 

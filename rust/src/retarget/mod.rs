@@ -6,7 +6,7 @@
 //! plus the warm start; [`Retargeter`] pairs them for a stream. Robot-frame
 //! goals are compiled once into a [`GoalSet`].
 mod goals;
-mod lm;
+pub(crate) mod lm;
 pub mod mapping;
 pub mod problem;
 mod solver;
@@ -115,8 +115,6 @@ pub struct Engine {
     pub palm: usize,
     mapping: mapping::Mapping,
     problem: Problem,
-    /// Every dof free, no goals: the problem `make_safe` solves.
-    safety: Problem,
     /// Wrist and fixed distal values; variables are overwritten.
     base: Vec<f64>,
     /// The palm in the root frame: fixed while the wrist is held.
@@ -240,7 +238,6 @@ impl Engine {
         };
         let mapping = mapping::Mapping::new(m, palm, &q_ref, &mopts)?;
         let problem = Problem::new(m, mapping.goals.clone(), &free, &ties);
-        let safety = Problem::new(m, Vec::new(), &vec![true; m.dof()], &[]);
         let mut data = crate::Data::new(m);
         m.forward(&q_ref, &mut data);
         let palm_pose = data.poses[palm];
@@ -253,7 +250,6 @@ impl Engine {
             palm,
             mapping,
             problem,
-            safety,
             base,
         })
     }
@@ -390,18 +386,6 @@ impl Engine {
                 GoalKind::Direction { .. } => palm.rotation * *t,
             };
         }
-    }
-
-    /// Nearest configuration to `q` (clamped into limits) that is free of
-    /// self-collision; `false` if none was found (the result is then the
-    /// best attempt, still within limits).
-    pub fn make_safe(&self, q: &mut [f64], st: &mut State) -> bool {
-        st.ws.q.copy_from_slice(q);
-        let ok = self
-            .solver()
-            .make_safe(&self.safety, &mut st.ws, &mut st.sx);
-        q.copy_from_slice(&st.ws.q);
-        ok
     }
 
     /// A batch: fixed chunks solved in parallel, each warm-started along the

@@ -108,11 +108,7 @@ fn cost_floor(p: &Problem, goals: &[usize]) -> f64 {
 
 /// Relative gain at which a goal-only solve stops.
 const GOAL_STOP_GAIN: f64 = 1e-8;
-/// Solves with a collision term (coupled solves, `make_safe`): goals pushed
-/// against a contact converge only linearly. Stopping at 1e-4 left the
-/// benchmark's fingertip errors unchanged to 1 um (1e-3 did not); the final
-/// check, not this stop, guards the penetration.
-const CONTACT_STOP_GAIN: f64 = 1e-4;
+use lm::CONTACT_STOP_GAIN;
 
 /// Pairs farther apart than this (m) stay out of a coupled solve.
 const NEAR: f64 = 0.01;
@@ -311,15 +307,6 @@ impl Solver<'_> {
         rep.collision_free = d >= -self.settings.penetration_tolerance;
     }
 
-    /// Final check on a fully posed `ws.q`.
-    fn verify(&self, ws: &mut Workspace, rep: &mut Report) {
-        let d = self
-            .sc
-            .min_distance_at(self.model, &ws.q, &mut ws.data, &mut ws.cws);
-        rep.min_distance = d;
-        rep.collision_free = d >= -self.settings.penetration_tolerance;
-    }
-
     /// Coupled re-solve of the groups in contact, with the collision term at
     /// rising weights, growing the set (`sx.groups`) if new contacts appear.
     /// `fresh`: the set was just solved at the base weight (no re-solve).
@@ -469,60 +456,5 @@ impl Solver<'_> {
             &mut ws.pairs,
         );
         !ws.pairs.is_empty()
-    }
-
-    /// Nearest configuration to `ws.q` (clamped) that is collision-free:
-    /// `p` must have every dof free and no goals. Returns success.
-    pub fn make_safe(&self, p: &Problem, ws: &mut Workspace, sx: &mut Scratch) -> bool {
-        let (model, st, sc) = (self.model, self.settings, self.sc);
-        ws.posed_at.clear();
-        model.clamp(&mut ws.q);
-        let mut rep = Report {
-            cost: 0.0,
-            iterations: 0,
-            converged: true,
-            min_distance: f64::INFINITY,
-            collision_free: true,
-            collision_solve: false,
-        };
-        self.verify(ws, &mut rep);
-        if rep.collision_free {
-            return true;
-        }
-        sx.vars.clear();
-        sx.vars.extend(0..p.vars.len());
-        let reference: Vec<f64> = sx.vars.iter().map(|&v| ws.q[p.vars[v].dof]).collect();
-        sx.mask.clear();
-        sx.mask.extend(0..sc.pairs.len());
-        sx.objects.clear();
-        sx.objects.extend(0..sc.objects.len());
-        sx.x.clear();
-        sx.x.extend_from_slice(&reference);
-        let mut weight = 1.0;
-        for _ in 0..4 {
-            let sub = Sub {
-                vars: &sx.vars,
-                goals: &[],
-                joints: None,
-                collision: Some(CollisionTerm {
-                    sc,
-                    pairs: &sx.mask,
-                    objects: &sx.objects,
-                    margin: st.collision_margin,
-                    weight,
-                }),
-                // 1 rad of joint motion weighs like 1 cm of penetration.
-                reg: Some((&reference, 1e-4)),
-                cost_floor: 0.0,
-                stop_gain: CONTACT_STOP_GAIN,
-            };
-            lm::solve(model, p, &[], &sub, &mut sx.x, st.max_iterations, ws);
-            self.verify(ws, &mut rep);
-            if rep.collision_free {
-                return true;
-            }
-            weight *= 100.0;
-        }
-        false
     }
 }

@@ -233,35 +233,6 @@ fn colliding_goals_come_out_separated() {
 }
 
 #[test]
-fn make_safe_separates_and_keeps_free_poses() {
-    let e = engine(RetargetOptions::default());
-    let m = &e.model;
-    let mut st = e.state();
-    let mut q = vec![0.0; m.dof()];
-    q[m.dof_index("FFJ4").unwrap()] = 0.349;
-    q[m.dof_index("MFJ4").unwrap()] = -0.349;
-    q[m.dof_index("THJ4").unwrap()] = 9.0; // out of limits: clamped
-    let mut before = q.clone();
-    m.clamp(&mut before);
-    assert!(e.make_safe(&mut q, &mut st));
-    assert!(within_limits(&e, &q));
-    let mut data = Data::new(m);
-    let mut cws = e.collision.workspace();
-    assert!(e.collision.min_distance_at(m, &q, &mut data, &mut cws) >= -0.0005);
-    // Only the joints that had to move moved much.
-    let moved = q
-        .iter()
-        .zip(&before)
-        .filter(|(a, b)| (*a - *b).abs() > 0.05)
-        .count();
-    assert!(moved <= 4, "{q:?}");
-    let mut free = e.base.clone();
-    let copy = free.clone();
-    assert!(e.make_safe(&mut free, &mut st));
-    assert_eq!(free, copy);
-}
-
-#[test]
 fn bad_keypoints_are_named() {
     let e = engine(RetargetOptions::default());
     let mut rng = Rng(1);
