@@ -392,3 +392,18 @@ def test_warm_human_clip_matches_cold_solves():
     q0, _ = warm[-1]
     again = r.retarget(kp[-1])
     assert np.abs(again - q0).max() < 1e-3
+
+
+def test_the_options_dataclass_has_the_cores_fields():
+    import dataclasses
+
+    from shadowmap import _core
+
+    fields = {f.name: f.default for f in dataclasses.fields(RetargetOptions)}
+    assert fields == _core.retarget_defaults()
+    with pytest.raises(ShadowmapError, match="option anchor: expected one of 'knuckle', 'wrist'"):
+        Retargeter(anchor="elbow")
+    with pytest.raises(ShadowmapError, match="option restarts: expected a non-negative integer"):
+        Retargeter(restarts=-1)
+    with pytest.raises(ShadowmapError, match=r"option wrist: expected two real numbers"):
+        Retargeter(wrist=0.0)

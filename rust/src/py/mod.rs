@@ -5,6 +5,7 @@ pub mod convert;
 mod hand;
 mod render;
 mod retarget;
+mod retarget_options;
 
 use pyo3::prelude::*;
 
@@ -30,7 +31,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<collision::SelfCollision>()?;
     m.add_class::<retarget::Retargeter>()?;
     m.add_class::<retarget::GoalSet>()?;
-    m.add_function(wrap_pyfunction!(retarget::retarget_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(retarget_options::retarget_defaults, m)?)?;
     m.add("BIGHAND_NAMES", crate::retarget::BIGHAND_NAMES.to_vec())?;
     render::register(m)?;
     Ok(())
