@@ -210,8 +210,18 @@ def human(hand):
                 flagged += int(not d.collision_free)
                 res.append(d.residuals[tips])
             res = np.array(res) * 1e3
+            # Again on this thread's CPU clock: what the shared machine's
+            # preemptions (4 ms time slices) add to the wall-clock tail is left out.
+            r.reset()
+            r.retarget(frames[0])
+            cpu = []
+            for k in frames:
+                t = time.thread_time()
+                r.retarget(k, True)
+                cpu.append((time.thread_time() - t) * 1e6)
             print(
-                f"human, {label}, {name}: {len(frames)} frames, warm: {stats(times)}; "
+                f"human, {label}, {name}: {len(frames)} frames, warm: {stats(times)} "
+                f"(thread CPU time {stats(cpu)}); "
                 f"{its / len(frames):.1f} iterations/frame; fingertip residual mean "
                 f"{res.mean():.3f} mm, max {res.max():.3f} mm; {flagged} flagged"
             )
