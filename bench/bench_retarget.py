@@ -227,6 +227,40 @@ def human(hand):
             )
 
 
+def humanlike(r, q, rng):
+    """Bone lengths scaled per finger and 3 mm of noise on every keypoint:
+    the targets are then not exactly reachable."""
+    kp = r.robot_keypoints(q)
+    out = kp.copy()
+    for f, s in zip(
+        [[1, 6, 7, 8], [2, 9, 10, 11], [3, 12, 13, 14], [4, 15, 16, 17], [5, 18, 19, 20]],
+        [1.15, 0.9, 1.1, 0.85, 0.95],
+        strict=True,
+    ):
+        out[:, f] = kp[:, f[:1]] + (kp[:, f] - kp[:, f[:1]]) * s
+    return out + rng.normal(0.0, 3.0, out.shape) + [0.0, 0.0, 500.0]
+
+
+def cold_humanlike(r, truth, rng):
+    kp = humanlike(r, truth, rng)
+    tips = [i for i, n in enumerate(r.goal_names) if n.endswith("_tip")]
+    quiet()
+    times, res, its = [], [], 0
+    for k in kp:
+        r.reset()
+        t = time.perf_counter()
+        _, d = r.retarget(k, True)
+        times.append((time.perf_counter() - t) * 1e6)
+        res.append(d.residuals[tips])
+        its += int(d.iterations)
+    res = np.array(res) * 1e3
+    print(
+        f"robot keypoints, cold, human-like (scaled bones, 3 mm noise): {len(kp)} frames: "
+        f"{stats(times)}; {its / len(kp):.1f} iterations/frame; fingertip residual to the "
+        f"(not exactly reachable) targets mean {res.mean():.3f} mm, max {res.max():.3f} mm"
+    )
+
+
 def robot(hand):
     r = Retargeter(hand)
     rng = np.random.default_rng(0)
@@ -253,6 +287,7 @@ def robot(hand):
             f"{its / len(kp):.1f} iterations/frame; fingertip error mean {mean:.4f} mm, "
             f"max {mx:.3f} mm; {flagged} flagged"
         )
+    cold_humanlike(r, random_free(hand, rng, 1000), rng)
     truth = trajectory(hand, rng, 3335, 30)
     kp = camera(r, truth)
     r.reset()
