@@ -5,6 +5,7 @@ pub mod convert;
 mod hand;
 mod render;
 mod retarget;
+mod retarget_options;
 mod spec;
 
 use pyo3::prelude::*;
@@ -25,7 +26,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<hand::HandModel>()?;
     m.add_class::<collision::SelfCollision>()?;
     m.add_class::<retarget::Retargeter>()?;
-    m.add_function(wrap_pyfunction!(retarget::retarget_defaults, m)?)?;
+    m.add_class::<retarget::GoalSet>()?;
+    m.add_function(wrap_pyfunction!(retarget_options::retarget_defaults, m)?)?;
     render::register(m)?;
     Ok(())
 }

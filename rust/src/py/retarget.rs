@@ -1,7 +1,7 @@
 //! `Retargeter`: BigHand keypoints or robot-frame goals to joint angles.
 use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
 
-use nalgebra::Vector3;
+use numpy::{PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -9,125 +9,8 @@ use pyo3::types::{PyDict, PyList};
 use super::collision::{configs, SelfCollision};
 use super::convert::{detached, err, f64_array, filled, to_numpy, value_err, Real};
 use super::hand::HandModel;
-use crate::model::HandModel as Model;
-use crate::retarget::{
-    mapping, Anchor, Diagnostics, Distal, Engine, Goal, GoalKind, PalmFrame, Problem,
-    RetargetOptions, State,
-};
-
-/// The names of the string-valued options, one table each (parsing and defaults).
-const DISTALS: [(&str, Distal); 3] = [
-    ("fixed", Distal::Fixed),
-    ("coupled", Distal::Coupled),
-    ("free", Distal::Free),
-];
-const ANCHORS: [(&str, Anchor); 2] = [("knuckle", Anchor::Knuckle), ("wrist", Anchor::Wrist)];
-const PALM_FRAMES: [(&str, PalmFrame); 2] = [("fit", PalmFrame::Fit), ("paper", PalmFrame::Paper)];
-
-/// The value named by a string option, or an error listing the names.
-fn choice<T: Copy>(key: &str, v: &Bound<'_, PyAny>, table: &[(&str, T)]) -> PyResult<T> {
-    let m: String = v.extract()?;
-    table
-        .iter()
-        .find(|(n, _)| *n == m)
-        .map(|&(_, t)| t)
-        .ok_or_else(|| {
-            let names: Vec<String> = table.iter().map(|(n, _)| format!("'{n}'")).collect();
-            value_err(format!(
-                "option {key}: expected one of {}, got {m:?}",
-                names.join(", ")
-            ))
-        })
-}
-
-fn name_of<T: PartialEq>(table: &[(&'static str, T)], value: T) -> &'static str {
-    table
-        .iter()
-        .find(|(_, t)| *t == value)
-        .map_or("?", |(n, _)| n)
-}
-
-fn parse_options(opts: Option<&Bound<'_, PyDict>>) -> PyResult<RetargetOptions> {
-    let mut o = RetargetOptions::default();
-    let Some(opts) = opts else { return Ok(o) };
-    for (k, v) in opts.iter() {
-        let key: String = k.extract()?;
-        let f = |v: &Bound<'_, PyAny>| -> PyResult<f64> {
-            v.extract::<Real>()
-                .map(|r| r.0)
-                .map_err(|e| value_err(format!("option {key}: expected a real number ({e})")))
-        };
-        let u = |v: &Bound<'_, PyAny>| -> PyResult<usize> {
-            v.extract::<usize>()
-                .map_err(|_| value_err(format!("option {key}: expected a non-negative integer")))
-        };
-        let b = |v: &Bound<'_, PyAny>| -> PyResult<bool> {
-            v.extract::<bool>()
-                .map_err(|_| value_err(format!("option {key}: expected a bool")))
-        };
-        let s = &mut o.solver;
-        match key.as_str() {
-            "distal" => o.distal = choice(&key, &v, &DISTALS)?,
-            "anchor" => o.anchor = choice(&key, &v, &ANCHORS)?,
-            "palm_frame" => o.palm_frame = choice(&key, &v, &PALM_FRAMES)?,
-            "distal_angle" => o.distal_angle = f(&v)?,
-            "coupling_ratio" => o.coupling_ratio = f(&v)?,
-            "wrist" => {
-                let w: (Real, Real) = v.extract().map_err(|_| {
-                    value_err("option wrist: expected two real numbers (WRJ2, WRJ1)")
-                })?;
-                o.wrist = [w.0 .0, w.1 .0];
-            }
-            "tip_weight" => o.weights.tip = f(&v)?,
-            "pip_weight" => o.weights.pip = f(&v)?,
-            "dip_weight" => o.weights.dip = f(&v)?,
-            "mcp_weight" => o.weights.mcp = f(&v)?,
-            "direction_weight" => o.weights.direction = f(&v)?,
-            "replace_lengths" => o.replace_lengths = b(&v)?,
-            "mirror" => o.mirror = b(&v)?,
-            "collision" => s.collision = b(&v)?,
-            "collision_margin" => s.collision_margin = f(&v)?,
-            "collision_weight" => s.collision_weight = f(&v)?,
-            "penetration_tolerance" => s.penetration_tolerance = f(&v)?,
-            "restarts" => s.restarts = u(&v)?,
-            "max_iterations" => s.max_iterations = u(&v)?,
-            "restart_threshold" => s.restart_threshold = f(&v)?,
-            "smoothness" => s.smoothness = f(&v)?,
-            _ => return Err(value_err(format!("unknown retargeting option {key:?}"))),
-        }
-    }
-    Ok(o)
-}
-
-/// The default options as a dict (the one source of the Python defaults).
-#[pyfunction]
-pub fn retarget_defaults<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-    let o = RetargetOptions::default();
-    let d = PyDict::new(py);
-    d.set_item("distal", name_of(&DISTALS, o.distal))?;
-    d.set_item("distal_angle", o.distal_angle)?;
-    d.set_item("coupling_ratio", o.coupling_ratio)?;
-    d.set_item("wrist", (o.wrist[0], o.wrist[1]))?;
-    d.set_item("tip_weight", o.weights.tip)?;
-    d.set_item("pip_weight", o.weights.pip)?;
-    d.set_item("dip_weight", o.weights.dip)?;
-    d.set_item("mcp_weight", o.weights.mcp)?;
-    d.set_item("direction_weight", o.weights.direction)?;
-    d.set_item("anchor", name_of(&ANCHORS, o.anchor))?;
-    d.set_item("palm_frame", name_of(&PALM_FRAMES, o.palm_frame))?;
-    d.set_item("replace_lengths", o.replace_lengths)?;
-    d.set_item("mirror", o.mirror)?;
-    let s = &o.solver;
-    d.set_item("collision", s.collision)?;
-    d.set_item("collision_margin", s.collision_margin)?;
-    d.set_item("collision_weight", s.collision_weight)?;
-    d.set_item("penetration_tolerance", s.penetration_tolerance)?;
-    d.set_item("restarts", s.restarts)?;
-    d.set_item("max_iterations", s.max_iterations)?;
-    d.set_item("restart_threshold", s.restart_threshold)?;
-    d.set_item("smoothness", s.smoothness)?;
-    Ok(d)
-}
+use super::retarget_options::parse_options;
+use crate::retarget::{mapping, Diagnostics, Engine, GoalSet as CoreGoalSet, GoalSpec, State};
 
 /// A stateful retargeting solver (warm start across calls). One stream:
 /// calls from two threads at once are an error naming it, not a race.
@@ -137,11 +20,30 @@ pub struct Retargeter {
     stream: Mutex<Stream>,
 }
 
-/// What each call changes: the warm start, and the last `solve` goal
-/// structure with its problem, reused when unchanged.
+/// What each call changes: the warm start.
 struct Stream {
     state: State,
-    custom: Option<(Vec<Goal>, Problem)>,
+}
+
+/// Robot-frame goals compiled once by `Retargeter.goals` (links resolved,
+/// weights checked, the problem built) for that retargeter's options.
+#[pyclass(module = "shadowmap._core", frozen)]
+pub struct GoalSet {
+    engine: Arc<Engine>,
+    set: Arc<CoreGoalSet>,
+}
+
+#[pymethods]
+impl GoalSet {
+    /// Per goal: the link name, with `_dir` for a direction goal.
+    #[getter]
+    fn names(&self) -> Vec<String> {
+        self.set.names().to_vec()
+    }
+
+    fn __len__(&self) -> usize {
+        self.set.len()
+    }
 }
 
 impl Retargeter {
@@ -149,10 +51,7 @@ impl Retargeter {
         let state = engine.state();
         Retargeter {
             engine,
-            stream: Mutex::new(Stream {
-                state,
-                custom: None,
-            }),
+            stream: Mutex::new(Stream { state }),
         }
     }
 
@@ -236,21 +135,6 @@ fn keypoint_frames(bighand_joints: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, V
     Ok((lead, frames))
 }
 
-/// Link "length" for direction goals: the farthest child joint origin.
-fn link_length(model: &Model, link: usize) -> f64 {
-    let l = model
-        .joints
-        .iter()
-        .filter(|j| j.parent == link)
-        .map(|j| j.origin.translation.vector.norm())
-        .fold(0.0, f64::max);
-    if l > 1e-3 {
-        l
-    } else {
-        0.05
-    }
-}
-
 #[pymethods]
 impl Retargeter {
     /// `collision`: a `SelfCollision` of the same hand; `options`: see
@@ -309,7 +193,7 @@ impl Retargeter {
                 Some(v)
             }
         };
-        self.stream()?.state.previous = previous;
+        self.stream()?.state.set_previous(previous);
         Ok(())
     }
 
@@ -375,7 +259,7 @@ impl Retargeter {
                     &mut diags,
                     &mut res,
                 )?;
-                state.previous = Some(q[(n - 1) * dof..].to_vec());
+                state.set_previous(Some(q[(n - 1) * dof..].to_vec()));
             }
             Ok((q, diags, res))
         })?
@@ -390,32 +274,56 @@ impl Retargeter {
         Ok((q, d).into_pyobject(py)?.into_any().unbind())
     }
 
-    /// Robot-frame goals. `links[i]` gets a position goal (kind 0, target a
-    /// point) or a direction goal on its z axis (kind 1, target a direction),
-    /// with `weights[i]`; `frame` is "palm" or "root".
-    #[pyo3(signature = (links, kinds, targets, weights, frame="palm", return_diagnostics=false))]
-    #[allow(clippy::too_many_arguments)]
+    /// Compiles robot-frame goals once: `links[i]` gets a position goal, or
+    /// a direction goal on its z axis if `directions[i]`, with `weights[i]`.
+    fn goals(
+        &self,
+        py: Python<'_>,
+        links: Vec<String>,
+        directions: Vec<bool>,
+        weights: Vec<Real>,
+    ) -> PyResult<GoalSet> {
+        let g = links.len();
+        if directions.len() != g || weights.len() != g {
+            return Err(value_err(format!(
+                "goals: {g} links need {g} directions and weights, got {} and {}",
+                directions.len(),
+                weights.len()
+            )));
+        }
+        let specs: Vec<GoalSpec> = links
+            .into_iter()
+            .zip(directions)
+            .zip(weights)
+            .map(|((link, direction), w)| GoalSpec {
+                link,
+                direction,
+                weight: w.0,
+            })
+            .collect();
+        let engine = self.engine.clone();
+        let set = detached(py, || engine.goal_set(&specs))?.map_err(err)?;
+        Ok(GoalSet {
+            engine: self.engine.clone(),
+            set: Arc::new(set),
+        })
+    }
+
+    /// Solves compiled `goals` for `targets` (goals, 3): points (m) or
+    /// directions, in `frame` ("palm" or "root"). Warm-starts from the last call.
+    #[pyo3(signature = (goals, targets, frame="palm", return_diagnostics=false))]
     fn solve<'py>(
         &self,
         py: Python<'py>,
-        links: Vec<String>,
-        kinds: Vec<u8>,
+        goals: &GoalSet,
         targets: &Bound<'py, PyAny>,
-        weights: Vec<Real>,
         frame: &str,
         return_diagnostics: bool,
     ) -> PyResult<Py<PyAny>> {
-        let model = &self.engine.model;
-        let weights: Vec<f64> = weights.iter().map(|w| w.0).collect();
-        let g = links.len();
-        let t = f64_array(targets, "targets")?;
-        if t.shape != [g, 3] || kinds.len() != g || weights.len() != g {
-            return Err(value_err(format!(
-                "solve: {g} links need targets of shape ({g}, 3) and {g} kinds and weights, got {:?}, {}, {}",
-                t.shape,
-                kinds.len(),
-                weights.len()
-            )));
+        if !Arc::ptr_eq(&goals.engine, &self.engine) {
+            return Err(value_err(
+                "goals: compiled by another Retargeter (other options or hand); use this one's goals()",
+            ));
         }
         let root = match frame {
             "palm" => false,
@@ -426,102 +334,49 @@ impl Retargeter {
                 )))
             }
         };
-        let flat = t.slice()?;
-        let mut goals = Vec::with_capacity(g);
-        let mut tv = Vec::with_capacity(g);
-        for i in 0..g {
-            let link = model.link_index(&links[i]).map_err(err)?;
-            if !(weights[i].is_finite() && weights[i] > 0.0) {
-                return Err(value_err(format!(
-                    "weight of goal {i} ({}) must be positive, got {}",
-                    links[i], weights[i]
-                )));
-            }
-            let v = Vector3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]);
-            let kind = match kinds[i] {
-                0 => GoalKind::Position,
-                1 => {
-                    if v.norm() < 1e-9 {
-                        return Err(value_err(format!(
-                            "direction of goal {i} ({}) is zero",
-                            links[i]
-                        )));
-                    }
-                    GoalKind::Direction {
-                        axis: Vector3::z(),
-                        scale: link_length(model, link),
-                    }
+        let n = goals.set.len();
+        let dof = self.engine.model.dof();
+        let mut q = vec![0.0; dof];
+        let (d, res) = {
+            let fast;
+            let slow;
+            let (flat, shape): (&[f64], &[usize]) = match targets.cast::<PyArrayDyn<f64>>() {
+                // A float64 C-contiguous array is read in place (checked in the core).
+                Ok(a) if a.is_c_contiguous() => {
+                    fast = a.readonly();
+                    (
+                        fast.as_slice().map_err(|e| value_err(e.to_string()))?,
+                        fast.shape(),
+                    )
                 }
-                k => {
-                    return Err(value_err(format!(
-                        "kind of goal {i}: expected 0 or 1, got {k}"
-                    )))
+                _ => {
+                    slow = f64_array(targets, "targets")?;
+                    (slow.slice()?, &slow.shape[..])
                 }
             };
-            tv.push(if kinds[i] == 1 { v.normalize() } else { v });
-            goals.push(Goal {
-                link,
-                kind,
-                weight: weights[i],
-            });
-        }
-        let mut stream = self.stream()?;
-        let s = &mut *stream;
-        if s.custom.as_ref().is_none_or(|(gs, _)| *gs != goals) {
-            let p = self.engine.problem_for(goals.clone());
-            s.custom = Some((goals, p));
-        }
-        let engine = self.engine.clone();
-        let (state, custom) = (&mut s.state, &s.custom);
-        let dof = model.dof();
-        let (q, d, res) = detached(py, move || {
-            let p = &custom.as_ref().expect("set above").1;
-            let mut q = vec![0.0; dof];
-            let d = engine.solve(p, &tv, root, state, &mut q);
-            (q, d, state.residuals().to_vec())
-        })?;
+            if shape != [n, 3] {
+                return Err(value_err(format!(
+                    "targets: {n} goals need shape ({n}, 3), got {shape:?}"
+                )));
+            }
+            // Copied while the GIL is held: Python may write the array meanwhile.
+            let flat = flat.to_vec();
+            let mut stream = self.stream()?;
+            let state = &mut stream.state;
+            let (engine, set) = (&*self.engine, &*goals.set);
+            let qm = &mut q;
+            detached(py, move || {
+                let d = engine.solve_set(set, &flat, root, state, qm)?;
+                Ok::<_, crate::Error>((d, return_diagnostics.then(|| state.residuals().to_vec())))
+            })?
+            .map_err(err)?
+        };
         let q = to_numpy(py, q, &[dof])?.into_any();
-        if !return_diagnostics {
+        let Some(res) = res else {
             return Ok(q.unbind());
-        }
-        let names: Vec<String> = links
-            .iter()
-            .zip(&kinds)
-            .map(|(l, k)| {
-                if *k == 1 {
-                    format!("{l}_dir")
-                } else {
-                    l.clone()
-                }
-            })
-            .collect();
-        let d = diag_dict(py, &names, &[], &[d], res)?;
-        Ok((q, d).into_pyobject(py)?.into_any().unbind())
-    }
-
-    /// Nearest pose within limits free of self-collision: (q_safe, ok) for
-    /// q (dof,), or arrays for (N, dof).
-    fn make_safe<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
-        let (lead, arr) = configs(&self.engine.model, q)?;
-        let mut qs = arr.slice()?.to_vec();
-        let engine = self.engine.clone();
-        let dof = engine.model.dof();
-        let ok = detached(py, || {
-            use rayon::prelude::*;
-            qs.par_chunks_mut(dof)
-                .map_init(|| engine.state(), |st, q| engine.make_safe(q, st))
-                .collect::<Vec<bool>>()
-        })?;
-        let mut shape = lead.clone();
-        shape.push(dof);
-        let q = to_numpy(py, qs, &shape)?.into_any();
-        if lead.is_empty() {
-            return Ok((q, ok[0]).into_pyobject(py)?.into_any().unbind());
-        }
-        Ok((q, to_numpy(py, ok, &lead)?)
-            .into_pyobject(py)?
-            .into_any()
-            .unbind())
+        };
+        let dg = diag_dict(py, goals.set.names(), &[], &[d], res)?;
+        Ok((q, dg).into_pyobject(py)?.into_any().unbind())
     }
 
     /// The robot's own keypoints in BigHand order, mm, palm frame: (21, 3) or (N, 21, 3).

@@ -45,6 +45,9 @@ pub struct LmResult {
 pub struct Workspace {
     pub q: Vec<f64>,
     pub data: Data,
+    /// The `q` that `data` was left posed at by the last solve (empty when
+    /// unknown): the next warm start from there skips its FK.
+    pub posed_at: Vec<f64>,
     pub cws: CollisionWorkspace,
     pub pairs: Vec<PairDistance>,
     jp: Vec<Vector3<f64>>,
@@ -71,6 +74,7 @@ impl Workspace {
         Workspace {
             q: vec![0.0; n],
             data: Data::new(model),
+            posed_at: Vec::with_capacity(n),
             cws: sc.workspace(),
             pairs: Vec::with_capacity(sc.pairs.len()),
             jp: vec![Vector3::zeros(); n],
@@ -301,6 +305,12 @@ fn cholesky_solve(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     }
     true
 }
+
+/// Solves with a collision term (coupled solves, `make_safe`): goals pushed
+/// against a contact converge only linearly. Stopping at 1e-4 left the
+/// benchmark's fingertip errors unchanged to 1 um (1e-3 did not); the final
+/// check, not this stop, guards the penetration.
+pub const CONTACT_STOP_GAIN: f64 = 1e-4;
 
 /// Largest change of any variable in one iteration (rad).
 const MAX_STEP: f64 = 0.25;

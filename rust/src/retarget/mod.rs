@@ -3,8 +3,10 @@
 //!
 //! [`Engine`] is immutable (model, collision set, mapping, problem
 //! structure) and shared across threads; [`State`] is per-thread scratch
-//! plus the warm start; [`Retargeter`] pairs them for a stream.
-mod lm;
+//! plus the warm start; [`Retargeter`] pairs them for a stream. Robot-frame
+//! goals are compiled once into a [`GoalSet`].
+mod goals;
+pub(crate) mod lm;
 pub mod mapping;
 pub mod problem;
 mod solver;
@@ -18,6 +20,7 @@ use crate::collision::SelfCollision;
 use crate::error::{Error, Result};
 use crate::model::HandModel;
 use crate::spec::{DistalRole, DISTAL_JOINTS, DISTAL_MODES, WRIST_JOINTS};
+pub use goals::{link_length, GoalSet, GoalSpec};
 pub use mapping::{check_keypoints, Anchor, PalmFrame, Weights};
 pub use problem::{Goal, GoalKind, Problem};
 pub use solver::{Report, SolverSettings};
@@ -113,8 +116,6 @@ pub struct Engine {
     pub palm: usize,
     mapping: mapping::Mapping,
     problem: Problem,
-    /// Every dof free, no goals: the problem `make_safe` solves.
-    safety: Problem,
     /// Wrist and fixed distal values; variables are overwritten.
     base: Vec<f64>,
     /// Per dof: solved (not held, not tied); and the (J1, J2, ratio) ties.
@@ -122,7 +123,11 @@ pub struct Engine {
     ties: Vec<(usize, usize, f64)>,
     /// The palm in the root frame: fixed while the wrist is held.
     palm_pose: nalgebra::Isometry3<f64>,
+    /// Unique per engine: the goal sets it compiled carry it.
+    id: u64,
 }
+
+static NEXT_ENGINE: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 fn check_options(o: &RetargetOptions) -> Result<()> {
     let w = &o.weights;
@@ -237,11 +242,11 @@ impl Engine {
         };
         let mapping = mapping::Mapping::new(m, palm, &q_ref, &mopts)?;
         let problem = Problem::new(m, mapping.goals.clone(), &free, &ties);
-        let safety = Problem::new(m, Vec::new(), &vec![true; m.dof()], &[]);
         let mut data = crate::Data::new(m);
         m.forward(&q_ref, &mut data);
         let palm_pose = data.poses[palm];
         Ok(Engine {
+            id: NEXT_ENGINE.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             palm_pose,
             model,
             collision,
@@ -249,7 +254,6 @@ impl Engine {
             palm,
             mapping,
             problem,
-            safety,
             base,
             free,
             ties,
@@ -276,6 +280,7 @@ impl Engine {
             sx: Scratch::default(),
             targets: vec![Vector3::zeros(); self.problem.goals.len()],
             residuals: Vec::with_capacity(self.problem.goals.len()),
+            custom: Vec::new(),
             previous: None,
         }
     }
@@ -358,23 +363,6 @@ impl Engine {
         Problem::new(&self.model, goals, &self.free, &self.ties)
     }
 
-    /// Solves user goals (targets in the palm frame, or the root frame if
-    /// `root_frame`). Directions are unit vectors.
-    pub fn solve(
-        &self,
-        p: &Problem,
-        targets: &[Vector3<f64>],
-        root_frame: bool,
-        st: &mut State,
-        q: &mut [f64],
-    ) -> Diagnostics {
-        let mut world = targets.to_vec();
-        if !root_frame {
-            self.palm_to_root(p, &mut world);
-        }
-        self.run(p, &world, st, q)
-    }
-
     /// Palm-frame targets to the root frame the solver works in.
     fn palm_to_root(&self, p: &Problem, targets: &mut [Vector3<f64>]) {
         let palm = &self.palm_pose;
@@ -384,18 +372,6 @@ impl Engine {
                 GoalKind::Direction { .. } => palm.rotation * *t,
             };
         }
-    }
-
-    /// Nearest configuration to `q` (clamped into limits) that is free of
-    /// self-collision; `false` if none was found (the result is then the
-    /// best attempt, still within limits).
-    pub fn make_safe(&self, q: &mut [f64], st: &mut State) -> bool {
-        st.ws.q.copy_from_slice(q);
-        let ok = self
-            .solver()
-            .make_safe(&self.safety, &mut st.ws, &mut st.sx);
-        q.copy_from_slice(&st.ws.q);
-        ok
     }
 
     /// A batch: fixed chunks solved in parallel, each warm-started along the
@@ -493,10 +469,19 @@ pub struct State {
     sx: Scratch,
     targets: Vec<Vector3<f64>>,
     residuals: Vec<f64>,
+    /// Root-frame targets of the last [`GoalSet`] solve.
+    custom: Vec<Vector3<f64>>,
     pub previous: Option<Vec<f64>>,
 }
 
 impl State {
+    /// Sets the warm start from outside the stream (forgetting what the
+    /// solver remembered of the stream's basins).
+    pub fn set_previous(&mut self, q: Option<Vec<f64>>) {
+        self.previous = q;
+        self.sx.forget();
+    }
+
     /// Per goal of the last solve: position error (m) or direction error (rad).
     pub fn residuals(&self) -> &[f64] {
         &self.residuals

@@ -52,7 +52,29 @@ pub struct Scratch {
     /// A rejected sticky solve: its groups and answer.
     alt_groups: Vec<bool>,
     alt_x: Vec<f64>,
+    /// The stream's memory per group of problem `memo_for`: frames since
+    /// restarts last searched its basins, and its cost on the last frame.
+    memo_for: u64,
+    memo_age: Vec<u32>,
+    memo_cost: Vec<f64>,
 }
+
+impl Scratch {
+    /// Forget the per-group memory (the warm start was set from outside).
+    pub fn forget(&mut self) {
+        self.memo_for = 0;
+    }
+}
+
+/// A warm answer far from goals it cannot reach (RMS above the restart
+/// threshold, as human hands often are) is searched again with restarts
+/// every this many frames, not every frame: along a smooth stream the
+/// restarts keep finding the warm basin. Groups are staggered so that one
+/// frame pays for one group's search at most.
+const RECHECK: u32 = 8;
+/// ...or at once, when its warm cost rose by more than this factor since
+/// the last frame (a jump: the basin it tracks may be gone).
+const JUMP: f64 = 1.5;
 
 fn halton(mut i: usize, base: usize) -> f64 {
     let (mut f, mut r) = (1.0, 0.0);
@@ -86,11 +108,7 @@ fn cost_floor(p: &Problem, goals: &[usize]) -> f64 {
 
 /// Relative gain at which a goal-only solve stops.
 const GOAL_STOP_GAIN: f64 = 1e-8;
-/// Solves with a collision term (coupled solves, `make_safe`): goals pushed
-/// against a contact converge only linearly. Stopping at 1e-4 left the
-/// benchmark's fingertip errors unchanged to 1 um (1e-3 did not); the final
-/// check, not this stop, guards the penetration.
-const CONTACT_STOP_GAIN: f64 = 1e-4;
+use lm::CONTACT_STOP_GAIN;
 
 /// Pairs farther apart than this (m) stay out of a coupled solve.
 const NEAR: f64 = 0.01;
@@ -114,7 +132,11 @@ impl Solver<'_> {
     ) -> Report {
         let (model, st) = (self.model, self.settings);
         model.clamp(&mut ws.q);
-        model.forward(&ws.q, &mut ws.data);
+        // A warm start at the last answer finds `ws.data` still posed there.
+        if ws.posed_at != ws.q {
+            model.forward(&ws.q, &mut ws.data);
+        }
+        ws.posed_at.clear();
         let mut rep = Report {
             cost: 0.0,
             iterations: 0,
@@ -129,6 +151,14 @@ impl Solver<'_> {
             sx.groups.iter_mut().for_each(|g| *g = false);
         }
         sx.alt_groups.clear();
+        let ng = p.groups.len();
+        if !warm || sx.memo_for != p.id || sx.memo_age.len() != ng {
+            sx.memo_for = p.id;
+            sx.memo_age.clear();
+            sx.memo_age.resize(ng, u32::MAX);
+            sx.memo_cost.clear();
+            sx.memo_cost.resize(ng, f64::INFINITY);
+        }
         let sticky = sx.groups.iter().any(|&g| g);
         // Whether `sx.groups` hold a coupled optimum at the base weight.
         let mut fresh = false;
@@ -152,6 +182,8 @@ impl Solver<'_> {
         }
         for (gi, g) in p.groups.iter().enumerate() {
             if sx.groups[gi] {
+                // Solved coupled: nothing to trust alone next frame.
+                sx.memo_age[gi] = u32::MAX;
                 continue;
             }
             let n = g.vars.len();
@@ -198,7 +230,18 @@ impl Solver<'_> {
                 best = Some(r);
             }
             let warm_cost = best.map(|r| r.cost);
-            if best.is_none_or(|r| rms(&r) > st.restart_threshold) {
+            let far = best.is_none_or(|r| rms(&r) > st.restart_threshold);
+            let trusted = warm_cost
+                .is_some_and(|w| sx.memo_age[gi] < RECHECK && w <= JUMP * sx.memo_cost[gi]);
+            // Whether `ws.data` may be posed elsewhere than at `sx.best`.
+            let mut moved = !warm;
+            if far && !trusted {
+                moved = true;
+                sx.memo_age[gi] = if warm {
+                    0
+                } else {
+                    (gi * RECHECK as usize / ng.max(1)) as u32
+                };
                 let mut cold: Option<LmResult> = None;
                 let mut hits = 0;
                 for s in 0..=st.restarts {
@@ -230,29 +273,36 @@ impl Solver<'_> {
                         break;
                     }
                 }
+            } else {
+                sx.memo_age[gi] = sx.memo_age[gi].saturating_add(1);
             }
             let b = best.unwrap_or_default();
+            sx.memo_cost[gi] = b.cost;
             rep.cost += b.cost;
             rep.converged &= b.converged;
             p.apply(&g.vars, &sx.best, &mut ws.q);
-            model.forward_joints(&g.joints, &ws.q, &mut ws.data);
+            if moved {
+                model.forward_joints(&g.joints, &ws.q, &mut ws.data);
+            }
         }
-        self.verify(ws, &mut rep);
+        // `ws.data` is posed at `ws.q` here and after `separate` (each solve
+        // ends evaluated at its answer): the check needs no FK of its own.
+        self.verify_posed(ws, &mut rep);
         if st.collision && rep.min_distance < 0.0 {
             self.separate(p, targets, fresh, ws, sx, &mut rep);
-            self.verify(ws, &mut rep);
+            self.verify_posed(ws, &mut rep);
         }
         if rep.collision_solve && !self.in_contact(ws, sx) {
             sx.groups.iter_mut().for_each(|g| *g = false);
         }
+        ws.posed_at.clone_from(&ws.q);
         rep
     }
 
-    /// Final check on a fully posed `ws.q`.
-    fn verify(&self, ws: &mut Workspace, rep: &mut Report) {
-        let d = self
-            .sc
-            .min_distance_at(self.model, &ws.q, &mut ws.data, &mut ws.cws);
+    /// Final check of `ws.q`, with `ws.data` already posed at it.
+    fn verify_posed(&self, ws: &mut Workspace, rep: &mut Report) {
+        self.sc.pose(&ws.data, &mut ws.cws);
+        let d = self.sc.min_distance(&mut ws.cws).0;
         rep.min_distance = d;
         rep.collision_free = d >= -self.settings.penetration_tolerance;
     }
@@ -406,59 +456,5 @@ impl Solver<'_> {
             &mut ws.pairs,
         );
         !ws.pairs.is_empty()
-    }
-
-    /// Nearest configuration to `ws.q` (clamped) that is collision-free:
-    /// `p` must have every dof free and no goals. Returns success.
-    pub fn make_safe(&self, p: &Problem, ws: &mut Workspace, sx: &mut Scratch) -> bool {
-        let (model, st, sc) = (self.model, self.settings, self.sc);
-        model.clamp(&mut ws.q);
-        let mut rep = Report {
-            cost: 0.0,
-            iterations: 0,
-            converged: true,
-            min_distance: f64::INFINITY,
-            collision_free: true,
-            collision_solve: false,
-        };
-        self.verify(ws, &mut rep);
-        if rep.collision_free {
-            return true;
-        }
-        sx.vars.clear();
-        sx.vars.extend(0..p.vars.len());
-        let reference: Vec<f64> = sx.vars.iter().map(|&v| ws.q[p.vars[v].dof]).collect();
-        sx.mask.clear();
-        sx.mask.extend(0..sc.pairs.len());
-        sx.objects.clear();
-        sx.objects.extend(0..sc.objects.len());
-        sx.x.clear();
-        sx.x.extend_from_slice(&reference);
-        let mut weight = 1.0;
-        for _ in 0..4 {
-            let sub = Sub {
-                vars: &sx.vars,
-                goals: &[],
-                joints: None,
-                collision: Some(CollisionTerm {
-                    sc,
-                    pairs: &sx.mask,
-                    objects: &sx.objects,
-                    margin: st.collision_margin,
-                    weight,
-                }),
-                // 1 rad of joint motion weighs like 1 cm of penetration.
-                reg: Some((&reference, 1e-4)),
-                cost_floor: 0.0,
-                stop_gain: CONTACT_STOP_GAIN,
-            };
-            lm::solve(model, p, &[], &sub, &mut sx.x, st.max_iterations, ws);
-            self.verify(ws, &mut rep);
-            if rep.collision_free {
-                return true;
-            }
-            weight *= 100.0;
-        }
-        false
     }
 }
