@@ -8,7 +8,7 @@ RUST_SRC := $(shell find rust/src -name '*.rs') Cargo.toml assets/shadow_hand_ri
 OUT ?= out
 export PYTHONPATH := $(CURDIR)/python
 
-.PHONY: demo test build venv lint fmt bench clean
+.PHONY: demo test build venv lint stubtest fmt bench clean
 
 $(STAMP): requirements.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -25,8 +25,8 @@ $(EXT): $(RUST_SRC) $(STAMP)
 
 build: $(EXT)
 
-# Lint first (cargo fmt, clippy -D warnings, ruff): CI runs this target.
-test: build lint
+# Lint first (cargo fmt, clippy -D warnings, ruff, stubtest): CI runs this target.
+test: build lint stubtest
 	cargo test --release -q
 	$(PY) -m pytest tests
 
@@ -38,6 +38,10 @@ lint: $(STAMP)
 	cargo clippy --release --all-targets --features python -- -D warnings
 	$(VENV)/bin/ruff check python tests bench studies
 	$(VENV)/bin/ruff format --check python tests bench studies
+
+# _core.pyi must describe the built extension (mypy's stubtest imports it).
+stubtest: $(EXT)
+	$(PY) -m mypy.stubtest shadowmap._core
 
 fmt: $(STAMP)
 	cargo fmt

@@ -1,12 +1,28 @@
 # Hand-checked stub of the Rust extension `shadowmap._core`.
 from collections.abc import Sequence
 from os import PathLike
-from typing import Any, Literal, TypedDict
+from typing import Any, Literal, TypedDict, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from typing_extensions import disjoint_base
 
 __version__: str
+
+__all__ = [
+    "ShadowmapError",
+    "__version__",
+    "SPEC",
+    "SHADOW_HAND_URDF",
+    "HandModel",
+    "SelfCollision",
+    "Retargeter",
+    "GoalSet",
+    "retarget_defaults",
+    "Camera",
+    "render_shapes",
+    "TEACHNET_VIEWS_JSON",
+]
 
 class _Spec(TypedDict):
     """rust/src/spec.rs, read by shadowmap.spec."""
@@ -36,6 +52,7 @@ class ShadowmapError(ValueError): ...
 # robot_keypoints) at most 2 GiB, else ShadowmapError saying how to split it.
 # Complex values are a TypeError wherever a real number or array is expected.
 
+@disjoint_base
 class HandModel:
     def __new__(
         cls,
@@ -73,7 +90,7 @@ class HandModel:
         self,
         q: ArrayLike,
         link: str,
-        axis: tuple[float, float, float] = (0.0, 0.0, 1.0),
+        axis: tuple[float, float, float] = ...,  # (0.0, 0.0, 1.0)
         frame: str | None = None,
     ) -> NDArray[np.float64]: ...
     # Defined in rust/src/py/render.rs.
@@ -83,7 +100,7 @@ class HandModel:
         cameras: Camera | Sequence[Camera],
         *,
         crop: ArrayLike | None = None,
-        cube: float = 0.25,
+        cube: float = ...,  # 0.25
         size: int = 100,
         return_labels: bool = False,
         units: Literal["m", "mm"] = "m",
@@ -91,6 +108,7 @@ class HandModel:
 
 def retarget_defaults() -> dict[str, Any]: ...
 
+@final
 class SelfCollision:
     def __new__(cls, hand: HandModel) -> SelfCollision: ...
     @property
@@ -98,15 +116,20 @@ class SelfCollision:
     @property
     def allowed(self) -> list[tuple[str, str]]: ...
     def min_distance(self, q: ArrayLike) -> float | NDArray[np.float64]: ...
-    def contacts(self, q: ArrayLike, margin: float = 0.0) -> list[tuple[str, str, float]]: ...
+    def contacts(
+        self,
+        q: ArrayLike,
+        margin: float = ...,  # 0.0
+    ) -> list[tuple[str, str, float]]: ...
     def make_safe(
         self,
         q: ArrayLike,
-        margin: float = 0.0005,
-        tolerance: float = 0.0005,
+        margin: float = ...,  # 0.0005
+        tolerance: float = ...,  # 0.0005
         max_iterations: int = 100,
     ) -> tuple[Any, Any]: ...
 
+@final
 class Retargeter:
     def __new__(
         cls, hand: HandModel, collision: SelfCollision, options: dict[str, Any] | None = None
@@ -134,6 +157,7 @@ class Retargeter:
     ) -> Any: ...
     def robot_keypoints(self, q: ArrayLike) -> NDArray[np.float64]: ...
 
+@final
 class GoalSet:
     @property
     def names(self) -> list[str]: ...
@@ -141,6 +165,7 @@ class GoalSet:
 
 TEACHNET_VIEWS_JSON: str
 
+@final
 class Camera:
     # fx, fy in [1e-3, 1e8] px, |cx|, |cy| <= 1e8 px, sides 1..8192 px,
     # 0 < near < far <= 1e6 m, |position| <= 1e6 m.
@@ -153,22 +178,22 @@ class Camera:
         width: int,
         height: int,
         pose: ArrayLike | None = None,
-        near: float = 0.05,
-        far: float = 3.0,
+        near: float = ...,  # 0.05
+        far: float = ...,  # 3.0
     ) -> Camera: ...
     @classmethod
     def from_gazebo(
         cls,
         xyz: ArrayLike,
         rpy: ArrayLike,
-        fx: float = 554.255,
-        fy: float = 554.255,
-        cx: float = 320.5,
-        cy: float = 240.5,
+        fx: float = ...,  # 554.255
+        fy: float = ...,  # 554.255
+        cx: float = ...,  # 320.5
+        cy: float = ...,  # 240.5
         width: int = 640,
         height: int = 480,
-        near: float = 0.05,
-        far: float = 3.0,
+        near: float = ...,  # 0.05
+        far: float = ...,  # 3.0
     ) -> Camera: ...
     @classmethod
     def from_opencv(
@@ -181,10 +206,15 @@ class Camera:
         cy: float,
         width: int,
         height: int,
-        near: float = 0.05,
-        far: float = 3.0,
+        near: float = ...,  # 0.05
+        far: float = ...,  # 3.0
     ) -> Camera: ...
-    def crop(self, center: ArrayLike, cube: float = 0.25, size: int = 100) -> Camera: ...
+    def crop(
+        self,
+        center: ArrayLike,
+        cube: float = ...,  # 0.25
+        size: int = 100,
+    ) -> Camera: ...
     # Points at or behind the camera plane (z <= 0) raise ShadowmapError.
     def project(self, points: ArrayLike) -> NDArray[np.float64]: ...
     def back_project(self, uvz: ArrayLike) -> NDArray[np.float64]: ...
