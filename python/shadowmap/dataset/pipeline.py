@@ -22,8 +22,15 @@ from typing import Any
 
 import numpy as np
 
-from shadowmap.render import camera_set
-from shadowmap.spec import CROP, ROBOT_VIEWS
+from shadowmap import _core
+from shadowmap._core import __version__
+from shadowmap.data.bighand import BigHandReader
+from shadowmap.data.noise import DepthNoise
+from shadowmap.data.synthetic import MOTIONS, SyntheticHands
+from shadowmap.hand import ShadowHand
+from shadowmap.render import camera_set, cameras_to_dict
+from shadowmap.retarget import Retargeter
+from shadowmap.spec import CROP, JOINT_NAMES, KEYPOINT_LINKS, KEYPOINT_NAMES, ROBOT_VIEWS
 from shadowmap.vision import (
     BIGHAND_INTRINSICS,
     CropSpec,
@@ -57,8 +64,6 @@ class PipelineConfig:
     split: str | None = None  # "subject" or "frame"; None: frame for sequences, else subject
 
     def __post_init__(self) -> None:
-        from shadowmap.data.synthetic import MOTIONS
-
         from .splits import PROTOCOLS
 
         if self.source not in ("synthetic", "bighand"):
@@ -94,24 +99,17 @@ class TeachNetPairs:
 
     def _get(self) -> dict[str, Any]:
         if self._state is None:
-            import shadowmap
-
             c = self.config
             state: dict[str, Any] = {
-                "hand": shadowmap.ShadowHand(),
+                "hand": ShadowHand(),
                 "cameras": camera_set(ROBOT_VIEWS),
-                "retargeter": shadowmap.Retargeter(**c.retarget),
+                "retargeter": Retargeter(**c.retarget),
                 "crop": CropSpec((c.cube_mm,) * 3, c.size),
             }
             if c.source == "synthetic":
-                from shadowmap.data.noise import DepthNoise
-                from shadowmap.data.synthetic import SyntheticHands
-
                 noise = None if c.noise == "none" else getattr(DepthNoise, c.noise)()
                 state["source"] = SyntheticHands(c.seed, c.subjects, noise=noise, motion=c.motion)
             else:
-                from shadowmap.data.bighand import BigHandReader
-
                 state["reader"] = BigHandReader(c.root)
             state["crop_intrinsics"] = (
                 state["source"].intrinsics if c.source == "synthetic" else BIGHAND_INTRINSICS
@@ -120,9 +118,6 @@ class TeachNetPairs:
         return self._state
 
     def spec(self) -> dict[str, Any]:
-        import shadowmap
-        from shadowmap import _core
-
         spec = asdict(self.config)
         # Written only away from their defaults, so stores built before them still resume.
         if spec["motion"] == "frames":
@@ -132,16 +127,13 @@ class TeachNetPairs:
         spec = {
             **spec,
             "hand_sha256": hashlib.sha256(_core.SHADOW_HAND_URDF.encode()).hexdigest(),
-            "version": shadowmap.__version__,
+            "version": __version__,
         }
         if self.config.source == "bighand":
             spec["inputs"] = self.inputs
         return spec
 
     def attrs(self) -> dict[str, Any]:
-        import shadowmap
-        from shadowmap.render import cameras_to_dict
-
         s = self._get()
         options = s["retargeter"].options
         active, fixed = options.joint_roles()
@@ -158,8 +150,8 @@ class TeachNetPairs:
                 "fixed_joints": fixed,
                 "tied_joints": {k: list(v) for k, v in options.tied_joints().items()},
             },
-            "joint_names": list(shadowmap.JOINT_NAMES),
-            "keypoint_names": list(shadowmap.KEYPOINT_NAMES),
+            "joint_names": list(JOINT_NAMES),
+            "keypoint_names": list(KEYPOINT_NAMES),
             "lower": s["hand"].lower.tolist(),
             "upper": s["hand"].upper.tolist(),
             "human_keypoint_order": "BigHand2.2M (docs/reference.md section 4), mm, camera frame",
@@ -258,8 +250,6 @@ class TeachNetPairs:
         The crop cube is centred on the mean of the palm origin and the 20
         keypoints (the robot's counterpart of ``keypoint_center``).
         """
-        from shadowmap import KEYPOINT_LINKS
-
         state, c = self._get(), self.config
         cams, cube = state["cameras"], c.cube_mm / 1000.0
         if len(q) == 0:

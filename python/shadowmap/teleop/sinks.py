@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO
 
-from ..spec import WRIST_JOINTS
+from ..spec import JOINT_NAMES, WRIST_JOINTS
 from .command import Command, Sink
 from .specs import SpecError
 
@@ -223,9 +223,7 @@ class Ros2Sink(Sink):
             rclpy.init()
         self.node = rclpy.create_node(node_name)
         if names is None:
-            import shadowmap
-
-            names = tuple(shadowmap.JOINT_NAMES)
+            names = JOINT_NAMES
         self.pubs = {
             t: self.node.create_publisher(JointTrajectory, t, 10) for t in self.opts.targets(names)
         }

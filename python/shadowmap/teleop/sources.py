@@ -15,6 +15,14 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from shadowmap.data.bighand import (
+    BigHandFormatError,
+    BigHandReader,
+    find_annotation_files,
+    is_annotation_file,
+)
+from shadowmap.data.synthetic import SyntheticHands
+from shadowmap.retarget import retarget
 from shadowmap.vision import BIGHAND_INTRINSICS, Intrinsics
 
 from .specs import SpecError
@@ -174,8 +182,6 @@ class BigHandSource(_Paced):
         loop: bool = False,
         files: list[Path] | None = None,
     ) -> None:
-        from shadowmap.data.bighand import BigHandReader
-
         super().__init__(fps)
         # ``files``: the annotation files under ``source`` if already found (one tree walk)
         self.reader = BigHandReader(files or source, intrinsics)
@@ -187,8 +193,6 @@ class BigHandSource(_Paced):
         return len(self.reader)  # non-blank annotation lines (builds the line index)
 
     def read(self) -> Frame | None:
-        from shadowmap.data.bighand import BigHandFormatError
-
         fr = next(self._it, None)
         if fr is None and self.loop and self._played:
             self._it, self._played = self.reader.entries(), 0
@@ -213,8 +217,6 @@ def _bighand_files(folder: Path) -> list[Path] | None:
     """The annotation files if a folder is a BigHand tree rather than a plain folder of
     PNGs (no PNGs of its own without a ``.txt`` beside them, and annotation files below
     it whose first lines read as annotation lines), else None."""
-    from shadowmap.data.bighand import find_annotation_files, is_annotation_file
-
     top = {p.suffix.lower() for p in folder.iterdir() if p.is_file()}
     if ".png" in top and ".txt" not in top:
         return None  # a plain folder of depth images, as before: no tree walk
@@ -251,8 +253,6 @@ def file_source(
     if not path.is_file():
         raise FileNotFoundError(f"file source: {path} does not exist")
     if path.suffix.lower() == ".txt":
-        from shadowmap.data.bighand import is_annotation_file
-
         if is_annotation_file(path):
             return BigHandSource(path, intrinsics, fps, loop)
         raise ValueError(
@@ -348,10 +348,6 @@ class SyntheticSource(_Paced):
     ) -> None:
         from concurrent.futures import ThreadPoolExecutor
 
-        try:
-            from shadowmap.data.synthetic import SyntheticHands
-        except ImportError as e:
-            raise RuntimeError(f"the synthetic source needs shadowmap.data.synthetic ({e})") from e
         super().__init__(rate_hz if fps is None else fps)
         self.gen = SyntheticHands(seed=seed, subjects=subjects)
         self.gen.camera()  # fails now, with its message, if this build cannot render
@@ -366,11 +362,7 @@ class SyntheticSource(_Paced):
         fr = self.gen.sequence(self.clip_s, self.rate_hz, subject=k % len(self.gen.hands), seed=k)
         joints = None
         if self.truth:
-            import shadowmap
-
-            retarget = getattr(shadowmap, "retarget", None)
-            if retarget is not None:
-                joints = np.asarray(retarget(fr.keypoints), dtype=np.float64)
+            joints = np.asarray(retarget(fr.keypoints), dtype=np.float64)
         return fr.depth, fr.keypoints, joints
 
     def read(self) -> Frame | None:
