@@ -83,7 +83,25 @@ macro_rules! named {
         }
     };
 }
-named!(Distal: "fixed" => Distal::Fixed, "coupled" => Distal::Coupled, "free" => Distal::Free);
+// the distal modes' names are the spec's (`DISTAL_MODES`)
+impl OptionValue for Distal {
+    fn read(key: &str, v: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let m: String = v.extract()?;
+        Distal::named(&m).ok_or_else(|| {
+            let names: Vec<String> = Distal::ALL
+                .iter()
+                .map(|d| format!("'{}'", d.name()))
+                .collect();
+            value_err(format!(
+                "option {key}: expected one of {}, got {m:?}",
+                names.join(", ")
+            ))
+        })
+    }
+    fn write(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.name().into_py_any(py)
+    }
+}
 named!(Anchor: "knuckle" => Anchor::Knuckle, "wrist" => Anchor::Wrist);
 named!(PalmFrame: "fit" => PalmFrame::Fit, "paper" => PalmFrame::Paper);
 

@@ -39,10 +39,23 @@ pub enum Distal {
 }
 
 impl Distal {
+    /// Every mode, in [`DISTAL_MODES`] order.
+    pub const ALL: [Distal; 3] = [Distal::Fixed, Distal::Coupled, Distal::Free];
+
     /// What this mode does with each finger's J1 (its row of
     /// [`DISTAL_MODES`], which lists the modes in this enum's order).
     pub fn roles(self) -> [DistalRole; 5] {
         DISTAL_MODES[self as usize].1
+    }
+
+    /// The mode's name in the spec (and the options).
+    pub fn name(self) -> &'static str {
+        DISTAL_MODES[self as usize].0
+    }
+
+    /// The mode named `name`, if any.
+    pub fn named(name: &str) -> Option<Distal> {
+        Distal::ALL.into_iter().find(|d| d.name() == name)
     }
 }
 
