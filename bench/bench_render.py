@@ -77,7 +77,9 @@ def rays(cam) -> np.ndarray:
 def vs_open3d(mesh_dir: str, poses: int) -> None:
     """The mesh hand through shadowmap and Open3D's Embree ray caster, one
     thread each, interleaved per image in this one process; prints a row
-    per resolution and how far the depths agree."""
+    per resolution and how far the depths agree. Times are process CPU
+    time per image (steadier than wall time on a shared machine); Open3D's
+    excludes its per-pose scene rebuild, given separately (wall)."""
     try:
         import open3d as o3d
     except ImportError as e:
@@ -109,12 +111,12 @@ def vs_open3d(mesh_dir: str, poses: int) -> None:
             for cam in cams:
                 view = cam.crop(centres[i], 0.25, 100) if crop else cam
                 r = o3d.core.Tensor(rays(view))
-                t = time.perf_counter()
+                t = time.process_time()
                 z = scene.cast_rays(r, nthreads=1)["t_hit"].numpy()
-                theirs.append(time.perf_counter() - t)
-                t = time.perf_counter()
+                theirs.append(time.process_time() - t)
+                t = time.process_time()
                 d = hand.render_depth(q[i], cam, crop=centres[i] if crop else None)
-                ours.append(time.perf_counter() - t)
+                ours.append(time.process_time() - t)
                 z = np.where((z >= view.near) & (z <= view.far), z, 0)
                 off += int(np.count_nonzero((z > 0) != (d > 0)))
                 both = (z > 0) & (d > 0)

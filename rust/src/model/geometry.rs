@@ -3,7 +3,10 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use parry3d::math::{Pose, Rot3, Vec3};
 use parry3d::shape::SharedShape;
 
+use std::sync::Arc;
+
 use super::urdf::LoadOptions;
+use crate::render::RayMesh;
 
 /// What a shape was built from, kept for exact analytic use (collision
 /// fast paths, tests) beside the parry shape.
@@ -61,6 +64,8 @@ pub struct LinkShape {
     pub origin: Isometry3<f64>,
     pub primitive: Primitive,
     pub shape: SharedShape,
+    /// A mesh's ray BVH (shape frame), built at load; `None` for primitives.
+    pub ray_mesh: Option<Arc<RayMesh>>,
 }
 
 impl std::fmt::Debug for LinkShape {
@@ -107,6 +112,7 @@ pub fn build_shape(
             )))
         }
     };
+    let mut ray_mesh = None;
     let (primitive, shape, origin) = match geom {
         urdf_rs::Geometry::Box { size } => {
             let [x, y, z] = size.0;
@@ -160,6 +166,7 @@ pub fn build_shape(
                 path: path.display().to_string(),
                 triangles: mesh.triangles,
             };
+            ray_mesh = Some(mesh.rays);
             (prim, mesh.shape, origin)
         }
     };
@@ -167,5 +174,6 @@ pub fn build_shape(
         origin,
         primitive,
         shape,
+        ray_mesh,
     })
 }

@@ -1,10 +1,11 @@
 //! Triangle mesh files (STL binary/ASCII, OBJ, COLLADA) as parry `TriMesh`
 //! shapes (each with its BVH), loaded with the `mesh-loader` crate and
 //! cached by file (path, size, mtime) and scale, so that models sharing
-//! meshes load each file once.
+//! meshes load each file once. Each also gets the renderer's ray BVH
+//! ([`RayMesh`]), built here once rather than per pose or per render.
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::{Mutex, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::SystemTime;
 
 use parry3d::math::Vec3;
@@ -12,12 +13,15 @@ use parry3d::shape::SharedShape;
 
 use super::geometry::ShapeError;
 use crate::limits::MAX_COORD;
+use crate::render::RayMesh;
 
-/// A loaded mesh: the parry shape and its triangle count.
+/// A loaded mesh: the parry shape, its triangle count and its ray BVH (of
+/// the same triangles, in the same frame).
 #[derive(Clone)]
 pub struct LoadedMesh {
     pub shape: SharedShape,
     pub triangles: usize,
+    pub rays: Arc<RayMesh>,
 }
 
 type Key = (PathBuf, [u64; 3], u64, Option<SystemTime>);
@@ -101,7 +105,13 @@ fn read(path: &Path, scale: [f64; 3]) -> Result<LoadedMesh, ShapeError> {
     let triangles = indices.len();
     let shape =
         SharedShape::trimesh(vertices, indices).map_err(|e| format!("mesh '{name}': {e}"))?;
-    Ok(LoadedMesh { shape, triangles })
+    let mesh = shape.as_trimesh().expect("built as a trimesh");
+    let rays = Arc::new(RayMesh::new(mesh.vertices(), mesh.indices()));
+    Ok(LoadedMesh {
+        shape,
+        triangles,
+        rays,
+    })
 }
 
 /// A binary STL must hold the triangles its header counts: mesh-loader goes

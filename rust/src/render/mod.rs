@@ -5,12 +5,15 @@
 //! z-depth along the optical axis in metres (not the ray length), 0 where
 //! nothing is hit; labels are the hit shape's label, -1 where nothing is hit.
 pub mod batch;
+pub mod bvh;
+mod bvh_build;
 pub mod camera;
 pub mod raster;
 pub mod rays;
 pub mod scene;
 
 pub use batch::{output_size, render_hand, render_scene, CropSpec};
+pub use bvh::RayMesh;
 pub use camera::{Camera, Intrinsics};
 pub use raster::{render, render_with, Workspace};
 pub use scene::{HandScene, Scene, SceneShape};
@@ -18,5 +21,7 @@ pub use scene::{HandScene, Scene, SceneShape};
 /// The nine TeachNet views as data (`assets/cameras/teachnet.json`).
 pub const TEACHNET_VIEWS_JSON: &str = include_str!("../../../assets/cameras/teachnet.json");
 
+#[cfg(test)]
+mod bvh_tests;
 #[cfg(test)]
 mod tests;

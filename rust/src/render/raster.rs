@@ -9,6 +9,7 @@ use parry3d::math::Vec3;
 use parry3d::query::Ray;
 use parry3d::shape::Shape;
 
+use super::bvh::Stack;
 use super::rays::Caster;
 
 use super::camera::Camera;
@@ -92,6 +93,7 @@ pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Opt
 #[derive(Default)]
 pub struct Workspace {
     visible: Vec<(f32, usize, Rect)>,
+    stack: Stack,
 }
 
 /// Renders `scene` from `cam` into `depth` (metres, 0 = no hit) and, if
@@ -161,9 +163,14 @@ pub fn render_with(
         let du = inv * Vec3::new((1.0 / k.fx) as f32, 0.0, 0.0);
         let dv = inv * Vec3::new(0.0, (1.0 / k.fy) as f32, 0.0);
         let d0 = inv * Vec3::new((-k.cx / k.fx) as f32, (-k.cy / k.fy) as f32, 1.0);
-        // Exact fast paths need every ray origin (on the near plane) outside.
-        let outside = s.shape.distance_to_local_point(origin, true) > near * reach + 1e-4;
-        let caster = Caster::new(&*s.shape, outside);
+        let caster = match s.mesh.as_deref() {
+            Some(m) => Caster::Mesh(m),
+            None => {
+                // Exact fast paths need every ray origin (on the near plane) outside.
+                let outside = s.shape.distance_to_local_point(origin, true) > near * reach + 1e-4;
+                Caster::new(&*s.shape, outside)
+            }
+        };
         for v in r.v0..=r.v1 {
             let row = d0 + dv * v as f32;
             let base = v * k.width;
@@ -177,7 +184,7 @@ pub fn render_with(
                 // Unit directions: parry's GJK casts (hulls) assume them.
                 let inv_len = dir.length_recip();
                 let ray = Ray::new(origin + dir * near, dir * inv_len);
-                if let Some(t) = caster.cast(&ray, (current - near) / inv_len) {
+                if let Some(t) = caster.cast(&ray, (current - near) / inv_len, &mut ws.stack) {
                     let z = near + t * inv_len;
                     if z < current || depth[idx] == 0.0 {
                         depth[idx] = z;

@@ -1,8 +1,12 @@
 //! What the renderer draws: parry shapes with poses in the root frame and an
 //! integer label each (the link index for a hand). Any posed set of shapes
 //! works, so the synthetic human hand renders through the same code.
+use std::sync::Arc;
+
 use nalgebra::Isometry3;
 use parry3d::shape::SharedShape;
+
+use super::bvh::RayMesh;
 
 use crate::error::{Error, Result};
 use crate::kinematics::Data;
@@ -15,6 +19,9 @@ pub struct SceneShape {
     pub pose: Isometry3<f64>,
     /// Written to the label image where this shape is the nearest hit; >= 0.
     pub label: i32,
+    /// For a mesh, its ray BVH (same frame as `shape`, built at load), cast
+    /// instead of parry's; `None` casts `shape` with parry.
+    pub mesh: Option<Arc<RayMesh>>,
 }
 
 /// A posed set of shapes.
@@ -47,7 +54,12 @@ impl Scene {
                 "scene label must be >= 0, got {label}"
             )));
         }
-        self.shapes.push(SceneShape { shape, pose, label });
+        self.shapes.push(SceneShape {
+            shape,
+            pose,
+            label,
+            mesh: None,
+        });
         Ok(())
     }
 }
@@ -76,6 +88,7 @@ impl HandScene {
                     shape: s.shape.clone(),
                     pose: s.origin,
                     label: i as i32,
+                    mesh: s.ray_mesh.clone(),
                 });
                 attach.push((i, s.origin));
             }
