@@ -55,10 +55,10 @@ impl F4 {
     fn min(self, o: Self) -> Self {
         lanes!(self, o, |x, y| if x < y { x } else { y })
     }
-    /// `self[i] <= o[i]` as bits 0-3.
+    /// `self[i] <= o[i]` as 1.0, else 0.0.
     #[inline(always)]
-    fn le_mask(self, o: Self) -> u32 {
-        (0..4).fold(0, |m, i| m | (u32::from(self.0[i] <= o.0[i]) << i))
+    fn le(self, o: Self) -> Self {
+        lanes!(self, o, |x, y| if x <= y { 1.0 } else { 0.0 })
     }
 }
 
@@ -151,56 +151,67 @@ impl RayMesh {
         let mut best = max;
         let mut found = false;
         let stack = &mut *stack.0;
-        stack[0] = (self.root, 0.0);
+        stack[0] = key(0.0, self.root);
         let mut top = 1;
         while top > 0 {
             top -= 1;
-            let (code, tnear) = stack[top];
-            if tnear > best * MARGIN {
+            let entry = stack[top];
+            let code = entry as u32;
+            if f32::from_bits((entry >> 32) as u32) > best * MARGIN {
                 continue;
             }
             if code & LEAF != 0 {
-                if let Some(t) = hit_block(&self.blocks[(code & !LEAF) as usize], &o, &d, best) {
+                let t = hit_block(&self.blocks[(code & !LEAF) as usize], &o, &d);
+                if t < best {
                     best = t;
                     found = true;
                 }
                 continue;
             }
             let node = &self.nodes[code as usize];
-            let (t0, mut mask) = ray.enter(node, best);
-            // Push the hit children farthest first, so that the nearest pops next.
-            let base = top;
-            while mask != 0 {
-                let i = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                let entry = (node.child[i], t0.0[i]);
-                let mut j = top;
-                while j > base && stack[j - 1].1 < entry.1 {
-                    stack[j] = stack[j - 1];
-                    j -= 1;
-                }
-                stack[j] = entry;
-                top += 1;
+            let (t0, hit) = ray.enter(node, best);
+            // Children entered sort first, nearest first (t0 >= 0, so its
+            // bits order like it); the rest sort last as u32::MAX.
+            let mut k: [u64; 4] = std::array::from_fn(|i| {
+                let t = if hit.0[i] != 0.0 { t0.0[i].to_bits() } else { u32::MAX };
+                (u64::from(t) << 32) | u64::from(node.child[i])
+            });
+            for (i, j) in [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)] {
+                let (lo, hi) = (k[i].min(k[j]), k[i].max(k[j]));
+                k[i] = lo;
+                k[j] = hi;
+            }
+            // Farthest first, so that the nearest pops next; a write past
+            // the entered ones is overwritten by the next push.
+            for &e in k.iter().rev() {
+                stack[top] = e;
+                top += usize::from(e >> 32 != u64::from(u32::MAX));
             }
         }
         found.then_some(best)
     }
 }
 
+/// A stack entry: entry distance (bits, high) and child code (low).
+#[inline(always)]
+fn key(t: f32, code: u32) -> u64 {
+    (u64::from(t.to_bits()) << 32) | u64::from(code)
+}
+
 /// Traversal scratch for [`RayMesh::cast`], allocated once per workspace.
-pub struct Stack(Box<[(u32, f32); STACK]>);
+pub struct Stack(Box<[u64; STACK]>);
 
 impl Default for Stack {
     fn default() -> Self {
-        Stack(Box::new([(0, 0.0); STACK]))
+        Stack(Box::new([0; STACK]))
     }
 }
 
 impl BoxRay {
     /// Entry distances into a node's four boxes and which of them the ray
-    /// enters within `[0, best]` (bits 0-3).
+    /// enters within `[0, best]` (lanes 1.0, others 0.0).
     #[inline(always)]
-    fn enter(&self, node: &Node, best: f32) -> (F4, u32) {
+    fn enter(&self, node: &Node, best: f32) -> (F4, F4) {
         let b = &node.bounds;
         let slab = |k: usize, bound: usize| b[bound].sub(self.org[k]).mul(self.inv[k]);
         let far = |k: usize| if self.near[k] < 3 { k + 3 } else { k };
@@ -210,13 +221,13 @@ impl BoxRay {
         let t1 = slab(0, far(0))
             .min(slab(1, far(1)))
             .min(slab(2, far(2)).min(F4::splat(best)));
-        (t0, t0.le_mask(t1.mul(F4::splat(MARGIN))))
+        (t0, t0.le(t1.mul(F4::splat(MARGIN))))
     }
 }
 
-/// Nearest hit `t < best` among a block's triangles, by parry's arithmetic.
+/// Nearest hit among a block's triangles by parry's arithmetic, or +inf.
 #[inline(always)]
-fn hit_block(b: &Block, o: &[F4; 3], d: &[F4; 3], best: f32) -> Option<f32> {
+fn hit_block(b: &Block, o: &[F4; 3], d: &[F4; 3]) -> f32 {
     let dn = dot(&b.n, d);
     let ap = [o[0].sub(b.a[0]), o[1].sub(b.a[1]), o[2].sub(b.a[2])];
     let t = dot(&ap, &b.n);
@@ -227,9 +238,7 @@ fn hit_block(b: &Block, o: &[F4; 3], d: &[F4; 3], best: f32) -> Option<f32> {
         d[0].mul(ap[1]).sub(ap[0].mul(d[1])).neg(),
     ];
     let (ace, abe) = (dot(&b.ac, &e), dot(&b.ab, &e));
-    let mut out = None;
-    let mut best = best;
-    for i in 0..WIDTH {
+    let toi: [f32; WIDTH] = std::array::from_fn(|i| {
         let (dn, t) = (dn.0[i], t.0[i]);
         let (v, w) = if t < 0.0 {
             (-ace.0[i], abe.0[i])
@@ -237,6 +246,7 @@ fn hit_block(b: &Block, o: &[F4; 3], d: &[F4; 3], best: f32) -> Option<f32> {
             (ace.0[i], -abe.0[i])
         };
         let da = dn.abs();
+        // parry's rejections, in its order of logic (NaN passes them).
         let miss = dn == 0.0
             || (t < 0.0 && dn < 0.0)
             || (t > 0.0 && dn > 0.0)
@@ -244,14 +254,13 @@ fn hit_block(b: &Block, o: &[F4; 3], d: &[F4; 3], best: f32) -> Option<f32> {
             || v > da
             || w < 0.0
             || v + w > da;
-        if miss {
-            continue;
-        }
         let toi = t.abs() * (1.0 / da);
-        if toi < best {
-            best = toi;
-            out = Some(toi);
+        // NaN never wins a comparison with the best so far, like parry's.
+        if miss || toi.is_nan() {
+            f32::INFINITY
+        } else {
+            toi
         }
-    }
-    out
+    });
+    toi[0].min(toi[1]).min(toi[2].min(toi[3]))
 }
