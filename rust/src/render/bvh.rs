@@ -9,63 +9,17 @@
 //! bounds, a rounding margin on the far distance): they never drop a
 //! triangle that the ray hits, so the nearest hit equals a brute-force
 //! search over all triangles.
-use parry3d::math::Vec3;
+use parry3d::math::{Vec3, Vec4};
 
-/// Four f32 lanes; element-wise loops that LLVM turns into SSE/NEON.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-#[repr(C, align(16))]
-pub(super) struct F4(pub(super) [f32; 4]);
-
-macro_rules! lanes {
-    ($a:expr, $b:expr, |$x:ident, $y:ident| $e:expr) => {{
-        let (a, b) = ($a.0, $b.0);
-        F4(std::array::from_fn(|i| {
-            let ($x, $y) = (a[i], b[i]);
-            $e
-        }))
-    }};
-}
-
-impl F4 {
-    #[inline(always)]
-    fn splat(v: f32) -> Self {
-        F4([v; 4])
-    }
-    #[inline(always)]
-    fn add(self, o: Self) -> Self {
-        lanes!(self, o, |x, y| x + y)
-    }
-    #[inline(always)]
-    fn sub(self, o: Self) -> Self {
-        lanes!(self, o, |x, y| x - y)
-    }
-    #[inline(always)]
-    fn mul(self, o: Self) -> Self {
-        lanes!(self, o, |x, y| x * y)
-    }
-    #[inline(always)]
-    fn neg(self) -> Self {
-        F4(self.0.map(|x| -x))
-    }
-    #[inline(always)]
-    fn max(self, o: Self) -> Self {
-        lanes!(self, o, |x, y| if x > y { x } else { y })
-    }
-    #[inline(always)]
-    fn min(self, o: Self) -> Self {
-        lanes!(self, o, |x, y| if x < y { x } else { y })
-    }
-    /// `self[i] <= o[i]` as 1.0, else 0.0.
-    #[inline(always)]
-    fn le(self, o: Self) -> Self {
-        lanes!(self, o, |x, y| if x <= y { 1.0 } else { 0.0 })
-    }
-}
+/// Four f32 lanes (four triangles, or a node's four children): glam's
+/// `Vec4`, SSE2 on x86-64 and NEON on aarch64. Lane-wise IEEE arithmetic
+/// without fused multiply-adds, so each lane rounds like scalar code.
+pub(super) type F4 = Vec4;
 
 /// Dot product of SoA vectors, in glam's order: (x x' + y y') + z z'.
 #[inline(always)]
 fn dot(a: &[F4; 3], b: &[F4; 3]) -> F4 {
-    a[0].mul(b[0]).add(a[1].mul(b[1])).add(a[2].mul(b[2]))
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 /// Four triangles: corner `a`, edges `ab`, `ac` and normal `ab x ac`, SoA.
@@ -114,6 +68,7 @@ struct BoxRay {
     org: [F4; 3],
     inv: [F4; 3],
     near: [usize; 3],
+    far: [usize; 3],
 }
 
 impl RayMesh {
@@ -139,64 +94,94 @@ impl RayMesh {
             return None;
         }
         // A zero component would make 0 * inf a NaN in the slab test.
-        let safe = |d: f32| if d.abs() < 1e-30 { 1e-30f32.copysign(d) } else { d };
+        let safe = |d: f32| {
+            if d.abs() < 1e-30 {
+                1e-30f32.copysign(d)
+            } else {
+                d
+            }
+        };
         let inv = [1.0 / safe(dir.x), 1.0 / safe(dir.y), 1.0 / safe(dir.z)];
         let ray = BoxRay {
             org: [origin.x, origin.y, origin.z].map(F4::splat),
             inv: inv.map(F4::splat),
             near: [0, 1, 2].map(|k| if inv[k] < 0.0 { 3 + k } else { k }),
+            far: [0, 1, 2].map(|k| if inv[k] < 0.0 { k } else { 3 + k }),
         };
         let o = [origin.x, origin.y, origin.z].map(F4::splat);
         let d = [dir.x, dir.y, dir.z].map(F4::splat);
         let mut best = max;
         let mut found = false;
         let stack = &mut *stack.0;
-        stack[0] = key(0.0, self.root);
-        let mut top = 1;
-        while top > 0 {
-            top -= 1;
-            let entry = stack[top];
-            let code = entry as u32;
-            if f32::from_bits((entry >> 32) as u32) > best * MARGIN {
-                continue;
-            }
+        let mut top = 0;
+        let mut code = self.root;
+        loop {
             if code & LEAF != 0 {
                 let t = hit_block(&self.blocks[(code & !LEAF) as usize], &o, &d);
                 if t < best {
                     best = t;
                     found = true;
                 }
-                continue;
+            } else {
+                let node = &self.nodes[code as usize];
+                let (t0, mut hit) = ray.enter(node, best);
+                if hit != 0 {
+                    let first = hit.trailing_zeros() as usize;
+                    hit &= hit - 1;
+                    if hit == 0 {
+                        // One child entered: descend without the stack.
+                        code = node.child[first];
+                        continue;
+                    }
+                    // Several: sort them (misses last, as NO_KEY), go on with
+                    // the nearest, push the rest farthest first.
+                    let t0 = t0.to_array();
+                    let mut k: [u64; 4] = std::array::from_fn(|i| {
+                        if (hit | 1 << first) >> i & 1 != 0 {
+                            key(t0[i], node.child[i])
+                        } else {
+                            NO_KEY
+                        }
+                    });
+                    for (i, j) in [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)] {
+                        let (lo, hi) = (k[i].min(k[j]), k[i].max(k[j]));
+                        k[i] = lo;
+                        k[j] = hi;
+                    }
+                    // A write past the entered ones is overwritten next.
+                    for &e in k[1..].iter().rev() {
+                        stack[top] = e;
+                        top += usize::from(e != NO_KEY);
+                    }
+                    code = k[0] as u32;
+                    continue;
+                }
             }
-            let node = &self.nodes[code as usize];
-            let (t0, hit) = ray.enter(node, best);
-            // Children entered sort first, nearest first (t0 >= 0, so its
-            // bits order like it); the rest sort last as u32::MAX.
-            let mut k: [u64; 4] = std::array::from_fn(|i| {
-                let t = if hit.0[i] != 0.0 { t0.0[i].to_bits() } else { u32::MAX };
-                (u64::from(t) << 32) | u64::from(node.child[i])
-            });
-            for (i, j) in [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)] {
-                let (lo, hi) = (k[i].min(k[j]), k[i].max(k[j]));
-                k[i] = lo;
-                k[j] = hi;
-            }
-            // Farthest first, so that the nearest pops next; a write past
-            // the entered ones is overwritten by the next push.
-            for &e in k.iter().rev() {
-                stack[top] = e;
-                top += usize::from(e >> 32 != u64::from(u32::MAX));
+            // Next from the stack, skipping boxes entered beyond the best hit.
+            loop {
+                if top == 0 {
+                    return found.then_some(best);
+                }
+                top -= 1;
+                let e = stack[top];
+                if f32::from_bits((e >> 32) as u32) <= best * MARGIN {
+                    code = e as u32;
+                    break;
+                }
             }
         }
-        found.then_some(best)
     }
 }
 
-/// A stack entry: entry distance (bits, high) and child code (low).
+/// A stack entry: entry distance (f32 bits of a t >= 0, -0 made 0, so
+/// that they order like it; high) and child code (low).
 #[inline(always)]
 fn key(t: f32, code: u32) -> u64 {
-    (u64::from(t.to_bits()) << 32) | u64::from(code)
+    (u64::from(t.to_bits() & 0x7fff_ffff) << 32) | u64::from(code)
 }
+
+/// Sorts after every entry (no distance has all bits set).
+const NO_KEY: u64 = u64::MAX;
 
 /// Traversal scratch for [`RayMesh::cast`], allocated once per workspace.
 pub struct Stack(Box<[u64; STACK]>);
@@ -209,19 +194,19 @@ impl Default for Stack {
 
 impl BoxRay {
     /// Entry distances into a node's four boxes and which of them the ray
-    /// enters within `[0, best]` (lanes 1.0, others 0.0).
+    /// enters within `[0, best]` (bits 0-3; never an empty child's).
     #[inline(always)]
-    fn enter(&self, node: &Node, best: f32) -> (F4, F4) {
+    fn enter(&self, node: &Node, best: f32) -> (F4, u32) {
         let b = &node.bounds;
-        let slab = |k: usize, bound: usize| b[bound].sub(self.org[k]).mul(self.inv[k]);
-        let far = |k: usize| if self.near[k] < 3 { k + 3 } else { k };
-        let t0 = slab(0, self.near[0])
-            .max(slab(1, self.near[1]))
-            .max(slab(2, self.near[2]).max(F4::splat(0.0)));
-        let t1 = slab(0, far(0))
-            .min(slab(1, far(1)))
-            .min(slab(2, far(2)).min(F4::splat(best)));
-        (t0, t0.le(t1.mul(F4::splat(MARGIN))))
+        let slab = |k: usize, bound: usize| (b[bound] - self.org[k]) * self.inv[k];
+        let (n, f) = (self.near, self.far);
+        let t0 = slab(0, n[0])
+            .max(slab(1, n[1]))
+            .max(slab(2, n[2]).max(F4::ZERO));
+        let t1 = slab(0, f[0])
+            .min(slab(1, f[1]))
+            .min(slab(2, f[2]).min(F4::splat(best)));
+        (t0, t0.cmple(t1 * MARGIN).bitmask())
     }
 }
 
@@ -229,38 +214,32 @@ impl BoxRay {
 #[inline(always)]
 fn hit_block(b: &Block, o: &[F4; 3], d: &[F4; 3]) -> f32 {
     let dn = dot(&b.n, d);
-    let ap = [o[0].sub(b.a[0]), o[1].sub(b.a[1]), o[2].sub(b.a[2])];
+    let ap = [o[0] - b.a[0], o[1] - b.a[1], o[2] - b.a[2]];
     let t = dot(&ap, &b.n);
     // e = -(dir x ap), with glam's cross.
     let e = [
-        d[1].mul(ap[2]).sub(ap[1].mul(d[2])).neg(),
-        d[2].mul(ap[0]).sub(ap[2].mul(d[0])).neg(),
-        d[0].mul(ap[1]).sub(ap[0].mul(d[1])).neg(),
+        -(d[1] * ap[2] - ap[1] * d[2]),
+        -(d[2] * ap[0] - ap[2] * d[0]),
+        -(d[0] * ap[1] - ap[0] * d[1]),
     ];
     let (ace, abe) = (dot(&b.ac, &e), dot(&b.ab, &e));
-    let toi: [f32; WIDTH] = std::array::from_fn(|i| {
-        let (dn, t) = (dn.0[i], t.0[i]);
-        let (v, w) = if t < 0.0 {
-            (-ace.0[i], abe.0[i])
-        } else {
-            (ace.0[i], -abe.0[i])
-        };
-        let da = dn.abs();
-        // parry's rejections, in its order of logic (NaN passes them).
-        let miss = dn == 0.0
-            || (t < 0.0 && dn < 0.0)
-            || (t > 0.0 && dn > 0.0)
-            || v < 0.0
-            || v > da
-            || w < 0.0
-            || v + w > da;
-        let toi = t.abs() * (1.0 / da);
-        // NaN never wins a comparison with the best so far, like parry's.
-        if miss || toi.is_nan() {
-            f32::INFINITY
-        } else {
-            toi
-        }
-    });
-    toi[0].min(toi[1]).min(toi[2].min(toi[3]))
+    let zero = F4::ZERO;
+    // parry negates v or w by the side the ray comes from; times -1 is the
+    // same exact negation.
+    let neg = t.cmplt(zero);
+    let sign = F4::select(neg, F4::NEG_ONE, F4::ONE);
+    let (v, w) = (ace * sign, abe * -sign);
+    let da = dn.abs();
+    // parry's rejections (a NaN passes them, as there).
+    let miss = dn.cmpeq(zero)
+        | (neg & dn.cmplt(zero))
+        | (t.cmpgt(zero) & dn.cmpgt(zero))
+        | v.cmplt(zero)
+        | v.cmpgt(da)
+        | w.cmplt(zero)
+        | (v + w).cmpgt(da);
+    let toi = t.abs() * (F4::ONE / da);
+    // Only finite hits count; a NaN never beats the best so far there either.
+    let ok = !miss & toi.cmplt(F4::INFINITY);
+    F4::select(ok, toi, F4::INFINITY).min_element()
 }

@@ -93,7 +93,10 @@ impl Builder<'_> {
         if count <= WIDTH {
             return node;
         }
-        let mid = match (depth < SAH_DEPTH).then(|| self.sah(start, count)).flatten() {
+        let mid = match (depth < SAH_DEPTH)
+            .then(|| self.sah(start, count))
+            .flatten()
+        {
             Some(m) => m,
             None => self.median(start, count),
         };
@@ -208,8 +211,14 @@ impl Builder<'_> {
             bounds: Default::default(),
             child: [EMPTY; 4],
         });
-        let mut bounds = [[f32::INFINITY; 4], [f32::INFINITY; 4], [f32::INFINITY; 4],
-            [f32::NEG_INFINITY; 4], [f32::NEG_INFINITY; 4], [f32::NEG_INFINITY; 4]];
+        let mut bounds = [
+            [f32::INFINITY; 4],
+            [f32::INFINITY; 4],
+            [f32::INFINITY; 4],
+            [f32::NEG_INFINITY; 4],
+            [f32::NEG_INFINITY; 4],
+            [f32::NEG_INFINITY; 4],
+        ];
         let mut child = [EMPTY; 4];
         for (j, &k) in kids.iter().enumerate() {
             let a = pad(self.nodes[k].bounds);
@@ -220,7 +229,7 @@ impl Builder<'_> {
             child[j] = self.collapse(k, out);
         }
         let n = &mut out.nodes[index];
-        n.bounds = bounds.map(F4);
+        n.bounds = bounds.map(F4::from_array);
         n.child = child;
         index as u32
     }
@@ -234,10 +243,10 @@ impl Builder<'_> {
             let (ab, ac) = (b - a, c - a);
             let n = ab.cross(ac);
             for k in 0..3 {
-                block.a[k].0[lane] = a[k];
-                block.ab[k].0[lane] = ab[k];
-                block.ac[k].0[lane] = ac[k];
-                block.n[k].0[lane] = n[k];
+                block.a[k][lane] = a[k];
+                block.ab[k][lane] = ab[k];
+                block.ac[k][lane] = ac[k];
+                block.n[k][lane] = n[k];
             }
         }
         out.blocks.push(block);

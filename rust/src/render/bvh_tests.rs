@@ -26,7 +26,11 @@ fn soup(seed: u64) -> (Vec<Vec3>, Vec<[u32; 3]>) {
                 std::f32::consts::TAU * j as f32 / cols as f32,
             );
             let r = 0.03 * (1.0 + 0.2 * (3.0 * ph).sin() * th.sin());
-            v.push(Vec3::new(r * th.sin() * ph.cos(), r * th.sin() * ph.sin(), r * th.cos()));
+            v.push(Vec3::new(
+                r * th.sin() * ph.cos(),
+                r * th.sin() * ph.sin(),
+                r * th.cos(),
+            ));
         }
     }
     for i in 0..rows {
@@ -103,13 +107,24 @@ fn tiny_and_empty_meshes() {
     let mut st = Stack::default();
     let v = vec![Vec3::ZERO, Vec3::X, Vec3::Y];
     let one = RayMesh::new(&v, &[[0, 1, 2]]);
-    let t = one.cast(Vec3::new(0.2, 0.2, -1.0), Vec3::Z, 10.0, &mut st).unwrap();
+    let t = one
+        .cast(Vec3::new(0.2, 0.2, -1.0), Vec3::Z, 10.0, &mut st)
+        .unwrap();
     assert_eq!(t, 1.0);
-    assert_eq!(one.cast(Vec3::new(0.2, 0.2, 1.0), Vec3::Z, 10.0, &mut st), None);
-    assert_eq!(one.cast(Vec3::new(0.2, 0.2, -1.0), Vec3::Z, 0.5, &mut st), None);
+    assert_eq!(
+        one.cast(Vec3::new(0.2, 0.2, 1.0), Vec3::Z, 10.0, &mut st),
+        None
+    );
+    assert_eq!(
+        one.cast(Vec3::new(0.2, 0.2, -1.0), Vec3::Z, 0.5, &mut st),
+        None
+    );
     let none = RayMesh::new(&v, &[]);
     assert_eq!(none.cast(Vec3::ZERO, Vec3::Z, 1.0, &mut st), None);
     // Degenerate triangles are never hit.
     let flat = RayMesh::new(&[Vec3::ZERO, Vec3::X, Vec3::X * 2.0], &[[0, 1, 2]]);
-    assert_eq!(flat.cast(Vec3::new(0.5, 0.0, -1.0), Vec3::Z, 10.0, &mut st), None);
+    assert_eq!(
+        flat.cast(Vec3::new(0.5, 0.0, -1.0), Vec3::Z, 10.0, &mut st),
+        None
+    );
 }
