@@ -133,11 +133,24 @@ impl RayMesh {
                         code = node.child[first];
                         continue;
                     }
-                    // Several: sort them (misses last, as NO_KEY), go on with
-                    // the nearest, push the rest farthest first.
                     let t0 = t0.to_array();
+                    let second = hit.trailing_zeros() as usize;
+                    hit &= hit - 1;
+                    if hit == 0 {
+                        // Two (the common case): on with the nearer.
+                        let (a, b) = (
+                            key(t0[first], node.child[first]),
+                            key(t0[second], node.child[second]),
+                        );
+                        stack[top] = a.max(b);
+                        top += 1;
+                        code = a.min(b) as u32;
+                        continue;
+                    }
+                    // More: sort them (misses last, as NO_KEY), go on with
+                    // the nearest, push the rest farthest first.
                     let mut k: [u64; 4] = std::array::from_fn(|i| {
-                        if (hit | 1 << first) >> i & 1 != 0 {
+                        if (hit | 1 << first | 1 << second) >> i & 1 != 0 {
                             key(t0[i], node.child[i])
                         } else {
                             NO_KEY
