@@ -60,6 +60,9 @@ pub struct RayMesh {
     /// Code of the root: a node, or a leaf for a mesh of at most four triangles.
     pub(super) root: u32,
     pub(super) triangles: usize,
+    /// Padded boxes two levels down (at most 16), which cover every
+    /// triangle: what the renderer projects to find the pixels to cast.
+    pub(super) cover: Vec<[Vec3; 2]>,
 }
 
 /// A ray prepared for box tests: origin, unit direction, inverse direction
@@ -83,6 +86,11 @@ impl RayMesh {
 
     pub fn triangles(&self) -> usize {
         self.triangles
+    }
+
+    /// Boxes (lo, hi) that together hold every triangle, at most 16.
+    pub fn cover(&self) -> &[[Vec3; 2]] {
+        &self.cover
     }
 
     /// Nearest crossing `t < max` of the ray `origin + t dir` (unit `dir`)

@@ -63,10 +63,31 @@ pub fn build(tris: &[[Vec3; 3]]) -> RayMesh {
         blocks: Vec::new(),
         root: EMPTY,
         triangles: tris.len(),
+        cover: Vec::new(),
     };
     if !tris.is_empty() {
         let root = b.split(0, tris.len(), 0);
         out.root = b.collapse(root, &mut out);
+        out.cover = cover(&out, out.root, 2, pad(b.nodes[root].bounds));
+    }
+    out
+}
+
+/// The boxes `levels` below `code` (its own, `bounds`, at a leaf).
+fn cover(mesh: &RayMesh, code: u32, levels: usize, bounds: Aabb) -> Vec<[Vec3; 2]> {
+    if levels == 0 || code & LEAF != 0 {
+        return vec![[bounds.lo, bounds.hi]];
+    }
+    let node = &mesh.nodes[code as usize];
+    let mut out = Vec::new();
+    for j in 0..4 {
+        if node.child[j] == EMPTY {
+            continue;
+        }
+        let b = &node.bounds;
+        let lo = Vec3::new(b[0][j], b[1][j], b[2][j]);
+        let hi = Vec3::new(b[3][j], b[4][j], b[5][j]);
+        out.extend(cover(mesh, node.child[j], levels - 1, Aabb { lo, hi }));
     }
     out
 }

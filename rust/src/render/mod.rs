@@ -8,6 +8,7 @@ pub mod batch;
 pub mod bvh;
 mod bvh_build;
 pub mod camera;
+mod meshes;
 pub mod raster;
 pub mod rays;
 pub mod scene;

@@ -9,7 +9,6 @@ use parry3d::math::Vec3;
 use parry3d::query::Ray;
 use parry3d::shape::Shape;
 
-use super::bvh::Stack;
 use super::rays::Caster;
 
 use super::camera::Camera;
@@ -30,9 +29,13 @@ pub struct Rect {
 /// lower bound of its z-depth, or `None` if no ray can hit it: the
 /// projection of the shape's local AABB corners.
 pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Option<(Rect, f64)> {
-    let k = &cam.intrinsics;
     let aabb = shape.compute_local_aabb();
-    let (lo, hi) = (aabb.mins, aabb.maxs);
+    box_rect(aabb.mins, aabb.maxs, rel, cam)
+}
+
+/// [`screen_rect`] of the box `lo..hi` in a frame posed at `rel`.
+pub fn box_rect(lo: Vec3, hi: Vec3, rel: &Isometry3<f64>, cam: &Camera) -> Option<(Rect, f64)> {
+    let k = &cam.intrinsics;
     let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     let (mut zmin, mut zmax) = (f64::MAX, f64::MIN);
     for i in 0..8 {
@@ -88,12 +91,42 @@ pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Opt
     Some((r, zmin))
 }
 
+/// One shape's pixel rays, in the shape's frame: origin fixed, direction
+/// affine in (u, v) with camera z 1, so that time of impact along it is
+/// the z-depth.
+pub struct Pixels {
+    pub origin: Vec3,
+    pub du: Vec3,
+    pub dv: Vec3,
+    pub d0: Vec3,
+    pub near: f32,
+    pub far: f32,
+    pub width: usize,
+}
+
+impl Pixels {
+    /// Pixel (u, v)'s ray from the near plane: origin, unit direction (parry's
+    /// GJK casts of hulls assume unit directions) and 1 / |z-scaled direction|.
+    /// `row`: [`Self::row`] of the pixel's row v.
+    #[inline(always)]
+    pub fn ray(&self, row: Vec3, u: usize) -> (Vec3, Vec3, f32) {
+        let dir = row + self.du * u as f32;
+        let inv_len = dir.length_recip();
+        (self.origin + dir * self.near, dir * inv_len, inv_len)
+    }
+
+    #[inline(always)]
+    pub fn row(&self, v: usize) -> Vec3 {
+        self.d0 + self.dv * v as f32
+    }
+}
+
 /// Reusable per-thread scratch for [`render_with`]: the shapes in view,
-/// nearest first.
+/// nearest first, and the mesh pass's.
 #[derive(Default)]
 pub struct Workspace {
     visible: Vec<(f32, usize, Rect)>,
-    stack: Stack,
+    mesh: super::meshes::Scratch,
 }
 
 /// Renders `scene` from `cam` into `depth` (metres, 0 = no hit) and, if
@@ -155,36 +188,37 @@ pub fn render_with(
         .fold(1.0, f64::max) as f32;
     for &(zmin, i, r) in &ws.visible {
         let s = &scene.shapes[i];
-        // Shape-local rays: origin fixed, direction affine in (u, v) with
-        // camera z 1, so time of impact along it is the z-depth.
-        let p = to_parry_pose(&(world_to_cam * s.pose));
+        let rel = world_to_cam * s.pose;
+        let p = to_parry_pose(&rel);
         let inv = p.rotation.inverse();
         let origin = p.inverse_transform_point(Vec3::ZERO);
-        let du = inv * Vec3::new((1.0 / k.fx) as f32, 0.0, 0.0);
-        let dv = inv * Vec3::new(0.0, (1.0 / k.fy) as f32, 0.0);
-        let d0 = inv * Vec3::new((-k.cx / k.fx) as f32, (-k.cy / k.fy) as f32, 1.0);
-        let caster = match s.mesh.as_deref() {
-            Some(m) => Caster::Mesh(m),
-            None => {
-                // Exact fast paths need every ray origin (on the near plane) outside.
-                let outside = s.shape.distance_to_local_point(origin, true) > near * reach + 1e-4;
-                Caster::new(&*s.shape, outside)
-            }
+        let px = Pixels {
+            origin,
+            du: inv * Vec3::new((1.0 / k.fx) as f32, 0.0, 0.0),
+            dv: inv * Vec3::new(0.0, (1.0 / k.fy) as f32, 0.0),
+            d0: inv * Vec3::new((-k.cx / k.fx) as f32, (-k.cy / k.fy) as f32, 1.0),
+            near,
+            far,
+            width: k.width,
         };
+        if let Some(m) = s.mesh.as_deref() {
+            let l = labels.as_deref_mut().map(|l| (l, s.label));
+            super::meshes::draw(m, &mut ws.mesh, &px, (&rel, cam), r, zmin, depth, l);
+            continue;
+        }
+        // Exact fast paths need every ray origin (on the near plane) outside.
+        let outside = s.shape.distance_to_local_point(origin, true) > near * reach + 1e-4;
+        let caster = Caster::new(&*s.shape, outside);
         for v in r.v0..=r.v1 {
-            let row = d0 + dv * v as f32;
-            let base = v * k.width;
+            let (base, row) = (v * k.width, px.row(v));
             for u in r.u0..=r.u1 {
                 let idx = base + u;
                 let current = if depth[idx] > 0.0 { depth[idx] } else { far };
                 if current <= zmin {
                     continue;
                 }
-                let dir = row + du * u as f32;
-                // Unit directions: parry's GJK casts (hulls) assume them.
-                let inv_len = dir.length_recip();
-                let ray = Ray::new(origin + dir * near, dir * inv_len);
-                if let Some(t) = caster.cast(&ray, (current - near) / inv_len, &mut ws.stack) {
+                let (org, dir, inv_len) = px.ray(row, u);
+                if let Some(t) = caster.cast(&Ray::new(org, dir), (current - near) / inv_len) {
                     let z = near + t * inv_len;
                     if z < current || depth[idx] == 0.0 {
                         depth[idx] = z;

@@ -1,17 +1,14 @@
 //! Ray-shape crossings: exact closed forms for capsules and cylinders (the
 //! hand's primitives; parry's capsule cast is robust but slow, its cylinder
-//! cast iterative), a [`RayMesh`] BVH for meshes (the same hits as parry's,
-//! faster), parry's `RayCast` for everything else.
+//! cast iterative), parry's `RayCast` for everything else (meshes with a
+//! [`super::RayMesh`] go through `meshes` instead).
 use parry3d::query::Ray;
 use parry3d::shape::{Capsule, Cylinder, Shape};
-
-use super::bvh::{RayMesh, Stack};
 
 /// How one shape is ray cast; rays have unit directions.
 pub enum Caster<'a> {
     Capsule(&'a Capsule),
     Cylinder(&'a Cylinder),
-    Mesh(&'a RayMesh),
     Parry(&'a dyn Shape),
 }
 
@@ -29,13 +26,11 @@ impl<'a> Caster<'a> {
     }
 
     /// First surface crossing along `ray` within `max`.
-    /// `stack`: scratch for mesh casts.
     #[inline]
-    pub fn cast(&self, ray: &Ray, max: f32, stack: &mut Stack) -> Option<f32> {
+    pub fn cast(&self, ray: &Ray, max: f32) -> Option<f32> {
         match self {
             Caster::Capsule(c) => capsule_entry(c, ray).filter(|t| (0.0..=max).contains(t)),
             Caster::Cylinder(c) => cylinder_crossing(c, ray, max),
-            Caster::Mesh(m) => m.cast(ray.origin, ray.dir, max, stack),
             Caster::Parry(s) => s.cast_local_ray(ray, max, false),
         }
     }

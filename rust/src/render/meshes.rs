@@ -1,0 +1,80 @@
+//! A mesh with a [`RayMesh`] drawn ray by ray, but only where it can be:
+//! over the union of the projected boxes two levels down its BVH (at most
+//! 16), row span by row span, rather than over the whole projected bound.
+use nalgebra::Isometry3;
+
+use super::bvh::{RayMesh, Stack};
+use super::camera::Camera;
+use super::raster::{box_rect, Pixels, Rect};
+
+/// Per-thread scratch: the traversal stack and the boxes' rectangles.
+#[derive(Default)]
+pub struct Scratch {
+    stack: Stack,
+    rects: Vec<Rect>,
+}
+
+/// Most spans per row: one per cover box.
+const SPANS: usize = 16;
+
+/// Draws `m` (posed at `view.0`, shape-to-camera) into `depth` (and labels,
+/// with its label) within `r`, skipping pixels already nearer than `zmin`.
+#[allow(clippy::too_many_arguments)]
+pub fn draw(
+    m: &RayMesh,
+    ws: &mut Scratch,
+    px: &Pixels,
+    view: (&Isometry3<f64>, &Camera),
+    r: Rect,
+    zmin: f32,
+    depth: &mut [f32],
+    mut labels: Option<(&mut [i32], i32)>,
+) {
+    ws.rects.clear();
+    for [lo, hi] in m.cover() {
+        if let Some((b, _)) = box_rect(*lo, *hi, view.0, view.1) {
+            ws.rects.push(b);
+        }
+    }
+    let (near, far) = (px.near, px.far);
+    let mut spans = [(0usize, 0usize); SPANS];
+    for v in r.v0..=r.v1 {
+        // This row's spans, sorted and merged.
+        let mut n = 0;
+        for b in ws.rects.iter().filter(|b| b.v0 <= v && v <= b.v1) {
+            let s = (b.u0.max(r.u0), b.u1.min(r.u1));
+            if s.0 > s.1 || n == SPANS {
+                continue;
+            }
+            let mut j = n;
+            while j > 0 && spans[j - 1].0 > s.0 {
+                spans[j] = spans[j - 1];
+                j -= 1;
+            }
+            spans[j] = s;
+            n += 1;
+        }
+        let (base, row) = (v * px.width, px.row(v));
+        let mut next = 0; // first column not yet drawn in this row
+        for &(a, b) in &spans[..n] {
+            for u in a.max(next)..=b {
+                let idx = base + u;
+                let current = if depth[idx] > 0.0 { depth[idx] } else { far };
+                if current <= zmin {
+                    continue;
+                }
+                let (org, dir, inv_len) = px.ray(row, u);
+                if let Some(t) = m.cast(org, dir, (current - near) / inv_len, &mut ws.stack) {
+                    let z = near + t * inv_len;
+                    if z < current || depth[idx] == 0.0 {
+                        depth[idx] = z;
+                        if let Some((l, label)) = labels.as_mut() {
+                            l[idx] = *label;
+                        }
+                    }
+                }
+            }
+            next = next.max(b + 1);
+        }
+    }
+}
