@@ -312,3 +312,95 @@ def test_bad_render_input_is_a_clear_error(hand):
         render_shapes([("sphere", [-1.0], np.eye(4), 0)], cam)
     with pytest.raises(ShadowmapError, match="pose"):
         render_shapes([("sphere", [0.1], np.full((4, 4), np.inf), 0)], cam)
+
+
+def _write_stl(path, tris):
+    """Binary STL of (T, 3, 3) corners."""
+    rec = np.zeros(len(tris), [("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+    rec["v"] = tris
+    with open(path, "wb") as f:
+        f.write(b"\0" * 80 + np.uint32(len(tris)).tobytes() + rec.tobytes())
+
+
+def _bumpy_sphere(r=0.03, rows=16, cols=24):
+    th = np.linspace(0, np.pi, rows + 1)[:, None]
+    ph = np.linspace(0, 2 * np.pi, cols, endpoint=False)[None, :]
+    rad = r * (1 + 0.25 * np.sin(3 * ph) * np.sin(th))
+    p = np.stack(
+        [rad * np.sin(th) * np.cos(ph), rad * np.sin(th) * np.sin(ph), rad * np.cos(th) + 0 * ph],
+        -1,
+    )
+    tris = []
+    for i in range(rows):
+        for j in range(cols):
+            a, b = p[i, j], p[i, (j + 1) % cols]
+            c, d = p[i + 1, j], p[i + 1, (j + 1) % cols]
+            tris += [(a, b, c), (b, d, c)]
+    return np.array(tris, np.float32)
+
+
+def test_mesh_render_matches_a_brute_force_ray_cast(tmp_path):
+    """A two-link model of STL meshes, posed: the BVH render against every
+    ray tested with every triangle (numpy), same silhouette, same depths."""
+    tris = _bumpy_sphere()
+    _write_stl(tmp_path / "s.stl", tris)
+    stl = tmp_path / "s.stl"
+    urdf = f"""<robot name="m">
+      <link name="a"><visual><origin xyz="0 0 0.02" rpy="0.3 0 0"/>
+        <geometry><mesh filename="{stl}"/></geometry></visual></link>
+      <link name="b"><visual><origin xyz="0 0 0.05" rpy="0 0.5 0"/>
+        <geometry><mesh filename="{stl}" scale="0.8 1.2 0.6"/></geometry></visual></link>
+      <joint name="j" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 0 0.03"/>
+        <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+    </robot>"""
+    hand = shadowmap.HandModel(urdf)
+    q = np.array([0.6])
+    pose = np.eye(4)
+    pose[:3, 3] = [0.0, 0.09, -0.27]
+    pose[:3, :3] = [[1, 0, 0], [0, 0.96, -0.28], [0, 0.28, 0.96]]
+    cam = small_cam(91, 71, 250.0, pose=pose)
+    depth, labels = hand.render_depth(q, cam, return_labels=True)
+
+    # Reference: corners in the camera frame, Moller-Trumbore per pixel.
+    poses = hand.link_poses(q, ["a", "b"])
+    origins = [((0, 0, 0.02), (0.3, 0, 0), (1, 1, 1)), ((0, 0, 0.05), (0, 0.5, 0), (0.8, 1.2, 0.6))]
+    world_to_cam = np.linalg.inv(cam.pose)
+    corners, owner = [], []
+    for link, (m, (xyz, rpy, s)) in enumerate(zip(poses, origins, strict=True)):
+        rot = (
+            cv2.Rodrigues(np.array([0.0, rpy[1], 0.0]))[0]
+            @ cv2.Rodrigues(np.array([rpy[0], 0.0, 0.0]))[0]
+        )
+        local = (tris.reshape(-1, 3) * np.float32(s)).astype(float) @ rot.T + xyz
+        cam_pts = (world_to_cam @ m @ np.c_[local, np.ones(len(local))].T).T[:, :3]
+        corners.append(cam_pts.reshape(-1, 3, 3))
+        owner += [link] * len(tris)
+    c = np.concatenate(corners)
+    owner = np.array(owner)
+    v, u = np.mgrid[0:71, 0:91]
+    d = np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones(u.shape)], -1).reshape(
+        -1, 3
+    )
+    e1, e2 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]
+    p = np.cross(d[:, None], e2[None])
+    det = (e1[None] * p).sum(-1)
+    inv = 1.0 / np.where(det == 0, np.inf, det)
+    s_ = -c[None, :, 0]  # ray origin (the camera centre) minus corner a
+    bu = (s_ * p).sum(-1) * inv
+    qv = np.cross(s_, e1[None])
+    bv = (d[:, None] * qv).sum(-1) * inv
+    t = (e2[None] * qv).sum(-1) * inv
+    ok = (bu >= 0) & (bv >= 0) & (bu + bv <= 1) & (t >= cam.near) & (det != 0)
+    t = np.where(ok, t, np.inf)
+    near = t.min(1)
+    ref = np.where(np.isfinite(near), near, 0).reshape(71, 91)
+    ref_label = np.where(np.isfinite(near), owner[t.argmin(1)], -1).reshape(71, 91)
+    # Rays within rounding of a triangle edge may go either way.
+    margin = np.minimum(np.minimum(bu, bv), 1 - bu - bv)
+    edge = (np.abs(np.where(np.isfinite(t), margin, 1)) < 1e-4).any(1).reshape(71, 91)
+    hit = ref > 0
+    assert hit.sum() > 1000 and (~hit).sum() > 1000 and edge.sum() < 0.05 * edge.size
+    assert np.array_equal((depth > 0)[~edge], hit[~edge])
+    both = (depth > 0) & hit
+    np.testing.assert_allclose(depth[both], ref[both], atol=2e-6, rtol=0)
+    assert np.array_equal(labels[both & ~edge], ref_label[both & ~edge])

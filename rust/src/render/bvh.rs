@@ -60,7 +60,7 @@ pub struct RayMesh {
     /// Code of the root: a node, or a leaf for a mesh of at most four triangles.
     pub(super) root: u32,
     pub(super) triangles: usize,
-    /// Padded boxes two levels down (at most 16), which cover every
+    /// The root's children's padded boxes (at most 4), which cover every
     /// triangle: what the renderer projects to find the pixels to cast.
     pub(super) cover: Vec<[Vec3; 2]>,
 }
@@ -88,7 +88,7 @@ impl RayMesh {
         self.triangles
     }
 
-    /// Boxes (lo, hi) that together hold every triangle, at most 16.
+    /// Boxes (lo, hi) that together hold every triangle, at most 4.
     pub fn cover(&self) -> &[[Vec3; 2]] {
         &self.cover
     }

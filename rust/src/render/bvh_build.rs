@@ -68,7 +68,7 @@ pub fn build(tris: &[[Vec3; 3]]) -> RayMesh {
     if !tris.is_empty() {
         let root = b.split(0, tris.len(), 0);
         out.root = b.collapse(root, &mut out);
-        out.cover = cover(&out, out.root, 2, pad(b.nodes[root].bounds));
+        out.cover = cover(&out, out.root, 1, pad(b.nodes[root].bounds));
     }
     out
 }

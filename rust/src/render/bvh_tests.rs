@@ -15,7 +15,7 @@ fn lcg(state: &mut u64) -> f32 {
 
 /// A closed, bumpy sphere (a grid in latitude/longitude) plus some loose
 /// random triangles, axis-aligned flat ones among them.
-fn soup(seed: u64) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+pub(super) fn soup(seed: u64) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     let mut s = seed;
     let (mut v, mut f) = (Vec::new(), Vec::new());
     let (rows, cols) = (24u32, 40u32);
@@ -127,4 +127,61 @@ fn tiny_and_empty_meshes() {
         flat.cast(Vec3::new(0.5, 0.0, -1.0), Vec3::Z, 10.0, &mut st),
         None
     );
+}
+
+/// Renders of meshes through their BVH equal parry's `TriMesh` renders
+/// (the same scene with `mesh: None`), pixel for pixel, from outside, from
+/// inside one mesh, with another mesh and a primitive in front.
+#[test]
+fn mesh_renders_equal_parry_renders() {
+    use std::sync::Arc;
+
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    use parry3d::shape::SharedShape;
+
+    use super::{render, Camera, Intrinsics, Scene, SceneShape};
+
+    let (v, f) = soup(3);
+    let shape = SharedShape::trimesh(v.clone(), f.clone()).unwrap();
+    let bvh = Arc::new(RayMesh::new(&v, &f));
+    let pose = |x: f64, y: f64, z: f64, a: f64| {
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a),
+        )
+    };
+    let mut fast = Scene::new();
+    for (i, p) in [pose(0.0, 0.0, 0.4, 0.3), pose(0.03, 0.01, 0.33, -1.0)]
+        .into_iter()
+        .enumerate()
+    {
+        fast.shapes.push(SceneShape {
+            shape: shape.clone(),
+            pose: p,
+            label: i as i32,
+            mesh: Some(bvh.clone()),
+        });
+    }
+    fast.push(SharedShape::ball(0.01), pose(-0.02, 0.0, 0.3, 0.0), 7)
+        .unwrap();
+    let mut slow = fast.clone();
+    slow.shapes.iter_mut().for_each(|s| s.mesh = None);
+    let k = Intrinsics::new(300.0, 300.0, 79.5, 59.5, 160, 120).unwrap();
+    let views = [
+        Isometry3::identity(),
+        pose(0.0, 0.0, 0.4, 0.0), // inside the first mesh
+        pose(0.4, 0.05, 0.4, -1.4),
+    ];
+    for (i, view) in views.into_iter().enumerate() {
+        let cam = Camera::new(k, view, 0.01, 3.0).unwrap();
+        let n = k.pixels();
+        let (mut da, mut la, mut db, mut lb) = (vec![0.0; n], vec![0; n], vec![0.0; n], vec![0; n]);
+        render(&fast, &cam, &mut da, Some(&mut la)).unwrap();
+        render(&slow, &cam, &mut db, Some(&mut lb)).unwrap();
+        let hit = da.iter().filter(|&&z| z > 0.0).count();
+        assert!(hit > n / 10, "view {i}: {hit} pixels hit");
+        let differ = (0..n).filter(|&j| da[j] != db[j] || la[j] != lb[j]).count();
+        // parry's own box tests may round a grazing ray away.
+        assert!(differ <= 2, "view {i}: {differ} pixels differ");
+    }
 }

@@ -1,6 +1,7 @@
 //! A mesh with a [`RayMesh`] drawn ray by ray, but only where it can be:
-//! over the union of the projected boxes two levels down its BVH (at most
-//! 16), row span by row span, rather than over the whole projected bound.
+//! over the union of the projected boxes of its BVH root's children (at
+//! most 4), row span by row span, rather than over the whole projected
+//! bound. (Two levels down, 16 boxes, measured slower: more projecting.)
 use nalgebra::Isometry3;
 
 use super::bvh::{RayMesh, Stack};
@@ -15,7 +16,7 @@ pub struct Scratch {
 }
 
 /// Most spans per row: one per cover box.
-const SPANS: usize = 16;
+const SPANS: usize = 4;
 
 /// Draws `m` (posed at `view.0`, shape-to-camera) into `depth` (and labels,
 /// with its label) within `r`, skipping pixels already nearer than `zmin`.
