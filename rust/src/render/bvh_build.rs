@@ -139,7 +139,7 @@ impl Builder<'_> {
         let mut best: Option<(f32, usize, usize)> = None;
         for axis in 0..3 {
             let (a, b) = (lo[axis], hi[axis]);
-            if !(b > a) {
+            if b <= a {
                 continue;
             }
             let scale = BINS as f32 / (b - a);
