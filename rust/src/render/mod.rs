@@ -1,4 +1,5 @@
-//! Depth rendering by parry ray casting: cameras, posed scenes, crops.
+//! Depth rendering by ray casting (parry, closed forms, and a BVH per mesh):
+//! cameras, posed scenes, crops.
 //!
 //! Conventions: cameras are OpenCV-style (x right, y down, z forward) with
 //! poses camera-to-root; images are row-major `height x width`; depth is the
