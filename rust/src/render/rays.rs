@@ -1,6 +1,7 @@
 //! Ray-shape crossings: exact closed forms for capsules and cylinders (the
 //! hand's primitives; parry's capsule cast is robust but slow, its cylinder
-//! cast iterative), parry's `RayCast` for everything else.
+//! cast iterative), parry's `RayCast` for everything else (meshes with a
+//! [`super::RayMesh`] go through `meshes` instead).
 use parry3d::query::Ray;
 use parry3d::shape::{Capsule, Cylinder, Shape};
 
