@@ -186,14 +186,14 @@ class Camera:
         cls,
         xyz: ArrayLike,
         rpy: ArrayLike,
-        fx: float = ...,  # 554.255
-        fy: float = ...,  # 554.255
-        cx: float = ...,  # 320.5
-        cy: float = ...,  # 240.5
-        width: int = 640,
-        height: int = 480,
-        near: float = ...,  # 0.05
-        far: float = ...,  # 3.0
+        fx: float | None = None,  # None: TeachNet's camera (spec.TEACHNET)
+        fy: float | None = None,
+        cx: float | None = None,
+        cy: float | None = None,
+        width: int | None = None,
+        height: int | None = None,
+        near: float | None = None,
+        far: float | None = None,
     ) -> Camera: ...
     @classmethod
     def from_opencv(

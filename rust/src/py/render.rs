@@ -96,25 +96,33 @@ impl Camera {
     }
 
     /// From a Gazebo-style pose: position `xyz`, fixed-axis `rpy`, looking along its +x.
+    /// Intrinsics and clip distances left out are TeachNet's (`Intrinsics::teachnet`).
     #[classmethod]
-    #[pyo3(signature = (xyz, rpy, fx=Real(554.255), fy=Real(554.255), cx=Real(320.5), cy=Real(240.5), width=640, height=480, near=Real(0.05), far=Real(3.0)))]
+    #[pyo3(signature = (xyz, rpy, fx=None, fy=None, cx=None, cy=None, width=None, height=None, near=None, far=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_gazebo(
         _cls: &Bound<'_, pyo3::types::PyType>,
         xyz: &Bound<'_, PyAny>,
         rpy: &Bound<'_, PyAny>,
-        fx: Real,
-        fy: Real,
-        cx: Real,
-        cy: Real,
-        width: i64,
-        height: i64,
-        near: Real,
-        far: Real,
+        fx: Option<Real>,
+        fy: Option<Real>,
+        cx: Option<Real>,
+        cy: Option<Real>,
+        width: Option<i64>,
+        height: Option<i64>,
+        near: Option<Real>,
+        far: Option<Real>,
     ) -> PyResult<Self> {
-        let k = intrinsics([fx, fy, cx, cy], width, height)?;
+        let t = r::Intrinsics::teachnet();
+        let (tn, tf) = r::Intrinsics::TEACHNET_CLIP;
+        let or = |v: Option<Real>, d: f64| v.unwrap_or(Real(d));
+        let k = intrinsics(
+            [or(fx, t.fx), or(fy, t.fy), or(cx, t.cx), or(cy, t.cy)],
+            width.unwrap_or(t.width as i64),
+            height.unwrap_or(t.height as i64),
+        )?;
         let (xyz, rpy) = (vec3(xyz, "xyz")?, vec3(rpy, "rpy")?);
-        let cam = r::Camera::from_gazebo(xyz, rpy, k, near.0, far.0);
+        let cam = r::Camera::from_gazebo(xyz, rpy, k, or(near, tn).0, or(far, tf).0);
         Ok(Camera {
             cam: cam.map_err(err)?,
         })

@@ -59,6 +59,7 @@ impl Intrinsics {
     }
 
     /// TeachNet's simulated depth camera (docs/reference.md section 3): 640x480, hfov 1.0472 rad.
+    /// The same numbers as `assets/cameras/teachnet.json` (a test checks).
     pub fn teachnet() -> Self {
         Intrinsics {
             fx: 554.255,
@@ -69,6 +70,9 @@ impl Intrinsics {
             height: 480,
         }
     }
+
+    /// TeachNet's near and far clip distances (m).
+    pub const TEACHNET_CLIP: (f64, f64) = (0.05, 3.0);
 
     pub fn pixels(&self) -> usize {
         self.width * self.height
@@ -221,6 +225,19 @@ pub fn rotation_from_matrix(r: &Matrix3<f64>, what: &str) -> Result<UnitQuaterni
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn teachnet_intrinsics_are_the_camera_file_s() {
+        let (t, (near, far)) = (Intrinsics::teachnet(), Intrinsics::TEACHNET_CLIP);
+        let json = crate::render::TEACHNET_VIEWS_JSON.replace(' ', "");
+        for (key, v) in [("fx", t.fx), ("fy", t.fy), ("cx", t.cx), ("cy", t.cy)] {
+            assert!(json.contains(&format!("\"{key}\":{v}")), "{key}");
+        }
+        assert!(json.contains(&format!("\"width\":{},\"height\":{}", t.width, t.height)));
+        assert!(json.contains(&format!("\"near\":{near},")));
+        assert!(json.contains(&format!("\"far\":{far:.1},")));
+    }
+
     use super::*;
     use approx::assert_relative_eq;
 
