@@ -24,6 +24,10 @@ __all__ = [
     "TEACHNET_VIEWS_JSON",
 ]
 
+class _Crop(TypedDict):
+    size: int
+    cube_mm: float
+
 class _Spec(TypedDict):
     """rust/src/spec.rs, read by shadowmap.spec."""
 
@@ -40,6 +44,7 @@ class _Spec(TypedDict):
     bighand_fingers: list[str]
     bighand_of_finger: list[list[int]]
     bighand_palm: list[int]
+    crop: _Crop
 
 SPEC: _Spec
 SHADOW_HAND_URDF: str
@@ -100,8 +105,8 @@ class HandModel:
         cameras: Camera | Sequence[Camera],
         *,
         crop: ArrayLike | None = None,
-        cube: float = ...,  # 0.25
-        size: int = 100,
+        cube: float | None = None,  # None: spec.CROP's cube, in m
+        size: int | None = None,
         return_labels: bool = False,
         units: Literal["m", "mm"] = "m",
     ) -> NDArray[Any] | tuple[NDArray[Any], NDArray[np.int32]]: ...
@@ -212,8 +217,8 @@ class Camera:
     def crop(
         self,
         center: ArrayLike,
-        cube: float = ...,  # 0.25
-        size: int = 100,
+        cube: float | None = None,  # None: spec.CROP's cube, in m
+        size: int | None = None,
     ) -> Camera: ...
     # Points at or behind the camera plane (z <= 0) raise ShadowmapError.
     def project(self, points: ArrayLike) -> NDArray[np.float64]: ...

@@ -125,7 +125,7 @@ class Crop(NamedTuple):
 
 
 #: The one crop definition: dataset builds, training and teleop all use it.
-CROP = Crop(size=100, cube_mm=250.0)
+CROP = Crop(size=int(_S["crop"]["size"]), cube_mm=float(_S["crop"]["cube_mm"]))
 
 
 class Pinhole(NamedTuple):

@@ -133,6 +133,12 @@ pub fn detect_shadow_prefix<'a>(names: impl Iterator<Item = &'a str> + Clone) ->
     all.then_some(first)
 }
 
+/// The hand crop (docs/reference.md section 5): a metric cube around the hand
+/// (DeepPrior++'s 250 mm) resampled to `CROP_SIZE` x `CROP_SIZE` pixels
+/// (TeachNet's input). Dataset builds, training and teleop all use it.
+pub const CROP_SIZE: usize = 100;
+pub const CROP_CUBE_MM: f64 = 250.0;
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -162,10 +162,16 @@ impl Camera {
 
     /// The virtual camera of a DeepPrior++ crop: `size` x `size` pixels covering
     /// the metric `cube` (m) around root-frame point `center`.
-    #[pyo3(signature = (center, cube=Real(0.25), size=100))]
-    fn crop(&self, center: &Bound<'_, PyAny>, cube: Real, size: i64) -> PyResult<Self> {
+    #[pyo3(signature = (center, cube=None, size=None))]
+    fn crop(
+        &self,
+        center: &Bound<'_, PyAny>,
+        cube: Option<Real>,
+        size: Option<i64>,
+    ) -> PyResult<Self> {
         let c = Point3::from(vec3(center, "center")?);
-        let spec = CropSpec::new(vec![c], cube.0, crop_size(size)?).map_err(err)?;
+        let (cube, size) = crop_or_spec(cube, size);
+        let spec = CropSpec::new(vec![c], cube, crop_size(size)?).map_err(err)?;
         Ok(Camera {
             cam: self.cam.crop(&c, spec.cube, spec.size).map_err(err)?,
         })
@@ -382,7 +388,7 @@ impl HandModel {
     /// (N, 3), of a `cube` (m) rendered at `size` x `size` by each camera's
     /// crop camera. `units`: "m" float32 or "mm" uint16, 0 = no hit.
     /// `return_labels`: also the int32 link index per pixel (-1 = none).
-    #[pyo3(signature = (q, cameras, *, crop=None, cube=Real(0.25), size=100, return_labels=false, units="m"))]
+    #[pyo3(signature = (q, cameras, *, crop=None, cube=None, size=None, return_labels=false, units="m"))]
     #[allow(clippy::too_many_arguments)]
     fn render_depth<'py>(
         &self,
@@ -390,12 +396,13 @@ impl HandModel {
         q: &Bound<'py, PyAny>,
         cameras: &Bound<'py, PyAny>,
         crop: Option<&Bound<'py, PyAny>>,
-        cube: Real,
-        size: i64,
+        cube: Option<Real>,
+        size: Option<i64>,
         return_labels: bool,
         units: &str,
     ) -> PyResult<Bound<'py, PyAny>> {
         check_units(units)?;
+        let (cube, size) = crop_or_spec(cube, size);
         let (lead, arr) = self.configs(q)?;
         let qs = arr.slice()?;
         let n = lead.iter().product::<usize>();
@@ -410,7 +417,7 @@ impl HandModel {
                     [m, 3] if *m == n && !lead.is_empty() => flat.chunks(3).map(|p| Point3::new(p[0], p[1], p[2])).collect(),
                     s => return Err(value_err(format!("crop: expected centre(s) of shape (3,) or (N, 3) with N = {n} configurations, got {s:?}"))),
                 };
-                Some(CropSpec::new(centres, cube.0, crop_size(size)?).map_err(err)?)
+                Some(CropSpec::new(centres, cube, crop_size(size)?).map_err(err)?)
             }
         };
         let bpp = pixel_bytes(return_labels, units);
@@ -542,4 +549,12 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(pyo3::wrap_pyfunction!(render_shapes, m)?)?;
     m.add("TEACHNET_VIEWS_JSON", r::TEACHNET_VIEWS_JSON)?;
     Ok(())
+}
+
+/// A crop's cube (m) and size, the spec's crop where not given.
+fn crop_or_spec(cube: Option<Real>, size: Option<i64>) -> (f64, i64) {
+    (
+        cube.map_or(crate::spec::CROP_CUBE_MM / 1000.0, |c| c.0),
+        size.unwrap_or(crate::spec::CROP_SIZE as i64),
+    )
 }

@@ -1,5 +1,5 @@
 //! `_core.SPEC`: the one export of `crate::spec` (joint orders, fingers,
-//! keypoints, BigHand skeleton, wrist, distal coupling) as a dict of lists.
+//! keypoints, BigHand skeleton, wrist, distal coupling, the crop) as a dict.
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -34,5 +34,9 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         s::BIGHAND_OF_FINGER.map(|f| f.to_vec()).to_vec(),
     )?;
     d.set_item("bighand_palm", s::BIGHAND_PALM.to_vec())?;
+    let crop = PyDict::new(py);
+    crop.set_item("size", s::CROP_SIZE)?;
+    crop.set_item("cube_mm", s::CROP_CUBE_MM)?;
+    d.set_item("crop", crop)?;
     m.add("SPEC", d)
 }

@@ -501,28 +501,5 @@ impl State {
     }
 }
 
-/// A stateful solver for a stream of frames.
-pub struct Retargeter {
-    pub engine: Arc<Engine>,
-    pub state: State,
-}
-
-impl Retargeter {
-    pub fn new(model: Arc<HandModel>, opts: RetargetOptions) -> Result<Self> {
-        let collision = Arc::new(SelfCollision::new(&model)?);
-        let engine = Arc::new(Engine::new(model, collision, opts)?);
-        let state = engine.state();
-        Ok(Retargeter { engine, state })
-    }
-
-    pub fn retarget(&mut self, kp: &[[f64; 3]; 21], q: &mut [f64]) -> Result<Diagnostics> {
-        self.engine.retarget(kp, &mut self.state, q)
-    }
-
-    pub fn reset(&mut self) {
-        self.state.previous = None;
-    }
-}
-
 #[cfg(test)]
 mod tests;
