@@ -12,7 +12,6 @@ from typing import TYPE_CHECKING
 # Public name -> submodule. Loaded on first use (PEP 562): most submodules import
 # torch, and ``shadowmap.learning.config`` / ``.choices`` (what the CLI reads) do not.
 _LAZY = {
-    "FakePairs": "fake",
     "Family": "family",
     "ModelConfig": "config",
     "open_split": "data",
@@ -52,7 +51,6 @@ if TYPE_CHECKING:
     from .data import open_split
     from .evaluate import Predictions, compare, predict
     from .export import export_onnx, export_run, export_torchscript
-    from .fake import FakePairs
     from .family import Family
     from .joints import JointSpace
     from .losses import Discriminator, hard_consistency, joint_mse, limit_loss
@@ -84,7 +82,6 @@ __all__ = [
     "Branch",
     "BranchConfig",
     "Discriminator",
-    "FakePairs",
     "Family",
     "JointPolicy",
     "JointSpace",
