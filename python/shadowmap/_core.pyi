@@ -129,9 +129,9 @@ class SelfCollision:
     def make_safe(
         self,
         q: ArrayLike,
-        margin: float = ...,  # 0.0005
-        tolerance: float = ...,  # 0.0005
-        max_iterations: int = 100,
+        margin: float | None = None,  # None: 0.5 mm (SafetyOptions::default)
+        tolerance: float | None = None,
+        max_iterations: int | None = None,
     ) -> tuple[Any, Any]: ...
 
 @final

@@ -46,15 +46,16 @@ class CollisionMixin:
     def make_safe(
         self,
         q: ArrayLike,
-        margin: float = 0.0005,
-        tolerance: float = 0.0005,
-        max_iterations: int = 100,
+        margin: float | None = None,
+        tolerance: float | None = None,
+        max_iterations: int | None = None,
     ) -> tuple[NDArray[np.float64], Any]:
         """The nearest pose within limits that is free of self-collision.
 
         Pairs closer than ``margin`` (m) are pushed apart (a soft penalty,
         pulled back towards ``q``); a result is free when no pair penetrates
-        deeper than ``tolerance``. Returns (q_safe, ok) for (24,), or
+        deeper than ``tolerance`` (both 0.5 mm unless given; 100 iterations
+        per round). Returns (q_safe, ok) for (24,), or
         ((N, 24), (N,) bools); when ok is False no safe pose was found and
         q_safe is the best attempt (within limits, possibly colliding): do
         not send it.

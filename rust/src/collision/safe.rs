@@ -20,7 +20,8 @@ pub struct SafetyOptions {
 }
 
 impl Default for SafetyOptions {
-    /// The retargeter's collision defaults.
+    /// Half a millimetre of margin and of tolerated penetration (the
+    /// retargeter's collision defaults are these).
     fn default() -> Self {
         SafetyOptions {
             margin: 0.0005,

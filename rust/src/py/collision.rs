@@ -125,19 +125,21 @@ impl SelfCollision {
     /// Nearest pose within limits free of self-collision: (q_safe, ok) for
     /// q (dof,), or arrays for (N, dof). `margin`: pairs closer than this are
     /// pushed apart; `tolerance`: the deepest penetration counted as free.
-    #[pyo3(signature = (q, margin=Real(0.0005), tolerance=Real(0.0005), max_iterations=100))]
+    /// Options left out are `SafetyOptions::default()`'s.
+    #[pyo3(signature = (q, margin=None, tolerance=None, max_iterations=None))]
     fn make_safe<'py>(
         &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
-        margin: Real,
-        tolerance: Real,
-        max_iterations: usize,
+        margin: Option<Real>,
+        tolerance: Option<Real>,
+        max_iterations: Option<usize>,
     ) -> PyResult<Py<PyAny>> {
+        let d = SafetyOptions::default();
         let opts = SafetyOptions {
-            margin: margin.0,
-            tolerance: tolerance.0,
-            max_iterations,
+            margin: margin.map_or(d.margin, |m| m.0),
+            tolerance: tolerance.map_or(d.tolerance, |t| t.0),
+            max_iterations: max_iterations.unwrap_or(d.max_iterations),
         };
         opts.check().map_err(err)?;
         let (lead, arr) = configs(&self.model, q)?;

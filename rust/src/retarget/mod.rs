@@ -16,7 +16,7 @@ use std::sync::Arc;
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
-use crate::collision::SelfCollision;
+use crate::collision::{SafetyOptions, SelfCollision};
 use crate::error::{Error, Result};
 use crate::model::HandModel;
 use crate::spec::{DistalRole, DISTAL_JOINTS, DISTAL_MODES, WRIST_JOINTS};
@@ -99,9 +99,10 @@ impl Default for RetargetOptions {
                 restarts: 8,
                 restart_threshold: 0.002,
                 collision: true,
-                collision_margin: 0.0005,
+                // the collision module's projection defaults, one source
+                collision_margin: SafetyOptions::default().margin,
                 collision_weight: 10.0,
-                penetration_tolerance: 0.0005,
+                penetration_tolerance: SafetyOptions::default().tolerance,
                 smoothness: 1e-5,
             },
         }
