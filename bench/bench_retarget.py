@@ -79,6 +79,22 @@ def stats(times):
     return f"median {np.median(t):.1f} us, p99 {np.percentile(t, 99):.1f} us"
 
 
+def timed(call, inputs, before=None):
+    """Each input through ``call`` (-> q, diagnostics), one at a time: the answers,
+    the times (us), the mean LM iterations and the count flagged not collision-free."""
+    out, times, its, flagged = [], [], 0, 0
+    for x in inputs:
+        if before is not None:
+            before()
+        t = time.perf_counter()
+        q, d = call(x)
+        times.append((time.perf_counter() - t) * 1e6)
+        out.append(q)
+        its += int(d.iterations)
+        flagged += int(not d.collision_free)
+    return np.array(out), times, its / len(inputs), flagged
+
+
 def goal_set(r):
     """The ten point goals as a compiled goal set, or None on a build without one."""
     if not hasattr(r, "goals"):
@@ -131,18 +147,11 @@ def solve_path(hand):
         for name, call in calls:
             r.reset()
             quiet()
-            out, times, its, flagged = [], [], 0, 0
-            for p in pts:
-                t = time.perf_counter()
-                q, d = call(p)
-                times.append((time.perf_counter() - t) * 1e6)
-                out.append(q)
-                its += int(d.iterations)
-                flagged += int(not d.collision_free)
-            mean, mx = tip_error(hand, np.array(out), truth)
+            out, times, its, flagged = timed(call, pts)
+            mean, mx = tip_error(hand, out, truth)
             print(
                 f"solve, robot trajectory, {label}, {name}: {len(pts)} frames: {stats(times)}; "
-                f"{its / len(pts):.1f} iterations/frame; fingertip error mean {mean:.4f} mm, "
+                f"{its:.1f} iterations/frame; fingertip error mean {mean:.4f} mm, "
                 f"max {mx:.3f} mm; {flagged} flagged"
             )
     dexi(hand, truth, pts)
@@ -272,20 +281,13 @@ def robot(hand):
         kp = camera(r, truth)
         r.reset()
         quiet()
-        out, times, its, flagged = [], [], 0, 0
-        for k in kp:
-            if not warm:
-                r.reset()
-            t = time.perf_counter()
-            q, d = r.retarget(k, True)
-            times.append((time.perf_counter() - t) * 1e6)
-            out.append(q)
-            its += int(d.iterations)
-            flagged += int(not d.collision_free)
-        mean, mx = tip_error(hand, np.array(out), truth)
+        out, times, its, flagged = timed(
+            lambda k: r.retarget(k, True), kp, before=None if warm else r.reset
+        )
+        mean, mx = tip_error(hand, out, truth)
         print(
             f"robot keypoints, {label}: {len(kp)} frames: {stats(times)}; "
-            f"{its / len(kp):.1f} iterations/frame; fingertip error mean {mean:.4f} mm, "
+            f"{its:.1f} iterations/frame; fingertip error mean {mean:.4f} mm, "
             f"max {mx:.3f} mm; {flagged} flagged"
         )
     cold_humanlike(r, random_free(hand, rng, 1000), rng)

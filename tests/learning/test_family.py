@@ -13,7 +13,7 @@ from shadowmap.learning import train as train_module
 from shadowmap.learning.config import ModelConfig, TrainConfig
 from shadowmap.learning.data import open_split
 from shadowmap.learning.family import Family
-from shadowmap.learning.runs import run_configs
+from shadowmap.learning.runs import run_config
 
 
 class MeanDepth(Family):
@@ -68,7 +68,7 @@ def test_model_config_is_nested_in_the_run_config(tmp_path):
 
 def test_runs_recorded_flat_before_model_config_rebuild_as_they_were():
     old = {"data": "d", "out": "o", "variant": "hard-late", "model": "light", "bound": "sigmoid"}
-    rc = run_configs(old)
+    rc = run_config(old)
     assert rc.model.upright is False  # the default before `upright` existed
     assert rc.teacher == ""  # trained jointly, so the head is shared
     assert TrainConfig.of(**old).model.upright is True  # a new run gets today's default

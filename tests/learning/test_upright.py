@@ -13,7 +13,7 @@ import torch
 from shadowmap.learning.config import ModelConfig
 from shadowmap.learning.export import export_onnx
 from shadowmap.learning.models import branch_config
-from shadowmap.learning.runs import build_model, run_configs
+from shadowmap.learning.runs import build_model, run_config
 from shadowmap.learning.upright import Upright
 from shadowmap.learning.variants import TeachNet, get_variant
 
@@ -102,7 +102,7 @@ def test_human_branch_turns_and_robot_branch_does_not(tiny):
     m = TeachNet(get_variant("hard-late"), TINY, sp, ModelConfig(upright=True))
     assert isinstance(m.human.upright, Upright) and m.robot.upright is None
     assert not list(m.human.upright.parameters())  # state dicts are unchanged
-    rc = run_configs({"data": "d", "out": "o", "variant": "hard-late", "bound": "sigmoid"})
+    rc = run_config({"data": "d", "out": "o", "variant": "hard-late", "bound": "sigmoid"})
     old = build_model(rc.variant, rc.model, sp, TINY)
     assert old.human.upright is None  # runs recorded before the option did not turn
     assert set(old.state_dict()) == set(m.state_dict())

@@ -74,7 +74,7 @@ class Option(NamedTuple):
 def flat_fields() -> list[Option]:
     """The options: TrainConfig's fields, its nested ModelConfig's in their place
     (``ModelConfig.size`` is ``--model``, the branch size)."""
-    from shadowmap.learning.config import ModelConfig, TrainConfig
+    from shadowmap.learning.config import ModelConfig, TrainConfig, flat_name
 
     out: list[Option] = []
     for f in dataclasses.fields(TrainConfig):
@@ -82,7 +82,7 @@ def flat_fields() -> list[Option]:
             out.append(Option(f.name, f.type, f.default))
             continue
         for m in dataclasses.fields(ModelConfig):
-            out.append(Option("model" if m.name == "size" else m.name, m.type, m.default))
+            out.append(Option(flat_name(m.name), m.type, m.default))
     return out
 
 

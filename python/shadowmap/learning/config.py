@@ -52,6 +52,7 @@ class ModelConfig:
 
 #: flat (CLI) key -> ModelConfig field; every other ModelConfig field keeps its name
 _FLAT = {"model": "size"}
+_FLAT_OF = {v: k for k, v in _FLAT.items()}
 MODEL_FIELDS = tuple(f.name for f in fields(ModelConfig))
 
 
@@ -139,12 +140,16 @@ class TrainConfig:
     def flat(self) -> dict[str, Any]:
         """The flat form (CLI names): train fields, then the model's."""
         d = {k: v for k, v in self.to_dict().items() if k != "model"}
-        inverse = {v: k for k, v in _FLAT.items()}
-        d.update({inverse.get(k, k): v for k, v in asdict(self.model).items()})
+        d.update({flat_name(k): v for k, v in asdict(self.model).items()})
         return d
 
 
 _TRAIN_FIELDS = tuple(f.name for f in fields(TrainConfig) if f.name != "model")
+
+
+def flat_name(model_field: str) -> str:
+    """A ModelConfig field's flat (CLI) name: ``size`` is ``model``, the rest keep theirs."""
+    return _FLAT_OF.get(model_field, model_field)
 
 
 def stored_config(out: Path) -> dict[str, Any]:

@@ -8,6 +8,7 @@ A new family subclasses this and is listed in `runs.build_model`.
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -22,7 +23,7 @@ Batch = Mapping[str, torch.Tensor]
 RetargetFn = Callable[[np.ndarray], np.ndarray]
 
 
-class Family(nn.Module):
+class Family(nn.Module, abc.ABC):
     """A trainable model. Subclasses set `input_keys` and implement `loss` and `predict`."""
 
     #: the batch keys the family reads (the loader moves only these to the device)
@@ -32,13 +33,13 @@ class Family(nn.Module):
         """The training forward pass through ``net``: this model or its DDP wrapper."""
         return net(b["human"])
 
+    @abc.abstractmethod
     def loss(self, out: Any, b: Batch, critic: nn.Module | None = None) -> dict[str, torch.Tensor]:
         """Weighted loss terms (their sum is minimised; each is logged by name)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def predict(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
         """Validation: (prediction, truth) for one batch, compared by `val_metrics`."""
-        raise NotImplementedError
 
     def val_metrics(self, pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
         """Validation numbers; ``score`` (lower is better) picks the best checkpoint."""
@@ -55,11 +56,12 @@ class Family(nn.Module):
 
     def policy(self, side: str = "human") -> nn.Module:
         """The deployable crop -> (N, 24) joints module (what export writes)."""
-        raise NotImplementedError
+        raise ValueError(f"{type(self).__name__} has no deployable crop -> joints policy")
 
     # -- an optional adversarial critic, trained by its own optimiser ---------------------
     def make_critic(self) -> nn.Module | None:
         return None
 
     def critic_loss(self, critic: nn.Module) -> torch.Tensor:
-        raise NotImplementedError(f"{type(self).__name__} has no critic")
+        """The critic's loss on the last batch (only for a family whose `make_critic` made one)."""
+        raise TypeError(f"{type(self).__name__} makes no critic, so it has no critic loss")

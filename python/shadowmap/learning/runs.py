@@ -52,7 +52,7 @@ def build_model(
     return TeachNet(get_variant(variant), cfg, space, mc, frozen_teacher=frozen_teacher)
 
 
-def run_configs(config: dict[str, Any]) -> TrainConfig:
+def run_config(config: dict[str, Any]) -> TrainConfig:
     """A stored run's config (nested, or the flat form of runs before `ModelConfig`)."""
     return TrainConfig.from_dict({"data": "", "out": "", **config}, legacy=True)
 
@@ -113,7 +113,7 @@ def load_run(path: str | Path, which: str = BEST) -> Run:
     cfg = BranchConfig(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in ck["branch"].items()}
     )
-    rc = run_configs(ck["config"])
+    rc = run_config(ck["config"])
     model = build_model(rc.variant, rc.model, space, cfg, frozen_teacher=bool(rc.teacher))
     try:
         model.load_state_dict(ck["model"])
