@@ -21,7 +21,7 @@ from torch.utils.data import default_collate
 from shadowmap.learning.data import batch_to
 from shadowmap.learning.fake import FakePairs
 from shadowmap.learning.train import TrainConfig, Trainer
-from shadowmap.learning.variants import HANDIK, get_variant
+from shadowmap.learning.variants import VARIANTS, get_variant
 
 
 def main() -> None:
@@ -39,7 +39,7 @@ def main() -> None:
     for model in args.models:
         for variant in args.variants:
             for th in args.threads:
-                taught = variant != HANDIK and get_variant(variant).two_branch
+                taught = variant in VARIANTS and get_variant(variant).two_branch
                 modes = ["joint", "teacher first"] if taught else [""]
                 for mode in modes:
                     cfg = TrainConfig.of(

@@ -9,7 +9,7 @@ import torch
 from shadowmap.learning.evaluate import predict
 from shadowmap.learning.export import export_run
 from shadowmap.learning.fake import FakePairs
-from shadowmap.learning.keypose import Keypose, palm_frame
+from shadowmap.learning.keypose import GroupNorm, Keypose, palm_frame
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.train import TrainConfig, train
 from tests.support.learning import toy_space
@@ -33,6 +33,24 @@ def test_palm_frame_ignores_where_the_hand_is():
     assert torch.allclose(p[:, 0], torch.zeros(4, 3), atol=1e-6)  # wrist at the origin
     mcp = p[:, [2, 3, 4]].mean(1)  # IMCP, MMCP, RMCP: their mean lies on +z
     assert torch.allclose(mcp[:, :2], torch.zeros(4, 2), atol=1e-5) and (mcp[:, 2] > 0).all()
+
+
+def test_group_norm_is_torchs_in_every_memory_layout():
+    torch.manual_seed(0)
+    gn, ref = GroupNorm(4, 16), torch.nn.GroupNorm(4, 16)
+    with torch.no_grad():
+        gn.weight.uniform_(0.5, 2), gn.bias.uniform_(-1, 1)
+    ref.load_state_dict(gn.state_dict())  # the same parameters: old checkpoints load
+    x = torch.randn(3, 16, 9, 7)
+    xl = x.contiguous(memory_format=torch.channels_last).requires_grad_()
+    y = gn(xl)
+    assert y.is_contiguous(memory_format=torch.channels_last)  # the next conv's layout
+    torch.testing.assert_close(y, ref(x), rtol=1e-5, atol=1e-5)
+    y.square().sum().backward()
+    xr = x.clone().requires_grad_()
+    ref(xr).square().sum().backward()
+    torch.testing.assert_close(xl.grad, xr.grad, rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(gn(x), ref(x), rtol=1e-5, atol=1e-5)  # NCHW unchanged
 
 
 def test_policy_outputs_joints_in_limits_and_keypoints_in_crop_units():
@@ -88,3 +106,24 @@ def test_export_matches_pytorch(keypose_run, tmp_path):
     assert meta["variant"] == "keypose"
     assert (tmp_path / "export" / "policy.onnx").is_file()
     assert max(meta["max_abs_diff"].values()) < 1e-4
+
+
+def test_init_starts_a_run_from_another_runs_weights(keypose_run, tmp_path):
+    from shadowmap.learning.runs import init_weights
+
+    src = load_run(keypose_run)
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(tmp_path / "ft"), variant="keypose", epochs=1, batch_size=16,
+        threads=1, init=str(keypose_run), max_train_batches=1,
+    )  # fmt: skip
+    train(cfg)
+    tuned = load_run(tmp_path / "ft", "last.pt")
+    moved = [(a - b).abs().max() for a, b in zip(
+        tuned.model.parameters(), src.model.parameters(), strict=True
+    )]  # fmt: skip
+    assert max(moved) < 0.05  # one small step from the source, not a fresh init
+    other = Keypose(src.space, width=16)
+    with pytest.raises(ValueError, match="different architecture"):
+        init_weights(other, keypose_run, "keypose", src.space)
+    with pytest.raises(ValueError, match="a keypose run, not hard-late"):
+        init_weights(other, keypose_run, "hard-late", src.space)

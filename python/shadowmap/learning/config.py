@@ -75,6 +75,7 @@ class TrainConfig:
     teacher: str = "auto"
     teacher_init: bool = True  # the student starts as a copy of the teacher's branch
     teacher_epochs: int = 12  # "auto" teacher's epochs
+    init: str = ""  # a run folder (or .pt) whose weights the model starts from: fine-tuning
     patience: int = 10  # epochs without validation improvement before stopping; 0 = never
     max_minutes: float = 0.0  # wall-clock budget, checked per epoch; 0 = none
     seed: int = 0

@@ -42,11 +42,22 @@ STRIDE = 4  # crop pixels per feature pixel
 WRIST, IMCP, MMCP, RMCP = BIGHAND_PALM
 
 
+class GroupNorm(nn.GroupNorm):
+    """GroupNorm on a contiguous (NCHW) copy: on a channels-last bf16 tensor torch's CPU
+    kernel took half of each training step; this one step is 1.4x faster, same math
+    and weights (bench/bench_train.py --variants keypose)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not x.is_contiguous(memory_format=torch.channels_last) or x.is_contiguous():
+            return super().forward(x)
+        return super().forward(x.contiguous()).contiguous(memory_format=torch.channels_last)
+
+
 def norm(c: int) -> nn.GroupNorm:
     """GroupNorm, not BatchNorm: the softmax over the votes turns a small shift of
     BatchNorm's running statistics (eval) against its batch statistics (training)
     into keypoints tens of millimetres off; GroupNorm is the same in both modes."""
-    return nn.GroupNorm(min(8, c // 4), c)
+    return GroupNorm(min(8, c // 4), c)
 
 
 class Block(nn.Module):

@@ -126,6 +126,21 @@ def load_run(path: str | Path, which: str = BEST) -> Run:
     )
 
 
+def init_weights(model: Family, path: str | Path, variant: str, space: JointSpace) -> None:
+    """Start ``model`` from the weights of the run at ``path`` (`--init`): the same
+    variant, architecture and joint space, or a message naming what differs."""
+    run = load_run(path)
+    if run.variant != variant:
+        raise ValueError(f"--init {path}: a {run.variant} run, not {variant}")
+    if run.space != space:
+        raise ValueError(f"--init {path}: its joint space differs from this dataset's")
+    try:
+        model.load_state_dict(run.model.state_dict())
+    except RuntimeError as e:
+        first = str(e).splitlines()[0]
+        raise ValueError(f"--init {path}: a different architecture ({first})") from None
+
+
 def write_config(out: Path, config: dict[str, Any]) -> None:
     (out / CONFIG_FILE).write_text(json.dumps(config, indent=2, sort_keys=True) + "\n")
 

@@ -37,6 +37,7 @@ from .runs import (
     append_log,
     build_model,
     format_row,
+    init_weights,
     load_checkpoint,
     run_started,
     save_atomic,
@@ -105,6 +106,8 @@ class Trainer:
         torch.manual_seed(cfg.seed)  # identical initial weights on every rank
         teacher = uses_teacher(cfg)
         self.model = build_model(cfg.variant, cfg.model, space, frozen_teacher=bool(cfg.teacher))
+        if cfg.init and not resuming:  # resuming: last.pt holds the fine-tuned weights
+            init_weights(self.model, cfg.init, cfg.variant, space)
         if teacher:  # resuming: last.pt holds the teacher's weights already
             if resuming:
                 self.model.freeze_robot()
