@@ -1,8 +1,10 @@
 """End-to-end accuracy of a model through the real teleop loop, on smooth clips of unseen hands.
 
     PYTHONPATH=python python bench/teleop_accuracy.py [--model MODEL] [--clips 3] [--seconds 10]
+        [--seed 901] [-- TELEOP_OPTION ...]
 
 Renders 30 Hz clips of synthetic hands that no dataset build uses (seed 901,
+the test clips; tune on another seed, e.g. 902, the validation clips;
 subjects 1..N: random adults; subject 0, the average hand, is left out since
 every build contains it), labels every frame with the retargeted truth
 (each frame solved alone), writes them as one ``.npz`` and runs ``shadowmap
@@ -29,11 +31,13 @@ import shadowmap
 from shadowmap.data.synthetic import SyntheticHands
 from shadowmap.teleop.sources import save_frames
 
-SEED = 901
+SEED = 901  # the test clips; other seeds for tuning
 
 
-def make_clips(path: Path, clips: int, seconds: float) -> tuple[np.ndarray, list[str]]:
-    gen = SyntheticHands(seed=SEED, subjects=clips + 1)
+def make_clips(
+    path: Path, clips: int, seconds: float, seed: int = SEED
+) -> tuple[np.ndarray, list[str]]:
+    gen = SyntheticHands(seed=seed, subjects=clips + 1)
     depth, joints = [], []
     r = shadowmap.Retargeter()
     for k in range(clips):
@@ -59,19 +63,21 @@ def main() -> None:
     ap.add_argument("--clips", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--out", type=Path, help="keep the clips, commands and summary here")
+    ap.add_argument("--seed", type=int, default=SEED, help="901: the test clips")
+    ap.add_argument("teleop", nargs="*", help="after --: options for shadowmap teleop")
     args = ap.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="teleop-accuracy-"))
     out.mkdir(parents=True, exist_ok=True)
     clips = out / "clips.npz"
     t = time.perf_counter()
-    truth, active = make_clips(clips, args.clips, args.seconds)
+    truth, active = make_clips(clips, args.clips, args.seconds, args.seed)
     print(f"{len(truth)} frames of {args.clips} unseen hands in {time.perf_counter() - t:.0f} s")
     cmd = [sys.executable, "-m", "shadowmap", "teleop", "--source", f"file:{clips}",
            "--fps", "30", "--no-display", "--sink", f"jsonl:{out / 'commands.jsonl'}",
            "--summary", str(out / "summary.json")]  # fmt: skip
     if args.model:
         cmd += ["--model", args.model]
-    subprocess.run(cmd, check=True)
+    subprocess.run(cmd + args.teleop, check=True)
     rows = [json.loads(line) for line in (out / "commands.jsonl").read_text().splitlines()]
     rows = [r for r in rows if r["frame"] >= 0]
     names = list(shadowmap.JOINT_NAMES)
@@ -81,7 +87,8 @@ def main() -> None:
     res = table(q, truth[frames], cols)
     res["commands"] = len(rows)
     res["clamped_percent"] = float(np.mean([r["status"] != "ok" for r in rows]) * 100)
-    print(f"\nmodel {args.model or 'bundled'}; {len(rows)} commands for {len(truth)} frames")
+    what = " ".join(args.teleop)
+    print(f"\nmodel {args.model or 'bundled'} {what}; {len(rows)} commands for {len(truth)} frames")
     print("| max joint error < 0.1 / 0.15 / 0.2 rad | mean error | commands not 'ok' |")
     print("|---|---|---|")
     print(
