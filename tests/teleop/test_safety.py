@@ -217,3 +217,24 @@ def test_a_joint_without_a_velocity_limit_gets_the_conservative_default():
     <joint name="j2" type="revolute"><parent link="b"/><child link="c"/><axis xyz="1 0 0"/>
     <limit lower="0" upper="1" effort="1" velocity="0.5"/></joint></robot>"""
     np.testing.assert_array_equal(shadowmap.ShadowHand(urdf).velocity, [1.0, 0.5])
+
+
+def test_the_default_margin_accepts_labels_of_touching_fingers():
+    # Retargeted labels of real hand poses sit in contact (fingers together, a fist):
+    # the guard must pass them unchanged, not hold the hand at the last other pose.
+    import shadowmap
+    from shadowmap.data.synthetic import SyntheticHands
+    from shadowmap.teleop.safety import MARGIN_M
+
+    hand = shadowmap.ShadowHand()
+    kp = SyntheticHands(seed=5, noise=None).ground_truth(0, 48).keypoints
+    q = shadowmap.Retargeter().retarget(kp, independent=True)
+    d = np.asarray(hand.min_distance(q))
+    touching = q[(d < 0.001) & (d >= MARGIN_M)]
+    assert len(touching) >= 3, "no label within 1 mm of contact among 48 frames"
+    g = make_guard(hand, smoothing=False)
+    for p in touching:
+        g.resync(p, 0.0)
+        v = g.step(p, 1 / 30)
+        assert v.status == "ok", v.reason
+        np.testing.assert_array_equal(v.q, p)

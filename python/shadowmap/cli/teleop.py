@@ -106,7 +106,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-smoothing", action="store_true", help="turn the One Euro filter off")
     p.add_argument(
-        "--margin", type=float, default=0.001, help="minimum link distance of a command, m"
+        "--margin",
+        type=float,
+        help="minimum link distance of a command, m (default: teleop.safety.MARGIN_M, 0.1 mm)",
     )
     p.add_argument("--no-display", action="store_true", help="no live rate line on stderr")
     p.add_argument("--summary", type=Path, help="write the summary as JSON here")
@@ -129,8 +131,11 @@ def run(args: argparse.Namespace) -> int:
         open_source,
     )
     from shadowmap.teleop.predictor import bundled_model
+    from shadowmap.teleop.safety import MARGIN_M
     from shadowmap.teleop.specs import SpecError
 
+    if args.margin is None:
+        args.margin = MARGIN_M
     try:
         hand = ShadowHand()
         try:  # --vmax above the hand's limits, bad filter settings: usage

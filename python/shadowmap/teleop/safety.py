@@ -17,6 +17,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from .filters import JointLimits, OneEuroFilter, VelocityLimiter
 
+#: The guard's default minimum link distance (m). Human fingers touch: 30 % of the
+#: retargeted labels of smooth clips sit 0.075-0.5 mm from contact (fingers together, a
+#: fist), so a 1 mm margin refused a third of the true poses and held the hand instead
+#: (docs/teleop.md, "Collision margin"). 0.1 mm still keeps every pair apart.
+MARGIN_M = 0.0001
+
 
 class CollisionChecker(Protocol):
     """Signed minimum distance (m, negative = penetration) between link pairs.
@@ -31,7 +37,7 @@ class CollisionChecker(Protocol):
 class CoreCollision:
     """The Rust core's checker: ``ShadowHand.min_distance`` and ``ShadowHand.make_safe``."""
 
-    def __init__(self, hand, margin: float = 0.001) -> None:
+    def __init__(self, hand, margin: float = MARGIN_M) -> None:
         if not hasattr(hand, "min_distance"):
             raise RuntimeError(
                 "this shadowmap build has no self-collision checker (ShadowHand.min_distance); "
@@ -73,7 +79,7 @@ class SafetyGuard:
         vmax: float | ArrayLike | None = None,  # default and ceiling: limits.velocity
         max_dt: float = 0.1,
         smoothing: OneEuroFilter | None = None,
-        margin: float = 0.001,
+        margin: float = MARGIN_M,
         home: ArrayLike | None = None,
         bisect_steps: int = 8,
     ) -> None:
@@ -231,7 +237,7 @@ def make_guard(
     vmax: float | ArrayLike | None = None,
     min_cutoff: float = 1.5,
     beta: float = 0.5,
-    margin: float = 0.001,
+    margin: float = MARGIN_M,
     smoothing: bool = True,
     collision: CollisionChecker | None = None,
 ) -> SafetyGuard:
