@@ -21,7 +21,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="compare trained runs: curves, per-joint errors, table",
         description=__doc__,
     )
-    p.add_argument("runs", nargs="+", type=Path, help="run folders")
+    p.add_argument(
+        "runs",
+        nargs="+",
+        type=Path,
+        help="run folders, or exported models (policy.onnx or its export folder)",
+    )
     p.add_argument(
         "--data",
         required=True,
