@@ -57,6 +57,22 @@ def table(q: np.ndarray, truth: np.ndarray, cols: list[int]) -> dict[str, float]
     return out
 
 
+def jitter(cmds: list[dict], truth: np.ndarray, cols: list[int]) -> dict[str, float]:
+    """How much the commands move: the share of command-to-command steps on which some
+    joint moved at the velocity limit (it clamped), and the mean step of the independent
+    joints per frame against the truth's."""
+    vmax = np.asarray(shadowmap.ShadowHand().velocity)
+    q = np.array([c["position"] for c in cmds])
+    t = np.array([c["stamp"] for c in cmds])
+    dq, dt = np.abs(np.diff(q, axis=0)), np.diff(t)[:, None]
+    at_limit = (dq >= 0.999 * vmax * dt) & (dq > 1e-9)
+    return {
+        "speed_limited_percent": float(at_limit.any(axis=1).mean() * 100),
+        "step_rad": float(dq[:, cols].mean()),
+        "truth_step_rad": float(np.abs(np.diff(truth[:, cols], axis=0)).mean()),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model", help="default: the bundled model")
@@ -78,8 +94,8 @@ def main() -> None:
     if args.model:
         cmd += ["--model", args.model]
     subprocess.run(cmd + args.teleop, check=True)
-    rows = [json.loads(line) for line in (out / "commands.jsonl").read_text().splitlines()]
-    rows = [r for r in rows if r["frame"] >= 0]
+    every = [json.loads(line) for line in (out / "commands.jsonl").read_text().splitlines()]
+    rows = [r for r in every if r["frame"] >= 0]
     names = list(shadowmap.JOINT_NAMES)
     cols = [names.index(n) for n in active]
     q = np.array([r["position"] for r in rows])
@@ -87,13 +103,19 @@ def main() -> None:
     res = table(q, truth[frames], cols)
     res["commands"] = len(rows)
     res["clamped_percent"] = float(np.mean([r["status"] != "ok" for r in rows]) * 100)
+    res.update(jitter(every, truth, cols))
     what = " ".join(args.teleop)
     print(f"\nmodel {args.model or 'bundled'} {what}; {len(rows)} commands for {len(truth)} frames")
-    print("| max joint error < 0.1 / 0.15 / 0.2 rad | mean error | commands not 'ok' |")
-    print("|---|---|---|")
+    print(
+        "| max joint error < 0.1 / 0.15 / 0.2 rad | mean error | commands not 'ok' "
+        "| at the speed limit | step per frame (truth) |"
+    )
+    print("|---|---|---|---|---|")
     print(
         f"| {res['under_0.1']:.2f} / {res['under_0.15']:.2f} / {res['under_0.2']:.2f} % "
-        f"| {res['mean_abs_rad']:.3f} rad | {res['clamped_percent']:.1f} % |"
+        f"| {res['mean_abs_rad']:.3f} rad | {res['clamped_percent']:.1f} % "
+        f"| {res['speed_limited_percent']:.1f} % "
+        f"| {res['step_rad']:.4f} ({res['truth_step_rad']:.4f}) rad |"
     )
     (out / "accuracy.json").write_text(json.dumps(res, indent=1))
     print(f"files in {out}")
