@@ -38,16 +38,10 @@ from tests.support.teleop import (
     FailingSink,
     ListSink,
     assert_all_safe,
-    blob_sequence,
     colliding_pose,
     guard,
     limits,
 )
-
-
-@pytest.fixture(scope="module")
-def frames():
-    return blob_sequence(40)
 
 
 class Snapshot(Sink):

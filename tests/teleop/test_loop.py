@@ -4,7 +4,6 @@ import io
 import time
 
 import numpy as np
-import pytest
 
 from shadowmap.teleop import (
     ArraySource,
@@ -22,16 +21,10 @@ from tests.support.teleop import (
     FailingSink,
     ListSink,
     assert_all_safe,
-    blob_sequence,
     colliding_pose,
     guard,
     limits,
 )
-
-
-@pytest.fixture(scope="module")
-def frames():
-    return blob_sequence(40)
 
 
 def make_loop(source, predictor, sinks, **opt):
