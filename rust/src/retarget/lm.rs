@@ -66,6 +66,8 @@ pub struct Workspace {
     /// Non-zeros of one Jacobian row.
     nz: Vec<(usize, f64)>,
     free: Vec<usize>,
+    /// Set by a caller just before [`solve`]: `data` is posed at `q`.
+    pub posed: bool,
 }
 
 impl Workspace {
@@ -90,6 +92,7 @@ impl Workspace {
             xt: vec![0.0; n],
             nz: Vec::with_capacity(n),
             free: Vec::with_capacity(n),
+            posed: false,
         }
     }
 }
@@ -130,8 +133,8 @@ fn columns(
     }
 }
 
-/// Cost `0.5 |r|^2` at `x`; fills residuals and the Jacobian (rows x n).
-pub fn evaluate(
+/// Cost `0.5 |r|^2` at `x` (poses `ws` there; no Jacobian).
+pub fn cost(
     model: &HandModel,
     p: &Problem,
     targets: &[Vector3<f64>],
@@ -139,13 +142,70 @@ pub fn evaluate(
     x: &[f64],
     ws: &mut Workspace,
 ) -> f64 {
-    let n = sub.vars.len();
-    p.apply(sub.vars, x, &mut ws.q);
-    match sub.joints {
-        Some(js) => model.forward_joints(js, &ws.q, &mut ws.data),
-        None => model.forward(&ws.q, &mut ws.data),
+    cost_at(model, p, targets, sub, x, false, ws)
+}
+
+/// Whether `q` already holds `x` for the sub-problem's variables (and the
+/// dofs tied to them), so that applying `x` would change nothing.
+fn holds(p: &Problem, vars: &[usize], x: &[f64], q: &[f64]) -> bool {
+    vars.iter().zip(x).all(|(&v, &xk)| {
+        let var = &p.vars[v];
+        q[var.dof] == xk && var.tied.iter().all(|&(d, r)| q[d] == r * xk)
+    })
+}
+
+/// Cost `0.5 |r|^2` at `x`, filling the residuals (and, with a collision
+/// term, `ws.pairs`) but not the Jacobian. `posed`: the caller knows that
+/// `ws.data` is posed at `ws.q`, so when `q` already holds `x` no FK runs.
+fn cost_at(
+    model: &HandModel,
+    p: &Problem,
+    targets: &[Vector3<f64>],
+    sub: &Sub,
+    x: &[f64],
+    posed: bool,
+    ws: &mut Workspace,
+) -> f64 {
+    if !(posed && holds(p, sub.vars, x, &ws.q)) {
+        p.apply(sub.vars, x, &mut ws.q);
+        match sub.joints {
+            Some(js) => model.forward_joints(js, &ws.q, &mut ws.data),
+            None => model.forward(&ws.q, &mut ws.data),
+        }
     }
     ws.r.clear();
+    for &gi in sub.goals {
+        let goal = &p.goals[gi];
+        let pose = ws.data.poses[goal.link];
+        let sw = goal.weight.sqrt();
+        let e = match goal.kind {
+            GoalKind::Position => (pose.translation.vector - targets[gi]) * sw,
+            GoalKind::Direction { axis, scale } => {
+                (pose.rotation * axis - targets[gi]) * (sw * scale)
+            }
+        };
+        ws.r.extend_from_slice(e.as_slice());
+    }
+    if let Some(c) = &sub.collision {
+        c.sc.pose_objects(&ws.data, c.objects, &mut ws.cws);
+        ws.pairs.clear();
+        c.sc.distances_of(&ws.cws, c.margin, c.pairs, &mut ws.pairs);
+        let sw = c.weight.sqrt();
+        for pd in &ws.pairs {
+            ws.r.push(sw * (c.margin - pd.sep.distance));
+        }
+    }
+    if let Some((xr, w)) = sub.reg {
+        let sw = w.sqrt();
+        ws.r.extend(x.iter().zip(xr).map(|(a, b)| sw * (a - b)));
+    }
+    0.5 * ws.r.iter().map(|v| v * v).sum::<f64>()
+}
+
+/// The Jacobian (rows as [`cost_at`]'s residuals x n) at the point that
+/// [`cost_at`] evaluated last (`ws.data` and `ws.pairs` posed there).
+fn jacobian(model: &HandModel, p: &Problem, sub: &Sub, ws: &mut Workspace) {
+    let n = sub.vars.len();
     ws.jac.clear();
     for &(_, j, _, _) in &ws.axes {
         ws.axis_slot[j] = usize::MAX;
@@ -162,44 +222,32 @@ pub fn evaluate(
         let goal = &p.goals[gi];
         let pose = ws.data.poses[goal.link];
         let sw = goal.weight.sqrt();
-        match goal.kind {
+        let s = match goal.kind {
             GoalKind::Position => {
                 let pt = pose.translation.vector;
-                let e = (pt - targets[gi]) * sw;
                 columns(model, n, goal.link, &pt, false, ws);
-                for row in 0..3 {
-                    ws.r.push(e[row]);
-                    for k in 0..n {
-                        ws.jac.push(sw * ws.jp[k][row]);
-                    }
-                }
+                sw
             }
             GoalKind::Direction { axis, scale } => {
                 let dir = pose.rotation * axis;
-                let s = sw * scale;
-                let e = (dir - targets[gi]) * s;
                 columns(model, n, goal.link, &dir, true, ws);
                 for k in 0..n {
                     ws.jp[k] = ws.jp[k].cross(&dir);
                 }
-                for row in 0..3 {
-                    ws.r.push(e[row]);
-                    for k in 0..n {
-                        ws.jac.push(s * ws.jp[k][row]);
-                    }
-                }
+                sw * scale
+            }
+        };
+        for row in 0..3 {
+            for k in 0..n {
+                ws.jac.push(s * ws.jp[k][row]);
             }
         }
     }
     if let Some(c) = &sub.collision {
-        c.sc.pose_objects(&ws.data, c.objects, &mut ws.cws);
-        ws.pairs.clear();
-        c.sc.distances_of(&ws.cws, c.margin, c.pairs, &mut ws.pairs);
         let sw = c.weight.sqrt();
         for k in 0..ws.pairs.len() {
             let pd = ws.pairs[k];
             let (la, lb) = c.sc.pair_links(pd.pair);
-            ws.r.push(sw * (c.margin - pd.sep.distance));
             model.point_jacobian(&ws.data, la, &pd.sep.point_a, &mut ws.jp);
             model.point_jacobian(&ws.data, lb, &pd.sep.point_b, &mut ws.jq);
             for &v in sub.vars {
@@ -211,16 +259,14 @@ pub fn evaluate(
             }
         }
     }
-    if let Some((xr, w)) = sub.reg {
+    if let Some((_, w)) = sub.reg {
         let sw = w.sqrt();
         for k in 0..n {
-            ws.r.push(sw * (x[k] - xr[k]));
             for j in 0..n {
                 ws.jac.push(if j == k { sw } else { 0.0 });
             }
         }
     }
-    0.5 * ws.r.iter().map(|v| v * v).sum::<f64>()
 }
 
 /// `g = J^T r`, `h = J^T J`. In coupled solves goal rows only touch their
@@ -316,7 +362,9 @@ pub const CONTACT_STOP_GAIN: f64 = 1e-4;
 const MAX_STEP: f64 = 0.25;
 
 /// Minimises from `x` (in/out, clamped into bounds). On return the
-/// workspace's `q`/`data` hold the returned `x`.
+/// workspace's `q`/`data` hold the returned `x`. A caller that knows
+/// `ws.data` to be posed at `ws.q` says so with `ws.posed` (read once, then
+/// cleared): a start that `q` already holds then skips its FK.
 pub fn solve(
     model: &HandModel,
     p: &Problem,
@@ -330,15 +378,18 @@ pub fn solve(
     for (k, &v) in sub.vars.iter().enumerate() {
         x[k] = x[k].clamp(p.vars[v].lo, p.vars[v].hi);
     }
-    let mut cost = evaluate(model, p, targets, sub, x, ws);
+    let posed = std::mem::take(&mut ws.posed);
+    let mut cost = cost_at(model, p, targets, sub, x, posed, ws);
     let mut lambda = 1e-3;
     let mut res = LmResult {
         cost,
         iterations: 0,
-        converged: false,
+        converged: cost < sub.cost_floor,
     };
     let mut at_x = true;
     while res.iterations < max_iterations && !res.converged {
+        // `ws.data` is posed at `x` here: the start, or the step just taken.
+        jacobian(model, p, sub, ws);
         res.iterations += 1;
         normal_equations(n, ws);
         // Active set: a variable at a bound whose gradient pushes it out stays put.
@@ -351,7 +402,7 @@ pub fn solve(
             }
         }
         let gmax = ws.free.iter().map(|&k| ws.g[k].abs()).fold(0.0, f64::max);
-        if cost < sub.cost_floor || gmax < 1e-15 {
+        if gmax < 1e-15 {
             res.converged = true;
             break;
         }
@@ -379,7 +430,7 @@ pub fn solve(
             }
             let xt = std::mem::take(&mut ws.xt);
             let trial = if ok {
-                evaluate(model, p, targets, sub, &xt[..n], ws)
+                cost_at(model, p, targets, sub, &xt[..n], false, ws)
             } else {
                 f64::INFINITY
             };
@@ -392,7 +443,7 @@ pub fn solve(
                 at_x = true;
                 cost = trial;
                 lambda = (lambda * 0.3).max(1e-12);
-                res.converged = dx < 1e-9 || gain <= sub.stop_gain * cost;
+                res.converged = dx < 1e-9 || gain <= sub.stop_gain * cost || cost < sub.cost_floor;
                 break;
             }
             ws.xt = xt;
@@ -405,7 +456,7 @@ pub fn solve(
         }
     }
     if !at_x {
-        cost = evaluate(model, p, targets, sub, x, ws);
+        cost = cost_at(model, p, targets, sub, x, false, ws);
     }
     res.cost = cost;
     res

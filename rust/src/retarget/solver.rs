@@ -57,12 +57,17 @@ pub struct Scratch {
     memo_for: u64,
     memo_age: Vec<u32>,
     memo_cost: Vec<f64>,
+    /// The pose the last final check ran at (empty: none) and its result:
+    /// an answer that did not move keeps it (the check is a function of `q`).
+    checked_q: Vec<f64>,
+    checked_d: f64,
 }
 
 impl Scratch {
     /// Forget the per-group memory (the warm start was set from outside).
     pub fn forget(&mut self) {
         self.memo_for = 0;
+        self.checked_q.clear();
     }
 }
 
@@ -216,6 +221,8 @@ impl Solver<'_> {
                     cost_floor: sub.cost_floor,
                     stop_gain: GOAL_STOP_GAIN,
                 };
+                // `ws.data` is posed at `ws.q` at each group's start (see below).
+                ws.posed = true;
                 let r = lm::solve(
                     model,
                     p,
@@ -248,8 +255,8 @@ impl Solver<'_> {
                     seed(p, &g.vars, s, &mut sx.x);
                     if weight == st.collision_weight && sx.alt_groups == sx.groups {
                         // Same set as the rejected sticky solve: start from whichever is lower.
-                        let here = lm::evaluate(model, p, targets, &sub, &sx.x, ws);
-                        if lm::evaluate(model, p, targets, &sub, &sx.alt_x, ws) < here {
+                        let here = lm::cost(model, p, targets, &sub, &sx.x, ws);
+                        if lm::cost(model, p, targets, &sub, &sx.alt_x, ws) < here {
                             sx.x.clone_from(&sx.alt_x);
                         }
                         sx.alt_groups.clear();
@@ -287,10 +294,10 @@ impl Solver<'_> {
         }
         // `ws.data` is posed at `ws.q` here and after `separate` (each solve
         // ends evaluated at its answer): the check needs no FK of its own.
-        self.verify_posed(ws, &mut rep);
+        self.verify_posed(ws, sx, &mut rep);
         if st.collision && rep.min_distance < 0.0 {
             self.separate(p, targets, fresh, ws, sx, &mut rep);
-            self.verify_posed(ws, &mut rep);
+            self.verify_posed(ws, sx, &mut rep);
         }
         if rep.collision_solve && !self.in_contact(ws, sx) {
             sx.groups.iter_mut().for_each(|g| *g = false);
@@ -300,9 +307,15 @@ impl Solver<'_> {
     }
 
     /// Final check of `ws.q`, with `ws.data` already posed at it.
-    fn verify_posed(&self, ws: &mut Workspace, rep: &mut Report) {
-        self.sc.pose(&ws.data, &mut ws.cws);
-        let d = self.sc.min_distance(&mut ws.cws).0;
+    fn verify_posed(&self, ws: &mut Workspace, sx: &mut Scratch, rep: &mut Report) {
+        let d = if sx.checked_q == ws.q {
+            sx.checked_d
+        } else {
+            self.sc.pose(&ws.data, &mut ws.cws);
+            sx.checked_q.clone_from(&ws.q);
+            sx.checked_d = self.sc.min_distance(&mut ws.cws).0;
+            sx.checked_d
+        };
         rep.min_distance = d;
         rep.collision_free = d >= -self.settings.penetration_tolerance;
     }
@@ -427,8 +440,8 @@ impl Solver<'_> {
         };
         if weight == st.collision_weight && sx.alt_groups == sx.groups {
             // Same set as the rejected sticky solve: start from whichever is lower.
-            let here = lm::evaluate(model, p, targets, &sub, &sx.x, ws);
-            if lm::evaluate(model, p, targets, &sub, &sx.alt_x, ws) < here {
+            let here = lm::cost(model, p, targets, &sub, &sx.x, ws);
+            if lm::cost(model, p, targets, &sub, &sx.alt_x, ws) < here {
                 sx.x.clone_from(&sx.alt_x);
             }
             sx.alt_groups.clear();

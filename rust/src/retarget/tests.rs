@@ -358,3 +358,27 @@ fn distal_modes_are_listed_in_enum_order() {
         assert_eq!(d.roles(), roles);
     }
 }
+
+#[test]
+fn a_repeated_frame_costs_no_iterations_and_keeps_its_answer() {
+    let e = engine(RetargetOptions::default());
+    let mut rng = Rng(11);
+    let (a, b) = (random_config(&e, &mut rng), random_config(&e, &mut rng));
+    let (ta, tb) = (fk_targets(&e, &a), fk_targets(&e, &b));
+    let mut st = e.state();
+    let (mut q1, mut q2) = (vec![0.0; e.model.dof()], vec![0.0; e.model.dof()]);
+    let d1 = e.run(&e.problem, &ta, &mut st, &mut q1);
+    let d2 = e.run(&e.problem, &ta, &mut st, &mut q2);
+    assert_eq!(q1, q2);
+    assert_eq!(d2.iterations, 0, "{d2:?}");
+    assert_eq!(d1.min_distance, d2.min_distance);
+    // A new frame is checked afresh, not handed the repeated frame's check.
+    let d3 = e.run(&e.problem, &tb, &mut st, &mut q2);
+    let mut data = Data::new(&e.model);
+    let mut cws = e.collision.workspace();
+    let fresh = e
+        .collision
+        .min_distance_at(&e.model, &q2, &mut data, &mut cws);
+    assert_eq!(d3.min_distance, fresh);
+    assert!(d3.iterations > 0);
+}
