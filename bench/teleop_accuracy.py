@@ -12,6 +12,10 @@ teleop --source file:CLIPS.npz --fps 30`` on it with a JSON-lines sink.
 Scores the commands the loop sent (after the safety guard and smoothing)
 against the truth: the paper's table over the independent joints, and the
 jitter (share of commands on which the velocity limit clamped a joint).
+Beside them, the network's own outputs in the same run (recorded with
+``--record``: the paper's kind of figure) and the ceiling: the truth itself
+through the default guard, what a perfect network would score through the
+loop (the hand's 2 rad/s velocity limit cannot follow a fast human hand).
 Default model: the bundled one.
 """
 
@@ -19,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -29,6 +34,7 @@ import numpy as np
 
 import shadowmap
 from shadowmap.data.synthetic import SyntheticHands
+from shadowmap.teleop.safety import make_guard
 from shadowmap.teleop.sources import save_frames
 
 SEED = 901  # the test clips; other seeds for tuning
@@ -73,6 +79,15 @@ def jitter(cmds: list[dict], truth: np.ndarray, cols: list[int]) -> dict[str, fl
     }
 
 
+def ceiling(truth: np.ndarray, cols: list[int]) -> dict[str, float]:
+    """The truth itself as predictions through the default guard (from the home pose,
+    at 30 Hz, as the loop starts): the best any network can score through the loop."""
+    guard = make_guard(shadowmap.ShadowHand())
+    guard.hold(0.0, "start at home pose")
+    q = np.array([guard.step(t, (i + 1) / 30.0).q for i, t in enumerate(truth)])
+    return table(q, truth, cols)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model", help="default: the bundled model")
@@ -88,9 +103,12 @@ def main() -> None:
     t = time.perf_counter()
     truth, active = make_clips(clips, args.clips, args.seconds, args.seed)
     print(f"{len(truth)} frames of {args.clips} unseen hands in {time.perf_counter() - t:.0f} s")
+    session = out / "session"
+    if session.exists():
+        shutil.rmtree(session)
     cmd = [sys.executable, "-m", "shadowmap", "teleop", "--source", f"file:{clips}",
            "--fps", "30", "--no-display", "--sink", f"jsonl:{out / 'commands.jsonl'}",
-           "--summary", str(out / "summary.json")]  # fmt: skip
+           "--summary", str(out / "summary.json"), "--record", str(session)]  # fmt: skip
     if args.model:
         cmd += ["--model", args.model]
     subprocess.run(cmd + args.teleop, check=True)
@@ -104,19 +122,37 @@ def main() -> None:
     res["commands"] = len(rows)
     res["clamped_percent"] = float(np.mean([r["status"] != "ok" for r in rows]) * 100)
     res.update(jitter(every, truth, cols))
+    raw_rows = [
+        r
+        for r in map(json.loads, (session / "commands.jsonl").read_text().splitlines())
+        if r["frame"] >= 0 and r.get("raw") is not None
+    ]
+    raw = np.array([[float(x) for x in r["raw"]] for r in raw_rows])
+    res["network"] = table(raw, truth[[r["frame"] for r in raw_rows]], cols)
+    res["network"]["frames"] = len(raw_rows)
+    res["ceiling"] = ceiling(truth, cols)
     what = " ".join(args.teleop)
     print(f"\nmodel {args.model or 'bundled'} {what}; {len(rows)} commands for {len(truth)} frames")
     print(
-        "| max joint error < 0.1 / 0.15 / 0.2 rad | mean error | commands not 'ok' "
+        "| what | max joint error < 0.1 / 0.15 / 0.2 rad | mean error | commands not 'ok' "
         "| at the speed limit | step per frame (truth) |"
     )
-    print("|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
     print(
-        f"| {res['under_0.1']:.2f} / {res['under_0.15']:.2f} / {res['under_0.2']:.2f} % "
+        f"| commands | {res['under_0.1']:.2f} / {res['under_0.15']:.2f} / {res['under_0.2']:.2f} % "
         f"| {res['mean_abs_rad']:.3f} rad | {res['clamped_percent']:.1f} % "
         f"| {res['speed_limited_percent']:.1f} % "
         f"| {res['step_rad']:.4f} ({res['truth_step_rad']:.4f}) rad |"
     )
+    for label, key in [
+        (f"network output ({len(raw_rows)} frames)", "network"),
+        ("ceiling: the truth through the default guard", "ceiling"),
+    ]:
+        r = res[key]
+        print(
+            f"| {label} | {r['under_0.1']:.2f} / {r['under_0.15']:.2f} / {r['under_0.2']:.2f} % "
+            f"| {r['mean_abs_rad']:.3f} rad | | | |"
+        )
     (out / "accuracy.json").write_text(json.dumps(res, indent=1))
     print(f"files in {out}")
 
