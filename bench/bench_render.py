@@ -171,6 +171,8 @@ def main() -> None:
     if mesh:
         cases.append(("vs_open3d", 1, ""))
     env = {**os.environ}
+    # numpy's idle BLAS threads spin and take a core from the renderer.
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
     env["PYTHONPATH"] = os.pathsep.join([os.path.dirname(__file__), env.get("PYTHONPATH", "")])
     for name, threads, label in cases:
         if only is not None and name not in only:

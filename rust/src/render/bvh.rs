@@ -63,6 +63,8 @@ pub struct RayMesh {
     /// The root's children's padded boxes (at most 4), which cover every
     /// triangle: what the renderer projects to find the pixels to cast.
     pub(super) cover: Vec<[Vec3; 2]>,
+    /// The same triangles for rasterizing.
+    pub(super) raster: super::triangles::Triangles,
 }
 
 /// A ray prepared for box tests: origin, unit direction, inverse direction
@@ -81,7 +83,11 @@ impl RayMesh {
             .iter()
             .map(|t| t.map(|i| vertices[i as usize]))
             .collect();
-        super::bvh_build::build(&tris)
+        let (mut mesh, order) = super::bvh_build::build(&tris);
+        // In the BVH's leaf order, neighbours in space stay together.
+        let sorted: Vec<[Vec3; 3]> = order.iter().map(|&i| tris[i]).collect();
+        mesh.raster = super::triangles::Triangles::new(&sorted);
+        mesh
     }
 
     pub fn triangles(&self) -> usize {

@@ -43,7 +43,8 @@ struct Builder<'a> {
     nodes: Vec<Binary>,
 }
 
-pub fn build(tris: &[[Vec3; 3]]) -> RayMesh {
+/// The BVH, and the triangles' order in its leaves.
+pub fn build(tris: &[[Vec3; 3]]) -> (RayMesh, Vec<usize>) {
     let boxes: Vec<Aabb> = tris
         .iter()
         .map(|t| Aabb {
@@ -64,13 +65,14 @@ pub fn build(tris: &[[Vec3; 3]]) -> RayMesh {
         root: EMPTY,
         triangles: tris.len(),
         cover: Vec::new(),
+        raster: Default::default(),
     };
     if !tris.is_empty() {
         let root = b.split(0, tris.len(), 0);
         out.root = b.collapse(root, &mut out);
         out.cover = cover(&out, out.root, 1, pad(b.nodes[root].bounds));
     }
-    out
+    (out, b.order)
 }
 
 /// The boxes `levels` below `code` (its own, `bounds`, at a leaf).

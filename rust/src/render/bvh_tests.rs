@@ -6,7 +6,7 @@ use parry3d::shape::{TriMesh, Triangle};
 
 use super::bvh::{RayMesh, Stack};
 
-fn lcg(state: &mut u64) -> f32 {
+pub(super) fn lcg(state: &mut u64) -> f32 {
     *state = state
         .wrapping_mul(6364136223846793005)
         .wrapping_add(1442695040888963407);
@@ -130,8 +130,9 @@ fn tiny_and_empty_meshes() {
 }
 
 /// Renders of meshes through their BVH equal parry's `TriMesh` renders
-/// (the same scene with `mesh: None`), pixel for pixel, from outside, from
-/// inside one mesh, with another mesh and a primitive in front.
+/// (the same scene with `mesh: None`) pixel for pixel from inside one mesh
+/// (where the BVH is cast), and up to rounding from outside (where the
+/// meshes are rasterized), with another mesh and a primitive in front.
 #[test]
 fn mesh_renders_equal_parry_renders() {
     use std::sync::Arc;
@@ -180,6 +181,11 @@ fn mesh_renders_equal_parry_renders() {
         render(&slow, &cam, &mut db, Some(&mut lb)).unwrap();
         let hit = da.iter().filter(|&&z| z > 0.0).count();
         assert!(hit > n / 10, "view {i}: {hit} pixels hit");
+        if i != 1 {
+            // Outside every mesh: rasterized, so depths agree up to rounding.
+            super::triangles_tests::assert_close(&da, &la, &db, &lb, &format!("view {i}"));
+            continue;
+        }
         let differ = (0..n).filter(|&j| da[j] != db[j] || la[j] != lb[j]).count();
         // parry's own box tests may round a grazing ray away.
         assert!(differ <= 2, "view {i}: {differ} pixels differ");

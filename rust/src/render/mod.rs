@@ -13,6 +13,8 @@ mod meshes;
 pub mod raster;
 pub mod rays;
 pub mod scene;
+mod triangles;
+mod workspace_pool;
 
 pub use batch::{output_size, render_hand, render_scene, CropSpec};
 pub use bvh::RayMesh;
@@ -27,3 +29,5 @@ pub const TEACHNET_VIEWS_JSON: &str = include_str!("../../../assets/cameras/teac
 mod bvh_tests;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod triangles_tests;

@@ -127,6 +127,7 @@ impl Pixels {
 pub struct Workspace {
     visible: Vec<(f32, usize, Rect)>,
     mesh: super::meshes::Scratch,
+    triangles: super::triangles::Scratch,
 }
 
 /// Renders `scene` from `cam` into `depth` (metres, 0 = no hit) and, if
@@ -203,6 +204,14 @@ pub fn render_with(
         };
         if let Some(m) = s.mesh.as_deref() {
             let l = labels.as_deref_mut().map(|l| (l, s.label));
+            // A triangle rasterizes in about what one pixel's ray costs, and
+            // a mesh covers only part of its box: rays win where a mesh is
+            // small on screen, as in 100x100 crops (docs/performance.md).
+            let pixels = (r.u1 - r.u0 + 1) * (r.v1 - r.v0 + 1);
+            if 2 * m.triangles() <= pixels && super::triangles::drawable(m, &rel, cam) {
+                super::triangles::draw(m, &mut ws.triangles, &rel, cam, r, depth, l);
+                continue;
+            }
             super::meshes::draw(m, &mut ws.mesh, &px, (&rel, cam), r, zmin, depth, l);
             continue;
         }

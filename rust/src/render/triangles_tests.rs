@@ -1,0 +1,127 @@
+//! Rasterized meshes against parry's ray casts of the same `TriMesh`.
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use parry3d::shape::SharedShape;
+
+use super::bvh::RayMesh;
+use super::bvh_tests::soup;
+use super::raster::Rect;
+use super::triangles;
+use super::{render, Camera, Intrinsics, Scene, SceneShape};
+
+/// Two renders agree: the same pixels hit but for a few grazing ones on
+/// silhouettes; depths within f32 rounding of two exact constructions of
+/// the same crossing: 2e-6 relative for 99 % of pixels (measured: a median
+/// of 1e-7, an ulp), 1e-4 on grazing ones (measured up to 2.4e-5); the
+/// same labels. `a` is the rasterized render; the only bigger depth
+/// differences allowed are where parry's cast slips between two triangles
+/// of a closed surface and sees the far side (`a` nearer), at most 2.
+pub(super) fn assert_close(da: &[f32], la: &[i32], db: &[f32], lb: &[i32], what: &str) {
+    let n = da.len();
+    let hit = da.iter().filter(|&&z| z > 0.0).count();
+    let silhouette = (0..n).filter(|&j| (da[j] > 0.0) != (db[j] > 0.0)).count();
+    assert!(
+        silhouette <= 3,
+        "{what}: {silhouette} of {hit} pixels hit by one only"
+    );
+    let mut rels = Vec::new();
+    let (mut through, mut labels) = (0, 0);
+    for j in (0..n).filter(|&j| da[j] > 0.0 && db[j] > 0.0) {
+        let rel = (da[j] - db[j]).abs() / db[j];
+        if rel > 1e-4 {
+            assert!(
+                da[j] < db[j],
+                "{what}: pixel {j} at {} m, parry {} m",
+                da[j],
+                db[j]
+            );
+            through += 1;
+            continue;
+        }
+        rels.push(rel);
+        // Where two surfaces cross, rounding may pick either.
+        labels += usize::from(la[j] != lb[j] && rel > 1e-6);
+    }
+    assert!(
+        through <= 2,
+        "{what}: parry sees through at {through} pixels"
+    );
+    rels.sort_by(f32::total_cmp);
+    let typical = rels[(rels.len() - 1) * 99 / 100];
+    assert!(
+        typical <= 2e-6,
+        "{what}: 1 % of depths differ by {typical:e} relative"
+    );
+    assert!(labels == 0, "{what}: {labels} labels differ");
+}
+
+fn pose(x: f64, y: f64, z: f64, axis: Vector3<f64>, a: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), a),
+    )
+}
+
+/// Renders `faces` of the soup from many poses, rasterized and with parry.
+fn compare(faces: usize, check: impl Fn(&[f32], &[i32], &[f32], &[i32], &str)) {
+    let (v, mut f) = soup(11);
+    f.truncate(faces);
+    let shape = SharedShape::trimesh(v.clone(), f.clone()).unwrap();
+    let bvh = Arc::new(RayMesh::new(&v, &f));
+    let k = Intrinsics::new(240.0, 250.0, 50.3, 49.7, 100, 100).unwrap();
+    let mut s = 7u64;
+    for i in 0..24 {
+        let mut r = || super::bvh_tests::lcg(&mut s) as f64;
+        let p = pose(
+            0.02 * r(),
+            0.02 * r(),
+            0.25 + 0.05 * r(),
+            Vector3::new(r(), r(), r() + 0.01),
+            3.0 * r(),
+        );
+        let mut slow = Scene::new();
+        slow.shapes.push(SceneShape {
+            shape: shape.clone(),
+            pose: p,
+            label: 3,
+            mesh: None,
+        });
+        let cam = Camera::new(k, Isometry3::identity(), 0.05, 2.0).unwrap();
+        let n = k.pixels();
+        let (mut da, mut la, mut db, mut lb) =
+            (vec![0.0; n], vec![-1; n], vec![0.0; n], vec![0; n]);
+        render(&slow, &cam, &mut db, Some(&mut lb)).unwrap();
+        // The rasterizer itself, over the whole image (the camera is the root).
+        assert!(triangles::drawable(&bvh, &p, &cam));
+        let all = Rect {
+            u0: 0,
+            u1: 99,
+            v0: 0,
+            v1: 99,
+        };
+        let mut ws = triangles::Scratch::default();
+        triangles::draw(&bvh, &mut ws, &p, &cam, all, &mut da, Some((&mut la, 3)));
+        check(&da, &la, &db, &lb, &format!("pose {i}"));
+    }
+}
+
+#[test]
+fn rasterized_meshes_match_ray_casts() {
+    compare(usize::MAX, assert_close);
+}
+
+/// A closed mesh leaves no pinholes: every pixel inside its silhouette is
+/// drawn, even where the centre falls on an edge shared by two triangles.
+#[test]
+fn rasterized_closed_meshes_are_watertight() {
+    let sphere = 24 * 40 * 2; // the soup's closed part
+    compare(sphere, |da, la, db, lb, what| {
+        let w = 100;
+        let holes = (w + 1..da.len() - w - 1)
+            .filter(|&j| da[j] == 0.0 && [j - 1, j + 1, j - w, j + w].iter().all(|&n| da[n] > 0.0))
+            .count();
+        assert_eq!(holes, 0, "{what}: pinholes");
+        assert_close(da, la, db, lb, what);
+    });
+}
