@@ -1,9 +1,10 @@
 //! A mesh drawn triangle by triangle (z-buffer rasterization) rather than
 //! ray by ray: each triangle's depth at the pixel centres it covers, the
 //! same depth a pixel ray would find (ray-plane crossing), with no
-//! per-pixel tree descent. At TeachNet's crop sizes most triangles cover
-//! one pixel centre or none, so a triangle costs little more than its box
-//! test (docs/performance.md).
+//! per-pixel tree descent. The renderer uses it for meshes large on screen
+//! (full frames: many pixels per triangle); in small crops a triangle costs
+//! about what a pixel's ray through the BVH does, and there are more
+//! triangles than rays, so rays stay (docs/performance.md).
 //!
 //! Used when the whole mesh is beyond the near plane; a mesh that reaches
 //! it (the camera inside or beside it) is ray cast instead, since its
