@@ -63,29 +63,37 @@ def table(q: np.ndarray, truth: np.ndarray, cols: list[int]) -> dict[str, float]
     return out
 
 
+def speed_limited(q: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """Per step of the sequence q, whether some joint moved at (or past) the velocity limit."""
+    vmax = np.asarray(shadowmap.ShadowHand().velocity)
+    dq = np.abs(np.diff(q, axis=0))
+    return ((dq >= 0.999 * vmax * dt[:, None]) & (dq > 1e-9)).any(axis=1)
+
+
 def jitter(cmds: list[dict], truth: np.ndarray, cols: list[int]) -> dict[str, float]:
     """How much the commands move: the share of command-to-command steps on which some
     joint moved at the velocity limit (it clamped), and the mean step of the independent
     joints per frame against the truth's."""
-    vmax = np.asarray(shadowmap.ShadowHand().velocity)
     q = np.array([c["position"] for c in cmds])
-    t = np.array([c["stamp"] for c in cmds])
-    dq, dt = np.abs(np.diff(q, axis=0)), np.diff(t)[:, None]
-    at_limit = (dq >= 0.999 * vmax * dt) & (dq > 1e-9)
+    dt = np.diff(np.array([c["stamp"] for c in cmds]))
     return {
-        "speed_limited_percent": float(at_limit.any(axis=1).mean() * 100),
-        "step_rad": float(dq[:, cols].mean()),
+        "speed_limited_percent": float(speed_limited(q, dt).mean() * 100),
+        "step_rad": float(np.abs(np.diff(q[:, cols], axis=0)).mean()),
         "truth_step_rad": float(np.abs(np.diff(truth[:, cols], axis=0)).mean()),
     }
 
 
 def ceiling(truth: np.ndarray, cols: list[int]) -> dict[str, float]:
     """The truth itself as predictions through the default guard (from the home pose,
-    at 30 Hz, as the loop starts): the best any network can score through the loop."""
+    at 30 Hz, as the loop starts): the best any network can score through the loop, and
+    how often even it runs at the speed limit (the motion's share of the clamping)."""
     guard = make_guard(shadowmap.ShadowHand())
     guard.hold(0.0, "start at home pose")
     q = np.array([guard.step(t, (i + 1) / 30.0).q for i, t in enumerate(truth)])
-    return table(q, truth, cols)
+    out = table(q, truth, cols)
+    out["speed_limited_percent"] = float(speed_limited(q, np.full(len(q) - 1, 1 / 30)).mean() * 100)
+    out["step_rad"] = float(np.abs(np.diff(q[:, cols], axis=0)).mean())
+    return out
 
 
 def main() -> None:
@@ -130,6 +138,11 @@ def main() -> None:
     raw = np.array([[float(x) for x in r["raw"]] for r in raw_rows])
     res["network"] = table(raw, truth[[r["frame"] for r in raw_rows]], cols)
     res["network"]["frames"] = len(raw_rows)
+    # Steps between consecutive frames the network saw that the limit would clamp.
+    stamps = np.array([r["stamp"] for r in raw_rows])
+    limited = speed_limited(raw, np.diff(stamps))
+    res["network"]["speed_limited_percent"] = float(limited.mean() * 100)
+    res["network"]["step_rad"] = float(np.abs(np.diff(raw[:, cols], axis=0)).mean())
     res["ceiling"] = ceiling(truth, cols)
     what = " ".join(args.teleop)
     print(f"\nmodel {args.model or 'bundled'} {what}; {len(rows)} commands for {len(truth)} frames")
@@ -151,7 +164,8 @@ def main() -> None:
         r = res[key]
         print(
             f"| {label} | {r['under_0.1']:.2f} / {r['under_0.15']:.2f} / {r['under_0.2']:.2f} % "
-            f"| {r['mean_abs_rad']:.3f} rad | | | |"
+            f"| {r['mean_abs_rad']:.3f} rad | | {r['speed_limited_percent']:.1f} % "
+            f"| {r['step_rad']:.4f} rad |"
         )
     (out / "accuracy.json").write_text(json.dumps(res, indent=1))
     print(f"files in {out}")
