@@ -50,7 +50,8 @@ class RetargetOptions:
             wrist->MCP ray hits); ``"wrist"`` is the paper's
             wrist->MCP direction at the robot's length.
         palm_frame: ``"fit"`` turns the human hand by the rotation that best
-            aligns its wrist and four finger MCPs with the robot's (least
+            aligns its wrist and index, middle and ring MCPs (the points rigid
+            with the palm) with the robot's wrist and knuckles (least
             squares); ``"paper"`` is TeachNet's frame from the wrist, middle
             and ring MCPs, which swings with millimetres of keypoint noise
             (docs/mapping.md).
