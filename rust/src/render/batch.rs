@@ -4,9 +4,8 @@ use nalgebra::Point3;
 use rayon::prelude::*;
 
 use super::camera::{Camera, MAX_SIDE};
-use super::raster::render_with;
+use super::raster::{render_with, Workspace};
 use super::scene::{HandScene, Scene};
-use super::workspace_pool::Pooled;
 use crate::error::{Error, Result};
 use crate::kinematics::Data;
 use crate::limits::{check_coords, check_output, in_range, MAX_COORD};
@@ -157,8 +156,14 @@ pub fn render_hand(
     let px = cams[0].intrinsics.pixels();
     check_out("depth output", depth.len(), cams.len(), px)?;
     let views = cameras.len();
-    let init = || (Data::new(model), HandScene::new(model), Pooled::take());
-    let draw = |(data, hand, ws): &mut (Data, HandScene, Pooled),
+    let init = || {
+        (
+            Data::new(model),
+            HandScene::new(model),
+            Workspace::default(),
+        )
+    };
+    let draw = |(data, hand, ws): &mut (Data, HandScene, Workspace),
                 i: usize,
                 d: &mut [f32],
                 l: Option<&mut [i32]>| {
@@ -200,14 +205,14 @@ pub fn render_scene(
                 .par_chunks_mut(px)
                 .zip(l.par_chunks_mut(px))
                 .zip(&cams)
-                .try_for_each_init(Pooled::take, |ws, ((d, l), c)| {
+                .try_for_each_init(Workspace::default, |ws, ((d, l), c)| {
                     render_with(ws, scene, c, d, Some(l))
                 })
         }
         None => depth
             .par_chunks_mut(px)
             .zip(&cams)
-            .try_for_each_init(Pooled::take, |ws, (d, c)| {
+            .try_for_each_init(Workspace::default, |ws, (d, c)| {
                 render_with(ws, scene, c, d, None)
             }),
     }

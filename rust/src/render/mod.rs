@@ -14,7 +14,6 @@ pub mod raster;
 pub mod rays;
 pub mod scene;
 mod triangles;
-mod workspace_pool;
 
 pub use batch::{output_size, render_hand, render_scene, CropSpec};
 pub use bvh::RayMesh;

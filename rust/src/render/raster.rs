@@ -33,19 +33,28 @@ pub fn screen_rect(shape: &dyn Shape, rel: &Isometry3<f64>, cam: &Camera) -> Opt
     box_rect(aabb.mins, aabb.maxs, rel, cam)
 }
 
+/// The eight corners of the box `lo..hi`, posed at `rel`.
+pub fn box_corners(
+    lo: Vec3,
+    hi: Vec3,
+    rel: &Isometry3<f64>,
+) -> impl Iterator<Item = Point3<f64>> + '_ {
+    (0..8).map(move |i| {
+        let pick = |bit: usize, a: f32, b: f32| f64::from(if i & bit == 0 { a } else { b });
+        rel * Point3::new(
+            pick(1, lo.x, hi.x),
+            pick(2, lo.y, hi.y),
+            pick(4, lo.z, hi.z),
+        )
+    })
+}
+
 /// [`screen_rect`] of the box `lo..hi` in a frame posed at `rel`.
 pub fn box_rect(lo: Vec3, hi: Vec3, rel: &Isometry3<f64>, cam: &Camera) -> Option<(Rect, f64)> {
     let k = &cam.intrinsics;
     let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     let (mut zmin, mut zmax) = (f64::MAX, f64::MIN);
-    for i in 0..8 {
-        let pick = |bit: usize, a: f32, b: f32| f64::from(if i & bit == 0 { a } else { b });
-        let c = rel
-            * Point3::new(
-                pick(1, lo.x, hi.x),
-                pick(2, lo.y, hi.y),
-                pick(4, lo.z, hi.z),
-            );
+    for c in box_corners(lo, hi, rel) {
         zmin = zmin.min(c.z);
         zmax = zmax.max(c.z);
         if c.z > 0.0 {

@@ -20,7 +20,7 @@ use parry3d::math::{Vec3, Vec4};
 
 use super::bvh::RayMesh;
 use super::camera::{Camera, Intrinsics};
-use super::raster::Rect;
+use super::raster::{box_corners, Rect};
 
 /// Relative rounding slack on a triangle's depth range.
 const SLACK: f32 = 1e-5;
@@ -75,18 +75,9 @@ pub struct Scratch {
 pub fn drawable(m: &RayMesh, rel: &Isometry3<f64>, cam: &Camera) -> bool {
     // A margin of a micrometre covers the f32 rounding of the posed vertices.
     let near = cam.near + 1e-6;
-    m.cover().iter().all(|[lo, hi]| {
-        (0..8).all(|i| {
-            let pick = |bit: usize, a: f32, b: f32| f64::from(if i & bit == 0 { a } else { b });
-            let c = rel
-                * nalgebra::Point3::new(
-                    pick(1, lo.x, hi.x),
-                    pick(2, lo.y, hi.y),
-                    pick(4, lo.z, hi.z),
-                );
-            c.z > near
-        })
-    })
+    m.cover()
+        .iter()
+        .all(|&[lo, hi]| box_corners(lo, hi, rel).all(|c| c.z > near))
 }
 
 /// An edge function `e(u, v) = dx (v - oy) - dy (u - ox)`, signed so that
