@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
 from types import MappingProxyType
 from typing import NamedTuple
 
@@ -163,3 +164,8 @@ def camera_set(name: str) -> dict:
 ROBOT_VIEWS = "teachnet"
 #: TeachNet's simulated depth camera: the intrinsics its camera set shares.
 TEACHNET = Pinhole(**camera_set("teachnet")["intrinsics"])
+
+# --- the shipped model ---
+#: The default model (`shadowmap teleop` without --model, `train --init bundled`);
+#: how it is made: keypose.json beside it, docs/teachnet.md.
+BUNDLED_MODEL = Path(__file__).resolve().parent / "models" / "keypose.onnx"

@@ -127,3 +127,48 @@ def test_init_starts_a_run_from_another_runs_weights(keypose_run, tmp_path):
         init_weights(other, keypose_run, "keypose", src.space)
     with pytest.raises(ValueError, match="a keypose run, not hard-late"):
         init_weights(other, keypose_run, "hard-late", src.space)
+
+
+def test_init_from_an_exported_model_recovers_its_weights(keypose_run, tmp_path):
+    from shadowmap.learning.onnx_weights import load_onnx_weights
+    from shadowmap.learning.runs import init_weights
+
+    src = load_run(keypose_run)
+    export_run(src, tmp_path / "export", torchscript=False)
+    onnx = tmp_path / "export" / "policy.onnx"
+    torch.manual_seed(7)  # a fresh model with other weights
+    fresh = Keypose(src.space)
+    init_weights(fresh, onnx, "keypose", src.space)
+    trained = src.model.state_dict().values()
+    for (name, a), b in zip(fresh.state_dict().items(), trained, strict=True):
+        assert torch.equal(a, b), name  # every parameter, exactly
+    with pytest.raises(ValueError, match="a keypose model, not hard-late"):
+        init_weights(fresh, onnx, "hard-late", src.space)
+    with pytest.raises(ValueError, match="missing or shaped differently"):
+        load_onnx_weights(Keypose(src.space, width=16), onnx)
+    with pytest.raises(ValueError, match="another architecture"):
+        load_onnx_weights(Keypose(src.space, upright=False), onnx)
+    # the same parameters in a graph that computes something else (other limits)
+    import onnx as onnx_lib
+    from onnx import numpy_helper
+
+    m = onnx_lib.load(str(onnx))
+    for c in m.graph.initializer:  # the folded constants (parameters are named branch.*)
+        if not c.name.startswith("branch.") and c.data_type == onnx_lib.TensorProto.FLOAT:
+            c.CopyFrom(numpy_helper.from_array(numpy_helper.to_array(c) * 1.5, c.name))
+    onnx_lib.save(m, str(tmp_path / "other.onnx"))
+    with pytest.raises(ValueError, match="differs from the file by"):
+        load_onnx_weights(Keypose(src.space), tmp_path / "other.onnx")
+
+
+def test_the_bundled_model_loads_for_fine_tuning():
+    from shadowmap.learning.exported import onnx_metadata
+    from shadowmap.learning.joints import JointSpace
+    from shadowmap.learning.onnx_weights import _max_difference
+    from shadowmap.learning.runs import init_weights
+    from shadowmap.spec import BUNDLED_MODEL
+
+    space = JointSpace.from_dict(onnx_metadata(BUNDLED_MODEL)["joint_space"])
+    model = Keypose(space)
+    init_weights(model, "bundled", "keypose", space)
+    assert _max_difference(model.policy(), BUNDLED_MODEL) < 1e-4

@@ -26,7 +26,8 @@ HELP = {
     "model": "branch size: light (real-time CPU) or faithful (the released network)",
     "epochs": "student epochs; two-branch variants train a --teacher-epochs teacher first",
     "teacher_epochs": "epochs of the single-robot teacher that --teacher auto trains first",
-    "init": "a run folder (or checkpoint) of the same variant to start from (fine-tuning)",
+    "init": "a run folder (or checkpoint) of the same variant to start from (fine-tuning), "
+    "an exported .onnx, or 'bundled' (the shipped model)",
     "teacher": "auto: train a single-robot teacher first (two-branch variants); a run "
     "folder: use its robot branch; '': train both branches together (the paper)",
 }

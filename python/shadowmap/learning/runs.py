@@ -128,7 +128,27 @@ def load_run(path: str | Path, which: str = BEST) -> Run:
 
 def init_weights(model: Family, path: str | Path, variant: str, space: JointSpace) -> None:
     """Start ``model`` from the weights of the run at ``path`` (`--init`): the same
-    variant, architecture and joint space, or a message naming what differs."""
+    variant, architecture and joint space, or a message naming what differs. ``path``
+    may also be an exported model (``.onnx`` or export folder; ``bundled``: the
+    shipped default model)."""
+    from shadowmap.spec import BUNDLED_MODEL
+
+    from .exported import onnx_metadata, onnx_path_of
+
+    onnx_file = BUNDLED_MODEL if str(path) == "bundled" else onnx_path_of(path)
+    if onnx_file is not None:
+        meta = onnx_metadata(onnx_file)
+        if meta.get("variant") != variant:
+            raise ValueError(f"--init {path}: a {meta.get('variant')} model, not {variant}")
+        if "joint_space" not in meta or JointSpace.from_dict(meta["joint_space"]) != space:
+            raise ValueError(f"--init {path}: its joint space differs from this dataset's")
+        from .onnx_weights import load_onnx_weights
+
+        try:
+            load_onnx_weights(model, onnx_file)
+        except ValueError as e:
+            raise ValueError(f"--init {path}: {e}") from None
+        return
     run = load_run(path)
     if run.variant != variant:
         raise ValueError(f"--init {path}: a {run.variant} run, not {variant}")

@@ -19,6 +19,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from shadowmap.spec import BUNDLED_MODEL
+
 
 class Predictor(Protocol):
     name: str
@@ -139,10 +141,6 @@ def fastest(candidates: Sequence[Predictor], size: int = 100) -> tuple[Predictor
     times = {p.name: time_predictor(p, size) for p in candidates}
     best = min(candidates, key=lambda p: times[p.name])
     return best, times
-
-
-#: The model `shadowmap teleop` uses when none is given (docs/teachnet.md: how it is made).
-BUNDLED_MODEL = Path(__file__).resolve().parents[1] / "models" / "keypose.onnx"
 
 
 def bundled_model() -> Path:
