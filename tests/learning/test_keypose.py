@@ -162,13 +162,13 @@ def test_init_from_an_exported_model_recovers_its_weights(keypose_run, tmp_path)
 
 
 def test_the_bundled_model_loads_for_fine_tuning():
+    from shadowmap.learning.export import check_outputs
     from shadowmap.learning.exported import onnx_metadata
     from shadowmap.learning.joints import JointSpace
-    from shadowmap.learning.onnx_weights import _max_difference
     from shadowmap.learning.runs import init_weights
     from shadowmap.spec import BUNDLED_MODEL
 
     space = JointSpace.from_dict(onnx_metadata(BUNDLED_MODEL)["joint_space"])
     model = Keypose(space)
     init_weights(model, "bundled", "keypose", space)
-    assert _max_difference(model.policy(), BUNDLED_MODEL) < 1e-4
+    assert check_outputs(model.policy().eval(), BUNDLED_MODEL, None)["onnx"] < 1e-4

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .export import _example, export_onnx
+from .export import check_outputs, export_onnx
 from .family import Family
 
 TOLERANCE = 1e-4  # rad, the export check's own
@@ -54,6 +54,14 @@ def load_onnx_weights(model: Family, path: str | Path, side: str = "human") -> N
     from another architecture."""
     path = Path(path)
     policy = model.policy(side)
+    training = policy.training
+    try:
+        _load(policy, path)
+    finally:  # exporting and checking run in eval mode; training resumes as it was
+        policy.train(training)
+
+
+def _load(policy: torch.nn.Module, path: Path) -> None:
     params = dict(policy.named_parameters())  # unique tensors (aliases appear once)
     g = torch.Generator().manual_seed(12345)
     with torch.no_grad():
@@ -76,23 +84,9 @@ def load_onnx_weights(model: Family, path: str | Path, side: str = "human") -> N
                 )
             a = a.T if transposed else a
             p.copy_(torch.from_numpy(np.array(a, dtype=np.float32)).reshape(p.shape))
-    diff = _max_difference(policy, path)
+    diff = check_outputs(policy.eval(), path, None)["onnx"]
     if not diff <= TOLERANCE:
         raise ValueError(
             f"{path}: the weights loaded, but the model differs from the file by {diff:.3g} rad "
             f"(another architecture or options?)"
         )
-
-
-def _max_difference(policy: torch.nn.Module, path: Path) -> float:
-    import onnxruntime as ort
-
-    x = _example(8)
-    training = policy.training
-    try:
-        with torch.no_grad():
-            ref = policy.eval()(x).numpy()
-    finally:
-        policy.train(training)
-    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    return float(np.abs(sess.run(None, {"crop": x.numpy()})[0] - ref).max())
