@@ -74,6 +74,17 @@ def test_runs_recorded_flat_before_model_config_rebuild_as_they_were():
     assert TrainConfig.of(**old).model.upright is True  # a new run gets today's default
 
 
+def test_stored_configs_without_a_later_field_rebuild_as_they_were():
+    stored = TrainConfig.of(data="d", out="o", variant="keypose").to_dict()
+    del stored["model"]["head_context"]  # runs recorded before the context head
+    assert run_config(stored).model.head_context is False
+    assert TrainConfig.from_dict(stored).model.head_context is True  # a new run: today's
+    with pytest.raises(ValueError, match="only keypose"):
+        TrainConfig.of(data="d", out="o", variant="hard-late", freeze="keypoints").validate()
+    with pytest.raises(ValueError, match="freeze must be"):
+        TrainConfig.of(data="d", out="o", variant="keypose", freeze="head").validate()
+
+
 def test_each_family_validates_with_its_own_metric(tmp_path):
     from shadowmap.learning.runs import build_model
     from tests.support.learning import TINY

@@ -68,6 +68,25 @@ def test_policy_outputs_joints_in_limits_and_keypoints_in_crop_units():
     assert out["keypoints"].abs().max() < 10
 
 
+def test_the_context_head_reads_each_keypoints_spread_and_features():
+    sp = toy_space()
+    m = Keypose(sp).eval()
+    x = torch.rand(3, 1, 100, 100) * 2 - 1
+    with torch.no_grad():
+        kp, spread, context = m.keypoints.features(x)
+        assert torch.equal(kp, m.keypoints(x))
+        assert spread.shape == (3, 21, 3) and (spread >= 0).all()
+        assert context.shape == (3, 21, 64)
+        q = m.head(kp, spread, context)
+        # the features matter: other features, other joints
+        assert not torch.allclose(q, m.head(kp, spread, context + 1.0))
+        assert torch.allclose(m.policy()(x)[:, sp.active], q, atol=1e-6)
+    with pytest.raises(ValueError, match="spread and context"):
+        m.head(kp)
+    plain = Keypose(sp, context=False).eval()
+    assert not plain.head.context and plain.policy()(x).shape == (3, 24)
+
+
 def test_the_joint_loss_trains_the_head_only():
     ds = FakePairs(8)
     b = {k: torch.stack([ds[i][k] for i in range(8)]) for k in Keypose.input_keys}
@@ -144,8 +163,11 @@ def test_init_from_an_exported_model_recovers_its_weights(keypose_run, tmp_path)
         assert torch.equal(a, b), name  # every parameter, exactly
     with pytest.raises(ValueError, match="a keypose model, not hard-late"):
         init_weights(fresh, onnx, "hard-late", src.space)
+    other = Keypose(src.space, width=16)
+    before = [p.clone() for p in other.parameters()]
     with pytest.raises(ValueError, match="missing or shaped differently"):
-        load_onnx_weights(Keypose(src.space, width=16), onnx)
+        load_onnx_weights(other, onnx)
+    assert all(torch.equal(a, b) for a, b in zip(other.parameters(), before, strict=True))
     with pytest.raises(ValueError, match="another architecture"):
         load_onnx_weights(Keypose(src.space, upright=False), onnx)
     # the same parameters in a graph that computes something else (other limits)
@@ -161,7 +183,46 @@ def test_init_from_an_exported_model_recovers_its_weights(keypose_run, tmp_path)
         load_onnx_weights(Keypose(src.space), tmp_path / "other.onnx")
 
 
+def test_freezing_the_estimator_trains_a_new_head_on_it(tmp_path):
+    from shadowmap.learning.runs import init_weights
+
+    plain = tmp_path / "plain"
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(plain), variant="keypose", epochs=1, batch_size=16,
+        threads=1, head_context=False, max_train_batches=2,
+    )  # fmt: skip
+    train(cfg)
+    src = load_run(plain)
+    assert not src.model.head.context
+    fresh = Keypose(src.space)  # a context head: not the source's
+    with pytest.raises(ValueError, match="different architecture"):
+        init_weights(fresh, plain, "keypose", src.space)
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(tmp_path / "head"), variant="keypose", epochs=1,
+        batch_size=16, threads=1, init=str(plain), freeze="keypoints", max_train_batches=2,
+    )  # fmt: skip
+    train(cfg)
+    tuned = load_run(tmp_path / "head", "last.pt")
+    assert tuned.model.head.context
+    for (name, a), b in zip(
+        tuned.model.keypoints.state_dict().items(),
+        src.model.keypoints.state_dict().values(),
+        strict=True,
+    ):
+        assert torch.equal(a, b), name  # the estimator is the source's, untouched
+    torch.manual_seed(0)  # the head: two small steps from its own fresh init
+    moved = [
+        float((a - b).abs().max())
+        for a, b in zip(
+            tuned.model.head.parameters(), Keypose(src.space).head.parameters(), strict=True
+        )
+    ]
+    assert 0 < max(moved) < 0.05
+
+
 def test_the_bundled_model_loads_for_fine_tuning():
+    import onnx
+
     from shadowmap.learning.export import check_outputs
     from shadowmap.learning.exported import onnx_metadata
     from shadowmap.learning.joints import JointSpace
@@ -169,6 +230,7 @@ def test_the_bundled_model_loads_for_fine_tuning():
     from shadowmap.spec import BUNDLED_MODEL
 
     space = JointSpace.from_dict(onnx_metadata(BUNDLED_MODEL)["joint_space"])
-    model = Keypose(space)
+    names = [i.name for i in onnx.load(str(BUNDLED_MODEL)).graph.initializer]
+    model = Keypose(space, context=any(".head.project." in n for n in names))
     init_weights(model, "bundled", "keypose", space)
     assert check_outputs(model.policy().eval(), BUNDLED_MODEL, None)["onnx"] < 1e-4

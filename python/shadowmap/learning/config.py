@@ -16,7 +16,7 @@ from typing import Any
 
 from shadowmap.spec import CROP
 
-from .choices import ALL_VARIANTS, BOUND_MODES
+from .choices import ALL_VARIANTS, BOUND_MODES, KEYPOSE
 
 CONFIG_FILE = "config.json"  # runs.CONFIG_FILE (this module imports no torch: the CLI reads it)
 
@@ -36,6 +36,7 @@ class ModelConfig:
     soft_alpha: float = 0.1  # soft variants (the paper's alpha)
     keypoint_weight: float = 0.0  # > 0: auxiliary crop-keypoint head (learning/crop_keypoints.py)
     keypoint_scale_mm: float = CROP.cube_mm / 2  # HandIK target scale (half the crop cube)
+    head_context: bool = True  # keypose: the head also reads vote spread and features
 
     def validate(self) -> None:
         from .models import branch_config  # torch: only when a run is configured
@@ -48,6 +49,8 @@ class ModelConfig:
 
     #: what a missing key meant in the flat configs runs recorded before `ModelConfig`
     LEGACY = {"upright": False}
+    #: fields added since, and what their absence means in any stored config
+    ADDED = {"head_context": False}
 
 
 #: flat (CLI) key -> ModelConfig field; every other ModelConfig field keeps its name
@@ -76,6 +79,7 @@ class TrainConfig:
     teacher_init: bool = True  # the student starts as a copy of the teacher's branch
     teacher_epochs: int = 12  # "auto" teacher's epochs
     init: str = ""  # a run folder (or .pt) whose weights the model starts from: fine-tuning
+    freeze: str = ""  # a part of the model kept fixed (keypose: "keypoints", the estimator)
     patience: int = 10  # epochs without validation improvement before stopping; 0 = never
     max_minutes: float = 0.0  # wall-clock budget, checked per epoch; 0 = none
     seed: int = 0
@@ -105,6 +109,10 @@ class TrainConfig:
             raise ValueError(f"lr_schedule must be step or cosine, got {self.lr_schedule!r}")
         if self.teacher_epochs < 1:
             raise ValueError(f"teacher_epochs must be >= 1, got {self.teacher_epochs}")
+        if self.freeze not in ("", "keypoints"):
+            raise ValueError(f"freeze must be '' or keypoints, got {self.freeze!r}")
+        if self.freeze and self.variant != KEYPOSE:
+            raise ValueError(f"--freeze {self.freeze}: only keypose has a part to freeze")
         if self.amp not in ("auto", "off", "bf16", "fp16"):
             raise ValueError(f"amp must be auto, off, bf16 or fp16, got {self.amp!r}")
 
@@ -132,6 +140,8 @@ class TrainConfig:
         if legacy and not isinstance(model, dict):
             m = {**ModelConfig.LEGACY, **m}
             d.setdefault("teacher", "")  # before the "auto" teacher: trained jointly
+        if legacy:
+            m = {**ModelConfig.ADDED, **m}
         unknown = set(d) - set(_TRAIN_FIELDS)
         unknown |= {f"model.{k}" for k in set(m) - set(MODEL_FIELDS)}
         if unknown:

@@ -54,6 +54,10 @@ class Family(nn.Module, abc.ABC):
         """Evaluation: (N, 24) canonical joints for a batch."""
         return self.policy("human")(b["human"]).numpy()
 
+    def freeze(self, part: str) -> None:
+        """Keep ``part``'s weights fixed while the rest trains (`train --freeze`)."""
+        raise ValueError(f"{type(self).__name__} has no part {part!r} to freeze")
+
     def policy(self, side: str = "human") -> nn.Module:
         """The deployable crop -> (N, 24) joints module (what export writes)."""
         raise ValueError(f"{type(self).__name__} has no deployable crop -> joints policy")

@@ -103,19 +103,29 @@ class DenseKeypoints(nn.Module):
         self.register_buffer("uv", torch.stack([u.reshape(-1), v.reshape(-1)], 0), persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.features(x)[0]
+
+    def features(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(keypoints, spread, context): the keypoints as :meth:`forward`; per keypoint the
+        variance of its votes along the turned crop's axes (N, 21, 3; how sure it is) and
+        its vote-weighted mean feature (N, 21, 2 * width; what the crop looks like there)."""
         n = x.shape[0]
         if self.upright is not None:
             r = self.upright.rotation(x)  # R h = up; the turned crop shows input pixel R^T p'
             x = warp(x, self.upright.grid, r)
-        f = self.votes(self.body(self.stem(x)))  # (N, 84, 25, 25)
+        feat = self.body(self.stem(x))
+        f = self.votes(feat)  # (N, 84, 25, 25)
         f = f.reshape(n, KEYPOINTS, 4, -1).float()
         w = torch.softmax(f[:, :, 0], dim=-1)  # (N, 21, P)
         depth = F.avg_pool2d(x.float(), STRIDE).reshape(n, 1, -1)  # (N, 1, P), background 1
         pos = torch.cat([self.uv.expand(n, 2, -1), depth], 1)  # (N, 3, P)
-        kp = ((pos[:, None] + f[:, :, 1:]) * w[:, :, None]).sum(-1)  # (N, 21, 3)
+        votes = pos[:, None] + f[:, :, 1:]  # (N, 21, 3, P)
+        kp = (votes * w[:, :, None]).sum(-1)  # (N, 21, 3)
+        spread = ((votes - kp[..., None]) ** 2 * w[:, :, None]).sum(-1)
+        context = w @ feat.float().reshape(n, feat.shape[1], -1).transpose(1, 2)
         if self.upright is not None:  # back to the crop's axes: p = R^T p'
             kp = torch.cat([kp[..., :2] @ r, kp[..., 2:]], -1)
-        return kp
+        return kp, spread, context
 
 
 def palm_frame(kp: torch.Tensor) -> torch.Tensor:
@@ -134,25 +144,58 @@ def palm_frame(kp: torch.Tensor) -> torch.Tensor:
 
 
 class JointHead(nn.Module):
-    """(N, 21, 3) keypoints (mm / 125) -> (N, A) active joints within limits."""
+    """(N, 21, 3) keypoints (mm / 125) -> (N, A) active joints within limits.
 
-    def __init__(self, space: JointSpace, hidden: int = 512, layers: int = 3) -> None:
+    ``context``: the head also reads, per keypoint, the estimator's vote spread and
+    its vote-weighted feature (:meth:`DenseKeypoints.features`), so it can tell a
+    sure keypoint from a guess and see the hand beyond 21 points (docs/teachnet.md:
+    +2.9 points under 0.2 rad on validation with the estimator unchanged).
+    """
+
+    def __init__(
+        self,
+        space: JointSpace,
+        hidden: int = 512,
+        layers: int = 3,
+        context: int = 0,
+        project: int = 16,
+        dropout: float = 0.1,
+    ) -> None:
         super().__init__()
-        mods: list[nn.Module] = []
+        self.context = context > 0
         d = 3 * KEYPOINTS
+        if self.context:
+            self.project = nn.Linear(context, project)
+            d += KEYPOINTS * (project + 3)
+        mods: list[nn.Module] = []
         for _ in range(layers):
             mods += [nn.Linear(d, hidden), nn.LayerNorm(hidden), nn.GELU()]
+            if self.context and dropout:
+                mods.append(nn.Dropout(dropout))
             d = hidden
         mods.append(nn.Linear(d, space.n_active))
         self.mlp = nn.Sequential(*mods)
         self.bound = Bounded(*space.active_limits())
 
-    def raw(self, kp: torch.Tensor) -> torch.Tensor:
+    def raw(
+        self,
+        kp: torch.Tensor,
+        spread: torch.Tensor | None = None,
+        context: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Before the bound (what a JointPolicy's branch returns); x4: palm-sized to O(1)."""
-        return self.mlp(palm_frame(kp).reshape(kp.shape[0], -1) * 4.0)
+        n = kp.shape[0]
+        x = palm_frame(kp).reshape(n, -1) * 4.0
+        if self.context:
+            if spread is None or context is None:
+                raise ValueError("this head reads the estimator's spread and context too")
+            # log-variance: O(1) over the range the votes spread (1e-4 .. 1 half-cubes^2)
+            sure = torch.log(spread + 1e-6).reshape(n, -1) / 5.0
+            x = torch.cat([x, self.project(context).reshape(n, -1), sure], 1)
+        return self.mlp(x)
 
-    def forward(self, kp: torch.Tensor) -> torch.Tensor:
-        return self.bound(self.raw(kp))
+    def forward(self, kp: torch.Tensor, *extra: torch.Tensor) -> torch.Tensor:
+        return self.bound(self.raw(kp, *extra))
 
 
 class _Chain(nn.Module):
@@ -163,6 +206,8 @@ class _Chain(nn.Module):
         self.keypoints, self.head = keypoints, head
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.head.context:
+            return self.head.raw(*self.keypoints.features(x))
         return self.head.raw(self.keypoints(x))
 
 
@@ -171,27 +216,41 @@ class Keypose(Family):
 
     Trained with both losses at once: the estimator on the true keypoints, the
     head on the estimator's current predictions (detached), so the head learns
-    the error the estimator really makes.
+    the error the estimator really makes. :meth:`freeze` ``"keypoints"`` trains
+    the head alone on a fixed estimator (`train --freeze keypoints`): a new head
+    on a trained estimator, at the cost of the estimator's forward pass only.
     """
 
     robot = None
     input_keys = ("human", "joints", "human_keypoints", "human_center")
 
-    def __init__(self, space: JointSpace, width: int = 32, upright: bool = True) -> None:
+    def __init__(
+        self, space: JointSpace, width: int = 32, upright: bool = True, context: bool = True
+    ) -> None:
         super().__init__()
         self.space = space
         self.keypoints = DenseKeypoints(width, upright)
-        self.head = JointHead(space)
+        self.head = JointHead(space, context=2 * width if context else 0)
         self.human = _Chain(self.keypoints, self.head)
+        self.frozen = False
+
+    def freeze(self, part: str) -> None:
+        if part != "keypoints":
+            raise ValueError(f"keypose can freeze 'keypoints' (the estimator), not {part!r}")
+        self.keypoints.requires_grad_(False)
+        self.frozen = True
 
     def forward(self, human: torch.Tensor, robot: torch.Tensor | None = None) -> dict:
-        kp = self.keypoints(human)
-        return {"keypoints": kp, "q_human": self.head(kp.detach())}
+        with torch.set_grad_enabled(torch.is_grad_enabled() and not self.frozen):
+            kp, spread, context = self.keypoints.features(human)
+        extra = (spread.detach(), context.detach()) if self.head.context else ()
+        return {"keypoints": kp, "q_human": self.head(kp.detach(), *extra)}
 
     def loss(self, out: dict, b: Batch, critic: nn.Module | None = None) -> dict[str, torch.Tensor]:
         target = (b["human_keypoints"] - b["human_center"][:, None]) / HALF_CUBE_MM
+        kp = F.smooth_l1_loss(out["keypoints"], target.float(), beta=0.02)
         return {
-            "keypoints": F.smooth_l1_loss(out["keypoints"], target.float(), beta=0.02),
+            "keypoints": kp.detach() if self.frozen else kp,  # frozen: logged, not learnt
             "joints": F.mse_loss(out["q_human"], self.space.select(b["joints"]).float()),
         }
 

@@ -51,12 +51,16 @@ def load_onnx_weights(model: Family, path: str | Path, side: str = "human") -> N
     """Fill ``model``'s ``side`` policy with the weights of the exported ``path``.
 
     ValueError naming the parameter or the difference when ``path`` was exported
-    from another architecture."""
+    from another architecture; the model is then left as it was."""
     path = Path(path)
     policy = model.policy(side)
     training = policy.training
+    before = {k: v.clone() for k, v in policy.state_dict().items()}
     try:
         _load(policy, path)
+    except ValueError:  # the probe's values or half a load: put the model back as it was
+        policy.load_state_dict(before)
+        raise
     finally:  # exporting and checking run in eval mode; training resumes as it was
         policy.train(training)
 

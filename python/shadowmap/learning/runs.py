@@ -48,7 +48,7 @@ def build_model(
     if variant == HANDIK:
         return KeypointNet(cfg, scale_mm=mc.keypoint_scale_mm)
     if variant == KEYPOSE:
-        return Keypose(space, upright=mc.upright)
+        return Keypose(space, upright=mc.upright, context=mc.head_context)
     return TeachNet(get_variant(variant), cfg, space, mc, frozen_teacher=frozen_teacher)
 
 
@@ -126,11 +126,28 @@ def load_run(path: str | Path, which: str = BEST) -> Run:
     )
 
 
-def init_weights(model: Family, path: str | Path, variant: str, space: JointSpace) -> None:
+def init_weights(
+    model: Family, path: str | Path, variant: str, space: JointSpace, estimator_only: bool = False
+) -> None:
     """Start ``model`` from the weights of the run at ``path`` (`--init`): the same
     variant, architecture and joint space, or a message naming what differs. ``path``
     may also be an exported model (``.onnx`` or export folder; ``bundled``: the
-    shipped default model)."""
+    shipped default model). ``estimator_only`` (keypose, `--freeze keypoints`): when
+    the heads differ (a plain head's model into a context head), take the estimator
+    and leave the new head as initialised."""
+    try:
+        _init_weights(model, path, variant, space)
+    except ValueError:
+        if not (estimator_only and isinstance(model, Keypose)):
+            raise
+        other = Keypose(space, upright=model.keypoints.upright is not None,
+                        context=not model.head.context)  # fmt: skip
+        _init_weights(other, path, variant, space)
+        model.keypoints.load_state_dict(other.keypoints.state_dict())
+        print(f"[train] --init {path}: its estimator; a new head (its head reads other inputs)")
+
+
+def _init_weights(model: Family, path: str | Path, variant: str, space: JointSpace) -> None:
     from shadowmap.spec import BUNDLED_MODEL
 
     from .exported import onnx_metadata, onnx_path_of

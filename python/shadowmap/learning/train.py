@@ -107,7 +107,9 @@ class Trainer:
         teacher = uses_teacher(cfg)
         self.model = build_model(cfg.variant, cfg.model, space, frozen_teacher=bool(cfg.teacher))
         if cfg.init and not resuming:  # resuming: last.pt holds the fine-tuned weights
-            init_weights(self.model, cfg.init, cfg.variant, space)
+            init_weights(self.model, cfg.init, cfg.variant, space, estimator_only=bool(cfg.freeze))
+        if cfg.freeze:
+            self.model.freeze(cfg.freeze)
         if teacher:  # resuming: last.pt holds the teacher's weights already
             if resuming:
                 self.model.freeze_robot()
@@ -120,7 +122,9 @@ class Trainer:
         if self.disc is not None:
             self.disc.to(self.device)
         self.opt = torch.optim.Adam(
-            self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay
+            [p for p in self.model.parameters() if p.requires_grad],
+            lr=cfg.lr,
+            weight_decay=cfg.weight_decay,
         )
         self.disc_opt = (
             torch.optim.Adam(self.disc.parameters(), lr=cfg.lr) if self.disc is not None else None
