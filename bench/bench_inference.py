@@ -41,8 +41,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument(
         "--models", nargs="+", default=["light", "faithful", "keypose"],
-        choices=["light", "faithful", "keypose"],
-        help="TeachNet branch sizes, or keypose (learning/keypose.py)",
+        choices=["light", "faithful", "keypose", "keypose-plain"],
+        help="TeachNet branch sizes, or keypose (learning/keypose.py; keypose-plain: its "
+        "head without the estimator's context, as bundled until 2026-12-18)",
     )  # fmt: skip
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--reps", type=int, default=200)
@@ -55,8 +56,9 @@ def main() -> None:
     print(f"torch {torch.__version__}, {torch.get_num_threads()} default threads")
     for name in args.models:
         torch.manual_seed(0)
-        if name == "keypose":
-            policy = Keypose(shadow_space(), upright=args.upright).policy()
+        if name.startswith("keypose"):
+            context = name == "keypose"
+            policy = Keypose(shadow_space(), upright=args.upright, context=context).policy()
         else:
             policy = TeachNet(
                 get_variant("single-human"),
