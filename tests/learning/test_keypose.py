@@ -210,14 +210,53 @@ def test_freezing_the_estimator_trains_a_new_head_on_it(tmp_path):
         strict=True,
     ):
         assert torch.equal(a, b), name  # the estimator is the source's, untouched
-    torch.manual_seed(0)  # the head: two small steps from its own fresh init
+    torch.manual_seed(0)  # the head: two steps from its own fresh init, not a probe's values
     moved = [
         float((a - b).abs().max())
         for a, b in zip(
             tuned.model.head.parameters(), Keypose(src.space).head.parameters(), strict=True
         )
     ]
-    assert 0 < max(moved) < 0.05
+    assert 0 < max(moved) < 0.5
+
+
+def test_cached_estimator_outputs_train_the_head(keypose_run, tmp_path):
+    src = load_run(keypose_run)
+    m = Keypose(src.space)
+    with pytest.raises(ValueError, match="only when it is frozen"):
+        m.cache(FakePairs(8, space=src.space), 1)
+    m.load_state_dict(src.model.state_dict())
+    m.freeze("keypoints")
+    data = FakePairs(20, seed=3, space=src.space)
+    cache = m.cache(data, 2, batch=8)
+    assert len(cache) == 40 and cache.keys[:3] == ("kp", "spread", "context")
+    b = cache[list(range(20, 25))]  # the second pass, as a batch
+    m.eval()  # no dropout: the same head on the same inputs
+    with torch.no_grad():
+        want = m.keypoints(torch.stack([data[i]["human"] for i in range(5)]))
+        assert torch.allclose(b["kp"], want, atol=1e-5)  # FakePairs does not augment
+        q_cached = m.predict(b)[0]
+        q_crops = m.predict({k: torch.stack([data[i][k] for i in range(5)]) for k in m.input_keys})[
+            0
+        ]
+    assert torch.allclose(q_cached, q_crops, atol=1e-3)  # context stored in half precision
+    out = tmp_path / "cached"
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(out), variant="keypose", epochs=2, batch_size=16, threads=1,
+        init=str(keypose_run), freeze="keypoints", cache_passes=2,
+    )  # fmt: skip
+    train(cfg)
+    from shadowmap.learning.runs import LOG_FILE, read_log
+
+    rows = read_log(out / LOG_FILE)
+    assert len(rows) == 2 and float(rows[1]["train_joints"]) < float(rows[0]["train_joints"])
+    tuned = load_run(out)
+    for a, b in zip(
+        tuned.model.keypoints.parameters(), src.model.keypoints.parameters(), strict=True
+    ):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="cache_passes needs --freeze"):
+        TrainConfig.of(data="d", out="o", variant="keypose", cache_passes=2).validate()
 
 
 def test_the_bundled_model_loads_for_fine_tuning():

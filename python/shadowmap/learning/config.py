@@ -80,6 +80,9 @@ class TrainConfig:
     teacher_epochs: int = 12  # "auto" teacher's epochs
     init: str = ""  # a run folder (or .pt) whose weights the model starts from: fine-tuning
     freeze: str = ""  # a part of the model kept fixed (keypose: "keypoints", the estimator)
+    # with freeze: the frozen part's outputs over this many augmented passes of the training
+    # split (and once over validation), computed once; epochs then cycle over them. 0: none
+    cache_passes: int = 0
     patience: int = 10  # epochs without validation improvement before stopping; 0 = never
     max_minutes: float = 0.0  # wall-clock budget, checked per epoch; 0 = none
     seed: int = 0
@@ -111,6 +114,8 @@ class TrainConfig:
             raise ValueError(f"teacher_epochs must be >= 1, got {self.teacher_epochs}")
         if self.freeze not in ("", "keypoints"):
             raise ValueError(f"freeze must be '' or keypoints, got {self.freeze!r}")
+        if self.cache_passes < 0 or (self.cache_passes and not self.freeze):
+            raise ValueError(f"cache_passes needs --freeze and >= 0, got {self.cache_passes}")
         if self.freeze and self.variant != KEYPOSE:
             raise ValueError(f"--freeze {self.freeze}: only keypose has a part to freeze")
         if self.amp not in ("auto", "off", "bf16", "fp16"):

@@ -25,6 +25,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 from torch.nn import functional as F
+from torch.utils.data import Dataset
 
 from shadowmap.spec import BIGHAND_JOINTS, BIGHAND_PALM
 from shadowmap.vision import DEFAULT_CROP
@@ -198,6 +199,30 @@ class JointHead(nn.Module):
         return self.bound(self.raw(kp, *extra))
 
 
+#: the estimator's outputs a FeatureCache holds (DenseKeypoints.features)
+FEATURES = ("kp", "spread", "context")
+
+
+class FeatureCache(Dataset):
+    """Tensors by key, one row per item; indexed by a list of items it returns a whole
+    batch (``learning.data.batched``), as the zarr dataset does."""
+
+    batched = True
+
+    def __init__(self, tensors: dict[str, torch.Tensor]) -> None:
+        sizes = {len(v) for v in tensors.values()}
+        if len(sizes) != 1:
+            raise ValueError(f"FeatureCache: tensors of different lengths {sorted(sizes)}")
+        self.tensors = tensors
+        self.keys = tuple(tensors)
+
+    def __len__(self) -> int:
+        return len(next(iter(self.tensors.values())))
+
+    def __getitem__(self, i):
+        return {k: v[i] for k, v in self.tensors.items()}
+
+
 class _Chain(nn.Module):
     """crop -> keypoints -> active joints (the ``branch`` a JointPolicy wraps)."""
 
@@ -243,8 +268,49 @@ class Keypose(Family):
     def forward(self, human: torch.Tensor, robot: torch.Tensor | None = None) -> dict:
         with torch.set_grad_enabled(torch.is_grad_enabled() and not self.frozen):
             kp, spread, context = self.keypoints.features(human)
-        extra = (spread.detach(), context.detach()) if self.head.context else ()
+        return self._on(kp, spread, context)
+
+    def _on(self, kp: torch.Tensor, spread: torch.Tensor, context: torch.Tensor) -> dict:
+        extra = (spread.detach(), context.detach().float()) if self.head.context else ()
         return {"keypoints": kp, "q_human": self.head(kp.detach(), *extra)}
+
+    def run(self, net: nn.Module, b: Batch) -> dict:
+        if FEATURES[0] in b:  # a FeatureCache batch: the frozen estimator ran already
+            return self._on(*(b[k] for k in FEATURES))
+        return net(b["human"])
+
+    @torch.no_grad()
+    def cache(self, data: Dataset, passes: int, seed: int = 0, batch: int = 256) -> FeatureCache:
+        """The frozen estimator's outputs over ``passes`` passes of ``data`` (each with its
+        own augmentation when ``data`` augments), with what the losses read: the head
+        then trains for many epochs at the cost of ``passes`` estimator passes."""
+        if not self.frozen:
+            raise ValueError("cache the estimator's outputs only when it is frozen")
+        from shadowmap.progress import progress_bar
+
+        from .data import make_loader
+
+        keep = ("joints", "human_keypoints", "human_center")
+        parts: dict[str, list[torch.Tensor]] = {k: [] for k in FEATURES + keep}
+        training, device = self.training, next(self.parameters()).device
+        self.eval()
+        n = len(data)
+        bar = progress_bar(total=passes * n, desc=f"estimator outputs, {passes} pass(es)")
+        try:
+            for p in range(passes):
+                torch.manual_seed(seed * 1009 + p)  # the dataset draws its augmentation from it
+                for b in make_loader(data, batch):
+                    out = self.keypoints.features(b["human"].to(device))
+                    kp, spread, context = (v.float().cpu() for v in out)
+                    for k, v in zip(FEATURES, (kp, spread, context.half()), strict=True):
+                        parts[k].append(v)  # context in half precision: half the memory
+                    for k in keep:
+                        parts[k].append(b[k])
+                    bar.update(len(kp))
+        finally:
+            bar.close()
+            self.train(training)
+        return FeatureCache({k: torch.cat(v) for k, v in parts.items()})
 
     def loss(self, out: dict, b: Batch, critic: nn.Module | None = None) -> dict[str, torch.Tensor]:
         target = (b["human_keypoints"] - b["human_center"][:, None]) / HALF_CUBE_MM
@@ -255,7 +321,7 @@ class Keypose(Family):
         }
 
     def predict(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
-        return self(b["human"])["q_human"], self.space.select(b["joints"])
+        return self.run(self, b)["q_human"], self.space.select(b["joints"])
 
     def policy(self, side: str = "human") -> JointPolicy:
         if side != "human":

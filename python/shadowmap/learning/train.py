@@ -129,6 +129,11 @@ class Trainer:
         self.disc_opt = (
             torch.optim.Adam(self.disc.parameters(), lr=cfg.lr) if self.disc is not None else None
         )
+        if cfg.cache_passes:
+            if self.world > 1:
+                raise ValueError("cache_passes runs in one process (no torchrun)")
+            train_set = self.model.cache(train_set, cfg.cache_passes, cfg.seed)
+            val_set = self.model.cache(val_set, 1)
         self.train_set, self.val_set = train_set, val_set
         self.sched = self._schedule()
         self.amp = _amp_dtype(cfg, self.device)
@@ -142,7 +147,7 @@ class Trainer:
                 self.disc_net = nn.parallel.DistributedDataParallel(self.disc, device_ids=ids)
         self.out = Path(cfg.out)
         self.start_epoch, self.best, self.bad_epochs = 0, math.inf, 0
-        self.keys = list(self.model.input_keys)
+        self.keys = list(getattr(train_set, "keys", self.model.input_keys))
         self.stop_reason = "all epochs done"
 
     def _drop_last(self) -> bool:
