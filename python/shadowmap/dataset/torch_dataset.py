@@ -49,6 +49,8 @@ class PairDataset(torch.utils.data.Dataset):
     ``depth_shift_mm`` that of the uniform depth shift.
     """
 
+    batched = True  # ds[list of items] is a whole batch (learning.data.make_loader)
+
     def __init__(
         self,
         root: str | Path,

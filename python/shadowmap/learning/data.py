@@ -113,7 +113,7 @@ def _inferred_space(joints: np.ndarray, hand: Any) -> JointSpace:
 def batched(ds: Dataset) -> bool:
     """Whether `ds[list_of_indices]` returns a whole batch (the zarr PairDataset and a
     keypose FeatureCache do)."""
-    return type(ds).__name__ == "PairDataset" or getattr(ds, "batched", False)
+    return bool(getattr(ds, "batched", False))
 
 
 def make_loader(

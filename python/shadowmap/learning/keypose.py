@@ -290,7 +290,7 @@ class Keypose(Family):
 
         from .data import make_loader
 
-        keep = ("joints", "human_keypoints", "human_center")
+        keep = tuple(k for k in self.input_keys if k != "human")  # what the losses read
         parts: dict[str, list[torch.Tensor]] = {k: [] for k in FEATURES + keep}
         training, device = self.training, next(self.parameters()).device
         self.eval()
