@@ -9,7 +9,7 @@ import torch
 from shadowmap.learning.evaluate import predict
 from shadowmap.learning.export import export_run
 from shadowmap.learning.fake import FakePairs
-from shadowmap.learning.keypose import GroupNorm, Keypose, palm_frame
+from shadowmap.learning.keypose import GroupNorm, JointHead, Keypose, palm_frame
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.train import TrainConfig, train
 from tests.support.learning import toy_space
@@ -257,6 +257,76 @@ def test_cached_estimator_outputs_train_the_head(keypose_run, tmp_path):
         assert torch.equal(a, b)
     with pytest.raises(ValueError, match="cache_passes needs --freeze"):
         TrainConfig.of(data="d", out="o", variant="keypose", cache_passes=2).validate()
+
+
+def test_an_ensemble_heads_members_are_plain_heads_averaged():
+    sp = toy_space()
+    torch.manual_seed(0)
+    kp, spread, ctx = torch.randn(6, 21, 3) * 0.3, torch.rand(6, 21, 3), torch.randn(6, 21, 64)
+    ens = JointHead(sp, context=64, members=3).eval()
+    solo = JointHead(sp, context=64).eval()
+    with torch.no_grad():  # member 1's weights into a plain head: the same outputs
+        for g, p in zip(ens.modules(), solo.modules(), strict=True):
+            if isinstance(p, torch.nn.Linear):
+                p.weight.copy_(g.weight[1].T), p.bias.copy_(g.bias[1, 0])
+            elif isinstance(p, torch.nn.LayerNorm):
+                p.weight.copy_(g.weight[1, 0] * 2), p.bias.copy_(g.bias[1, 0] + 0.5)
+                g.weight[1].mul_(2), g.bias[1].add_(0.5)  # not the default: each member's own
+        members = ens.members_raw(kp, spread, ctx)
+        assert members.shape == (3, 6, sp.n_active)
+        torch.testing.assert_close(members[1], solo.raw(kp, spread, ctx), rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(ens.raw(kp, spread, ctx), members.mean(0))
+        assert not torch.allclose(members[0], members[1])  # initialised apart
+    with pytest.raises(ValueError, match="at least one member"):
+        JointHead(sp, members=0)
+
+
+def test_each_member_learns_on_its_own_loss(tmp_path):
+    sp = toy_space()
+    m = Keypose(sp, members=2)
+    data = FakePairs(8, seed=1, space=sp)
+    b = {k: torch.stack([data[i][k] for i in range(8)]) for k in m.input_keys}
+    out = m.run(m, b)
+    assert out["q_members"].shape == (2, 8, sp.n_active)
+    m.loss(out, b)["joints"].backward()
+    g = [p.grad for p in m.head.mlp[-1].parameters()]  # the last layer: (members, ...)
+    assert all(x is not None and (x.flatten(1).abs().sum(1) > 0).all() for x in g)
+    # a member's gradient is its own loss's alone: the other member's output does not enter
+    m.zero_grad()
+    torch.nn.functional.mse_loss(
+        m.run(m, b)["q_members"][0], sp.select(b["joints"]).float()
+    ).backward()
+    w = m.head.mlp[-1].weight.grad
+    assert w[0].abs().sum() > 0 and w[1].abs().sum() == 0
+    run = tmp_path / "ens"
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(run), variant="keypose", epochs=1, batch_size=16,
+        threads=1, head_members=2, max_train_batches=2,
+    )  # fmt: skip
+    train(cfg)
+    loaded = load_run(run)
+    assert loaded.model.head.members == 2
+    meta = export_run(loaded, tmp_path / "export", torchscript=False)
+    assert max(meta["max_abs_diff"].values()) < 1e-4  # the ensemble exports as one graph
+    with pytest.raises(ValueError, match="head_members must be >= 1"):
+        TrainConfig.of(data="d", out="o", variant="keypose", head_members=0).validate()
+
+
+def test_a_frozen_estimator_takes_an_ensemble_head(keypose_run, tmp_path):
+    src = load_run(keypose_run)
+    assert src.model.head.members == 1
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(tmp_path / "ens"), variant="keypose", epochs=1,
+        batch_size=16, threads=1, init=str(keypose_run), freeze="keypoints",
+        head_members=3, cache_passes=1,
+    )  # fmt: skip
+    train(cfg)
+    tuned = load_run(tmp_path / "ens", "last.pt")
+    assert tuned.model.head.members == 3
+    for a, b in zip(
+        tuned.model.keypoints.parameters(), src.model.keypoints.parameters(), strict=True
+    ):
+        assert torch.equal(a, b)  # the source's estimator, a new three-member head
 
 
 def test_the_bundled_model_loads_for_fine_tuning():

@@ -37,6 +37,7 @@ class ModelConfig:
     keypoint_weight: float = 0.0  # > 0: auxiliary crop-keypoint head (learning/crop_keypoints.py)
     keypoint_scale_mm: float = CROP.cube_mm / 2  # HandIK target scale (half the crop cube)
     head_context: bool = True  # keypose: the head also reads vote spread and features
+    head_members: int = 1  # keypose: an ensemble of this many head MLPs, outputs averaged
 
     def validate(self) -> None:
         from .models import branch_config  # torch: only when a run is configured
@@ -46,11 +47,13 @@ class ModelConfig:
             raise ValueError(f"bound must be one of {list(BOUND_MODES)}, got {self.bound!r}")
         if not (self.keypoint_weight >= 0 and math.isfinite(self.keypoint_weight)):
             raise ValueError(f"keypoint_weight must be >= 0, got {self.keypoint_weight}")
+        if self.head_members < 1:
+            raise ValueError(f"head_members must be >= 1, got {self.head_members}")
 
     #: what a missing key meant in the flat configs runs recorded before `ModelConfig`
     LEGACY = {"upright": False}
     #: fields added since, and what their absence means in any stored config
-    ADDED = {"head_context": False}
+    ADDED = {"head_context": False, "head_members": 1}
 
 
 #: flat (CLI) key -> ModelConfig field; every other ModelConfig field keeps its name

@@ -144,6 +144,36 @@ def palm_frame(kp: torch.Tensor) -> torch.Tensor:
     return (kp - w[:, None]) @ rot.transpose(1, 2)
 
 
+class Grouped(nn.Linear):
+    """``members`` independent linear layers applied at once: (K, N, in) -> (K, N, out),
+    each initialised as ``nn.Linear`` is (one batched matmul; it exports to ONNX)."""
+
+    def __init__(self, members: int, d_in: int, d_out: int) -> None:
+        nn.Module.__init__(self)
+        self.in_features, self.out_features = d_in, d_out
+        self.weight = nn.Parameter(torch.empty(members, d_in, d_out))
+        self.bias = nn.Parameter(torch.empty(members, 1, d_out))
+        bound = d_in**-0.5
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class GroupedNorm(nn.Module):
+    """LayerNorm over the last axis with each member's own scale and shift: (K, N, d)."""
+
+    def __init__(self, members: int, d: int) -> None:
+        super().__init__()
+        self.d = d  # a constant shape: the ONNX exporter cannot take x.shape here
+        self.weight = nn.Parameter(torch.ones(members, 1, d))
+        self.bias = nn.Parameter(torch.zeros(members, 1, d))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.layer_norm(x, (self.d,)) * self.weight + self.bias
+
+
 class JointHead(nn.Module):
     """(N, 21, 3) keypoints (mm / 125) -> (N, A) active joints within limits.
 
@@ -151,6 +181,8 @@ class JointHead(nn.Module):
     its vote-weighted feature (:meth:`DenseKeypoints.features`), so it can tell a
     sure keypoint from a guess and see the hand beyond 21 points (docs/teachnet.md:
     +2.9 points under 0.2 rad on validation with the estimator unchanged).
+    ``members`` > 1: that many MLPs, each trained on its own loss (:meth:`members_raw`),
+    their raw outputs averaged (an ensemble; docs/teachnet.md).
     """
 
     def __init__(
@@ -161,20 +193,26 @@ class JointHead(nn.Module):
         context: int = 0,
         project: int = 16,
         dropout: float = 0.1,
+        members: int = 1,
     ) -> None:
         super().__init__()
-        self.context = context > 0
+        if members < 1:
+            raise ValueError(f"a joint head has at least one member, got {members}")
+        self.context, self.members = context > 0, members
+        # one member: plain layers, so the weights of models stored before ensembles load
+        linear = nn.Linear if members == 1 else (lambda a, b: Grouped(members, a, b))
+        layer_norm = nn.LayerNorm if members == 1 else (lambda d: GroupedNorm(members, d))
         d = 3 * KEYPOINTS
         if self.context:
-            self.project = nn.Linear(context, project)
+            self.project = linear(context, project)
             d += KEYPOINTS * (project + 3)
         mods: list[nn.Module] = []
         for _ in range(layers):
-            mods += [nn.Linear(d, hidden), nn.LayerNorm(hidden), nn.GELU()]
+            mods += [linear(d, hidden), layer_norm(hidden), nn.GELU()]
             if self.context and dropout:
                 mods.append(nn.Dropout(dropout))
             d = hidden
-        mods.append(nn.Linear(d, space.n_active))
+        mods.append(linear(d, space.n_active))
         self.mlp = nn.Sequential(*mods)
         self.bound = Bounded(*space.active_limits())
 
@@ -184,16 +222,38 @@ class JointHead(nn.Module):
         spread: torch.Tensor | None = None,
         context: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Before the bound (what a JointPolicy's branch returns); x4: palm-sized to O(1)."""
+        """Before the bound (what a JointPolicy's branch returns): the members' mean."""
+        if self.members > 1:
+            return self.members_raw(kp, spread, context).mean(0)
         n = kp.shape[0]
-        x = palm_frame(kp).reshape(n, -1) * 4.0
+        x = palm_frame(kp).reshape(n, -1) * 4.0  # x4: palm-sized to O(1)
         if self.context:
-            if spread is None or context is None:
-                raise ValueError("this head reads the estimator's spread and context too")
-            # log-variance: O(1) over the range the votes spread (1e-4 .. 1 half-cubes^2)
-            sure = torch.log(spread + 1e-6).reshape(n, -1) / 5.0
-            x = torch.cat([x, self.project(context).reshape(n, -1), sure], 1)
+            sure, c = self._context(n, spread, context)
+            x = torch.cat([x, self.project(c).reshape(n, -1), sure], 1)
         return self.mlp(x)
+
+    def members_raw(
+        self,
+        kp: torch.Tensor,
+        spread: torch.Tensor | None = None,
+        context: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """(K, N, A): every member's output before the bound."""
+        n, k = kp.shape[0], self.members
+        if k == 1:
+            return self.raw(kp, spread, context)[None]
+        x = (palm_frame(kp).reshape(n, -1) * 4.0).expand(k, n, -1)
+        if self.context:
+            sure, c = self._context(n, spread, context)
+            c = self.project(c.reshape(1, -1, c.shape[-1]).expand(k, -1, -1))
+            x = torch.cat([x, c.reshape(k, n, -1), sure.expand(k, n, -1)], -1)
+        return self.mlp(x)
+
+    def _context(self, n: int, spread, context) -> tuple[torch.Tensor, torch.Tensor]:
+        if spread is None or context is None:
+            raise ValueError("this head reads the estimator's spread and context too")
+        # log-variance: O(1) over the range the votes spread (1e-4 .. 1 half-cubes^2)
+        return torch.log(spread + 1e-6).reshape(n, -1) / 5.0, context
 
     def forward(self, kp: torch.Tensor, *extra: torch.Tensor) -> torch.Tensor:
         return self.bound(self.raw(kp, *extra))
@@ -250,12 +310,17 @@ class Keypose(Family):
     input_keys = ("human", "joints", "human_keypoints", "human_center")
 
     def __init__(
-        self, space: JointSpace, width: int = 32, upright: bool = True, context: bool = True
+        self,
+        space: JointSpace,
+        width: int = 32,
+        upright: bool = True,
+        context: bool = True,
+        members: int = 1,
     ) -> None:
         super().__init__()
         self.space = space
         self.keypoints = DenseKeypoints(width, upright)
-        self.head = JointHead(space, context=2 * width if context else 0)
+        self.head = JointHead(space, context=2 * width if context else 0, members=members)
         self.human = _Chain(self.keypoints, self.head)
         self.frozen = False
 
@@ -272,7 +337,12 @@ class Keypose(Family):
 
     def _on(self, kp: torch.Tensor, spread: torch.Tensor, context: torch.Tensor) -> dict:
         extra = (spread.detach(), context.detach().float()) if self.head.context else ()
-        return {"keypoints": kp, "q_human": self.head(kp.detach(), *extra)}
+        if self.head.members == 1:
+            return {"keypoints": kp, "q_human": self.head(kp.detach(), *extra)}
+        members = self.head.members_raw(kp.detach(), *extra)  # (K, N, A)
+        # each member learns on its own loss (an ensemble); the policy averages them
+        q = self.head.bound(members.mean(0))
+        return {"keypoints": kp, "q_human": q, "q_members": self.head.bound(members)}
 
     def run(self, net: nn.Module, b: Batch) -> dict:
         if FEATURES[0] in b:  # a FeatureCache batch: the frozen estimator ran already
@@ -315,9 +385,10 @@ class Keypose(Family):
     def loss(self, out: dict, b: Batch, critic: nn.Module | None = None) -> dict[str, torch.Tensor]:
         target = (b["human_keypoints"] - b["human_center"][:, None]) / HALF_CUBE_MM
         kp = F.smooth_l1_loss(out["keypoints"], target.float(), beta=0.02)
+        q = out.get("q_members", out["q_human"])
         return {
             "keypoints": kp.detach() if self.frozen else kp,  # frozen: logged, not learnt
-            "joints": F.mse_loss(out["q_human"], self.space.select(b["joints"]).float()),
+            "joints": F.mse_loss(q, self.space.select(b["joints"]).float().expand_as(q)),
         }
 
     def predict(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:

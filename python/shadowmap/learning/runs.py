@@ -48,7 +48,7 @@ def build_model(
     if variant == HANDIK:
         return KeypointNet(cfg, scale_mm=mc.keypoint_scale_mm)
     if variant == KEYPOSE:
-        return Keypose(space, upright=mc.upright, context=mc.head_context)
+        return Keypose(space, upright=mc.upright, context=mc.head_context, members=mc.head_members)
     return TeachNet(get_variant(variant), cfg, space, mc, frozen_teacher=frozen_teacher)
 
 
@@ -140,11 +140,17 @@ def init_weights(
     except ValueError:
         if not (estimator_only and isinstance(model, Keypose)):
             raise
-        other = Keypose(space, upright=model.keypoints.upright is not None,
-                        context=not model.head.context)  # fmt: skip
-        _init_weights(other, path, variant, space)
-        model.keypoints.load_state_dict(other.keypoints.state_dict())
-        print(f"[train] --init {path}: its estimator; a new head (its head reads other inputs)")
+        upright, own = model.keypoints.upright is not None, (model.head.context, model.head.members)
+        for context, members in {(c, m) for c in (True, False) for m in (1, own[1])} - {own}:
+            other = Keypose(space, upright=upright, context=context, members=members)
+            try:
+                _init_weights(other, path, variant, space)
+            except ValueError:
+                continue
+            model.keypoints.load_state_dict(other.keypoints.state_dict())
+            print(f"[train] --init {path}: its estimator; a new head (its head differs)")
+            return
+        raise
 
 
 def _init_weights(model: Family, path: str | Path, variant: str, space: JointSpace) -> None:
