@@ -1,6 +1,7 @@
 """Inference latency of the deployable human branch at batch 1 (CPU; GPU when present).
 
     PYTHONPATH=python python bench/bench_inference.py [--threads 1 2] [--models keypose light]
+        [--head-members 1 4]
 
 Reports median and 90th-percentile milliseconds per frame for PyTorch eager
 (NCHW and channels_last) and ONNX Runtime, on untrained weights (latency does
@@ -45,6 +46,10 @@ def main() -> None:
         help="TeachNet branch sizes, or keypose (learning/keypose.py; keypose-plain: its "
         "head without the estimator's context, as bundled until 2026-12-18)",
     )  # fmt: skip
+    ap.add_argument(
+        "--head-members", nargs="+", type=int, default=[1],
+        help="keypose: the joint head's ensemble sizes to time (train --head-members)",
+    )  # fmt: skip
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--reps", type=int, default=200)
     ap.add_argument(
@@ -54,11 +59,17 @@ def main() -> None:
     args = ap.parse_args()
     x = torch.rand(1, 1, 100, 100) * 2 - 1
     print(f"torch {torch.__version__}, {torch.get_num_threads()} default threads")
-    for name in args.models:
+    runs = [
+        (name, k)
+        for name in args.models
+        for k in (args.head_members if name.startswith("keypose") else [1])
+    ]
+    for name, members in runs:
         torch.manual_seed(0)
         if name.startswith("keypose"):
             context = name == "keypose"
-            policy = Keypose(shadow_space(), upright=args.upright, context=context).policy()
+            kp = Keypose(shadow_space(), upright=args.upright, context=context, members=members)
+            policy = kp.policy()
         else:
             policy = TeachNet(
                 get_variant("single-human"),
@@ -68,7 +79,8 @@ def main() -> None:
             ).policy()
         policy.eval()
         turn = "with Upright" if args.upright else "no Upright"
-        print(f"\n{name} ({turn}): {count_params(policy) / 1e6:.2f} M parameters")
+        what = f"{name}, {members} head members" if members > 1 else name
+        print(f"\n{what} ({turn}): {count_params(policy) / 1e6:.2f} M parameters")
         reps = args.reps if name != "faithful" else max(args.reps // 5, 20)
         onnx_path = Path(tempfile.mkdtemp()) / "p.onnx"
         export_onnx(policy, onnx_path)

@@ -9,7 +9,8 @@ import torch
 from shadowmap.learning.evaluate import predict
 from shadowmap.learning.export import export_run
 from shadowmap.learning.fake import FakePairs
-from shadowmap.learning.keypose import GroupNorm, JointHead, Keypose, palm_frame
+from shadowmap.learning.joint_head import JointHead, palm_frame
+from shadowmap.learning.keypose import GroupNorm, Keypose
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.train import TrainConfig, train
 from tests.support.learning import toy_space
