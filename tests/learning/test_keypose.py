@@ -309,6 +309,19 @@ def test_each_member_learns_on_its_own_loss(tmp_path):
     assert loaded.model.head.members == 2
     meta = export_run(loaded, tmp_path / "export", torchscript=False)
     assert max(meta["max_abs_diff"].values()) < 1e-4  # the ensemble exports as one graph
+    from shadowmap.learning.runs import init_weights
+
+    onnx = tmp_path / "export" / "policy.onnx"
+    with pytest.raises(ValueError, match="--head-members 2 to fine-tune"):
+        init_weights(Keypose(loaded.space), onnx, "keypose", loaded.space)
+    plain = Keypose(loaded.space)  # a new one-member head on the ensemble's estimator
+    init_weights(plain, onnx, "keypose", loaded.space, estimator_only=True)
+    for a, b in zip(plain.keypoints.parameters(), loaded.model.keypoints.parameters(), strict=True):
+        assert torch.equal(a, b)
+    again = Keypose(loaded.space, members=2)
+    init_weights(again, onnx, "keypose", loaded.space)  # the same head: every weight
+    for a, b in zip(again.parameters(), loaded.model.parameters(), strict=True):
+        assert torch.equal(a, b)
     with pytest.raises(ValueError, match="head_members must be >= 1"):
         TrainConfig.of(data="d", out="o", variant="keypose", head_members=0).validate()
 
@@ -339,8 +352,11 @@ def test_the_bundled_model_loads_for_fine_tuning():
     from shadowmap.learning.runs import init_weights
     from shadowmap.spec import BUNDLED_MODEL
 
-    space = JointSpace.from_dict(onnx_metadata(BUNDLED_MODEL)["joint_space"])
+    meta = onnx_metadata(BUNDLED_MODEL)
+    space = JointSpace.from_dict(meta["joint_space"])
     names = [i.name for i in onnx.load(str(BUNDLED_MODEL)).graph.initializer]
-    model = Keypose(space, context=any(".head.project." in n for n in names))
+    head = meta.get("model", {})  # exports before 2026-12-22 do not record it
+    context = head.get("head_context", any(".head.project." in n for n in names))
+    model = Keypose(space, context=context, members=head.get("head_members", 1))
     init_weights(model, "bundled", "keypose", space)
     assert check_outputs(model.policy().eval(), BUNDLED_MODEL, None)["onnx"] < 1e-4

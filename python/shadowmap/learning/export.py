@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from shadowmap.hand import JOINT_NAMES
 from shadowmap.vision import DEFAULT_CROP
 
 from .models import CROP
-from .runs import Run
+from .runs import Run, run_config
 
 
 def policy_of(run: Run, side: str = "human") -> torch.nn.Module:
@@ -133,6 +134,7 @@ def export_run(
         "output": "joints: float32 (N, 24), shadowmap.JOINT_NAMES order, within the limits",
         "input": INPUT_ENCODING,
         "joint_space": run.space.to_dict(),
+        "model": asdict(run_config(run.config).model),  # what `train --init FILE` rebuilds
         "version": __version__,
     }
     onnx_path = export_onnx(policy, out / "policy.onnx", metadata=about) if onnx else None

@@ -141,7 +141,9 @@ def init_weights(
         if not (estimator_only and isinstance(model, Keypose)):
             raise
         upright, own = model.keypoints.upright is not None, (model.head.context, model.head.members)
-        for context, members in {(c, m) for c in (True, False) for m in (1, own[1])} - {own}:
+        stored = _stored_model(path).get("head_members", 1)
+        heads = {(c, m) for c in (True, False) for m in (1, own[1], stored)} - {own}
+        for context, members in sorted(heads):
             other = Keypose(space, upright=upright, context=context, members=members)
             try:
                 _init_weights(other, path, variant, space)
@@ -151,6 +153,22 @@ def init_weights(
             print(f"[train] --init {path}: its estimator; a new head (its head differs)")
             return
         raise
+
+
+def _stored_model(path: str | Path) -> dict[str, Any]:
+    """The ModelConfig fields recorded with the model at ``path`` (exports since
+    2026-12-22 carry them; {} when unknown)."""
+    from shadowmap.spec import BUNDLED_MODEL
+
+    from .exported import onnx_metadata, onnx_path_of
+
+    try:
+        onnx_file = BUNDLED_MODEL if str(path) == "bundled" else onnx_path_of(path)
+        if onnx_file is not None:
+            return dict(onnx_metadata(onnx_file).get("model", {}))
+        return dict(load_run(path).config.get("model", {}))
+    except (OSError, ValueError):
+        return {}
 
 
 def _init_weights(model: Family, path: str | Path, variant: str, space: JointSpace) -> None:
@@ -165,6 +183,13 @@ def _init_weights(model: Family, path: str | Path, variant: str, space: JointSpa
             raise ValueError(f"--init {path}: a {meta.get('variant')} model, not {variant}")
         if "joint_space" not in meta or JointSpace.from_dict(meta["joint_space"]) != space:
             raise ValueError(f"--init {path}: its joint space differs from this dataset's")
+        members = meta.get("model", {}).get("head_members", 1)
+        if isinstance(model, Keypose) and members != model.head.members:
+            raise ValueError(
+                f"--init {path}: its joint head has {members} member(s), this model's "
+                f"{model.head.members}: train with --head-members {members} to fine-tune it "
+                "(or --freeze keypoints for a new head on its estimator)"
+            )
         from .onnx_weights import load_onnx_weights
 
         try:
