@@ -1,7 +1,7 @@
 """Inference latency of the deployable human branch at batch 1 (CPU; GPU when present).
 
     PYTHONPATH=python python bench/bench_inference.py [--threads 1 2] [--models keypose light]
-        [--head-members 1 4]
+        [--head-members 1 4] [--weights float32 int8]
 
 Reports median and 90th-percentile milliseconds per frame for PyTorch eager
 (NCHW and channels_last) and ONNX Runtime, on untrained weights (latency does
@@ -16,6 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import onnx
 import torch
 
 from shadowmap.learning.config import ModelConfig
@@ -23,6 +24,7 @@ from shadowmap.learning.export import export_onnx
 from shadowmap.learning.fake import shadow_space
 from shadowmap.learning.keypose import Keypose
 from shadowmap.learning.models import branch_config, count_params
+from shadowmap.learning.quantize import quantize_weights
 from shadowmap.learning.variants import TeachNet, get_variant
 
 
@@ -49,6 +51,10 @@ def main() -> None:
     ap.add_argument(
         "--head-members", nargs="+", type=int, default=[1],
         help="keypose: the joint head's ensemble sizes to time (train --head-members)",
+    )  # fmt: skip
+    ap.add_argument(
+        "--weights", nargs="+", default=["float32"], choices=["float32", "int8"],
+        help="ONNX weight storage to time (export --weights; int8 dequantizes at load)",
     )  # fmt: skip
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--reps", type=int, default=200)
@@ -82,8 +88,14 @@ def main() -> None:
         what = f"{name}, {members} head members" if members > 1 else name
         print(f"\n{what} ({turn}): {count_params(policy) / 1e6:.2f} M parameters")
         reps = args.reps if name != "faithful" else max(args.reps // 5, 20)
-        onnx_path = Path(tempfile.mkdtemp()) / "p.onnx"
-        export_onnx(policy, onnx_path)
+        onnx_paths = {w: Path(tempfile.mkdtemp()) / f"{w}.onnx" for w in args.weights}
+        for w, path in onnx_paths.items():
+            export_onnx(policy, path)
+            if w == "int8":
+                model = onnx.load(str(path))
+                quantize_weights(model)
+                onnx.save(model, str(path))
+            print(f"  ONNX {w}: {path.stat().st_size / 1e6:.2f} MB")
         for th in args.threads:
             torch.set_num_threads(th)
             for fmt in ("nchw", "channels_last"):
@@ -99,12 +111,14 @@ def main() -> None:
                 print(f"  torch {fmt:<13} {th} thread(s): median {med:7.2f} ms  p90 {p90:7.2f} ms")
             import onnxruntime as ort
 
-            so = ort.SessionOptions()
-            so.intra_op_num_threads, so.inter_op_num_threads = th, 1
-            sess = ort.InferenceSession(str(onnx_path), so, providers=["CPUExecutionProvider"])
-            xn = x.numpy()
-            med, p90 = timeit(lambda sess=sess, xn=xn: sess.run(None, {"crop": xn}), 10, reps)
-            print(f"  onnxruntime         {th} thread(s): median {med:7.2f} ms  p90 {p90:7.2f} ms")
+            for w, path in onnx_paths.items():
+                so = ort.SessionOptions()
+                so.intra_op_num_threads, so.inter_op_num_threads = th, 1
+                sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+                xn = x.numpy()
+                med, p90 = timeit(lambda sess=sess, xn=xn: sess.run(None, {"crop": xn}), 10, reps)
+                what = f"onnxruntime {w}"
+                print(f"  {what:<19} {th} thread(s): median {med:7.2f} ms  p90 {p90:7.2f} ms")
         if torch.cuda.is_available():
             g = policy.cuda()
             xg = x.cuda()

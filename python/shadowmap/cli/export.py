@@ -17,6 +17,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--side", choices=("human", "robot"), default="human", help="which branch (default human)"
     )
+    p.add_argument(
+        "--weights", choices=("float32", "int8"), default="float32",
+        help="ONNX weight storage: int8 keeps the large matrices as int8 with a scale per "
+        "column (a file about a third the size; the bundled model is stored so)",
+    )  # fmt: skip
     p.add_argument("--no-onnx", action="store_true")
     p.add_argument("--no-torchscript", action="store_true")
     p.set_defaults(func=run)
@@ -31,9 +36,17 @@ def run(args: argparse.Namespace) -> int:
 
     need_writable(args.out, "--out")
     meta = export_run(
-        load_run(args.run), args.out, args.side, not args.no_onnx, not args.no_torchscript
+        load_run(args.run),
+        args.out,
+        args.side,
+        not args.no_onnx,
+        not args.no_torchscript,
+        weights=args.weights,
     )
     for kind, diff in meta["max_abs_diff"].items():
         print(f"{kind}: matches PyTorch within {diff:.2e} rad")
+    if "int8_vs_float32_random_crops" in meta:
+        moved = meta["int8_vs_float32_random_crops"]
+        print(f"int8 weights: within {moved:.2e} rad of the float32 model on random crops")
     print(f"wrote {args.out}")
     return 0

@@ -114,6 +114,32 @@ def check_outputs(
     return diffs
 
 
+#: How `export_run` stores the ONNX weights (learning/quantize.py).
+WEIGHTS = ("float32", "int8")
+
+
+def _store_int8(policy: torch.nn.Module, path: Path) -> tuple[torch.nn.Module, float]:
+    """Rewrite the ONNX at ``path`` with int8 weights; the policy with exactly those
+    (rounded) weights, and how far it moved from ``policy`` on random crops (rad)."""
+    import copy
+
+    import onnx
+
+    from .onnx_weights import load_policy_weights
+    from .quantize import quantize_weights
+
+    model = onnx.load(str(path))
+    quantize_weights(model)
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+    rounded = copy.deepcopy(policy)
+    load_policy_weights(rounded, path)  # checks the file against it (1e-4 rad)
+    x = _example(8)
+    with torch.no_grad():
+        moved = float((policy.eval()(x) - rounded.eval()(x)).abs().max())
+    return rounded, moved
+
+
 def export_run(
     run: Run,
     out: str | Path,
@@ -121,8 +147,15 @@ def export_run(
     onnx: bool = True,
     torchscript: bool = True,
     tol: float = 1e-4,
+    weights: str = "float32",
 ) -> dict[str, object]:
-    """Write `policy.onnx` / `policy.pt` and `policy.json` (joint space, checks) into `out`."""
+    """Write `policy.onnx` / `policy.pt` and `policy.json` (joint space, checks) into `out`.
+
+    ``weights="int8"`` stores the ONNX linear-layer weights as int8 (a file about
+    a third the size); the TorchScript file then carries the same rounded weights,
+    so both exports compute the same function."""
+    if weights not in WEIGHTS:
+        raise ValueError(f"weights must be one of {WEIGHTS}, not {weights!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     policy = policy_of(run, side)
@@ -136,8 +169,12 @@ def export_run(
         "joint_space": run.space.to_dict(),
         "model": asdict(run_config(run.config).model),  # what `train --init FILE` rebuilds
         "version": __version__,
+        "weights": weights,
     }
     onnx_path = export_onnx(policy, out / "policy.onnx", metadata=about) if onnx else None
+    moved = None
+    if onnx_path is not None and weights == "int8":
+        policy, moved = _store_int8(policy, onnx_path)  # the rounded model from here on
     ts_path = export_torchscript(policy, out / "policy.pt") if torchscript else None
     diffs = check_outputs(policy, onnx_path, ts_path)
     bad = {k: v for k, v in diffs.items() if not v <= tol}
@@ -149,6 +186,9 @@ def export_run(
         "side": side,
         "joint_space": run.space.to_dict(),
         "max_abs_diff": diffs,
+        "weights": weights,
     }
+    if moved is not None:
+        meta["int8_vs_float32_random_crops"] = moved
     (out / "policy.json").write_text(json.dumps(meta, indent=1))
     return meta

@@ -22,16 +22,15 @@ import torch
 
 from .export import check_outputs, export_onnx
 from .family import Family
+from .quantize import float_initializers
 
 TOLERANCE = 1e-4  # rad, the export check's own
 
 
 def _initializers(path: Path) -> dict[str, np.ndarray]:
     import onnx
-    from onnx import numpy_helper
 
-    model = onnx.load(str(path))
-    return {i.name: numpy_helper.to_array(i) for i in model.graph.initializer}
+    return float_initializers(onnx.load(str(path)))  # int8 weights dequantized
 
 
 def _locate(probe: np.ndarray, found: dict[str, np.ndarray]) -> tuple[str, bool] | None:
@@ -57,7 +56,7 @@ def load_onnx_weights(model: Family, path: str | Path, side: str = "human") -> N
     training = policy.training
     before = {k: v.clone() for k, v in policy.state_dict().items()}
     try:
-        _load(policy, path)
+        load_policy_weights(policy, path)
     except ValueError:  # the probe's values or half a load: put the model back as it was
         policy.load_state_dict(before)
         raise
@@ -65,7 +64,9 @@ def load_onnx_weights(model: Family, path: str | Path, side: str = "human") -> N
         policy.train(training)
 
 
-def _load(policy: torch.nn.Module, path: Path) -> None:
+def load_policy_weights(policy: torch.nn.Module, path: Path) -> float:
+    """Fill the deployable ``policy`` from ``path``; the largest output difference
+    left (rad). ValueError when it is over the tolerance."""
     params = dict(policy.named_parameters())  # unique tensors (aliases appear once)
     g = torch.Generator().manual_seed(12345)
     with torch.no_grad():
@@ -94,3 +95,4 @@ def _load(policy: torch.nn.Module, path: Path) -> None:
             f"{path}: the weights loaded, but the model differs from the file by {diff:.3g} rad "
             f"(another architecture or options?)"
         )
+    return diff
