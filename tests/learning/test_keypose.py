@@ -97,6 +97,30 @@ def test_the_joint_loss_trains_the_head_only():
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in m.head.parameters())
 
 
+def test_the_joint_loss_is_mse_or_l1_as_configured(tmp_path):
+    ds = FakePairs(8)
+    b = {k: torch.stack([ds[i][k] for i in range(8)]) for k in Keypose.input_keys}
+    target = ds.joint_space.select(b["joints"]).float()
+    for name, loss in (("mse", torch.nn.functional.mse_loss), ("l1", torch.nn.functional.l1_loss)):
+        torch.manual_seed(0)
+        m = Keypose(ds.joint_space, joint_loss=name)
+        out = m.run(m, b)
+        got = m.loss(out, b)["joints"]
+        assert torch.allclose(got, loss(out["q_human"], target))
+    with pytest.raises(ValueError, match="joint_loss must be one of"):
+        Keypose(ds.joint_space, joint_loss="huber")
+    with pytest.raises(ValueError, match="only keypose has the choice"):
+        TrainConfig.of(data="d", out="o", variant="hard-late", joint_loss="l1").validate()
+    run = tmp_path / "l1"
+    cfg = TrainConfig.of(
+        data="fake:64", out=str(run), variant="keypose", epochs=1, batch_size=16, threads=1,
+        joint_loss="l1", max_train_batches=2,
+    )  # fmt: skip
+    train(cfg)
+    loaded = load_run(run)  # the run records its loss and rebuilds with it
+    assert loaded.model.joint_loss is torch.nn.functional.l1_loss
+
+
 @pytest.fixture(scope="module")
 def keypose_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("kp") / "run"

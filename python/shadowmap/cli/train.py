@@ -28,6 +28,8 @@ HELP = {
     "teacher_epochs": "epochs of the single-robot teacher that --teacher auto trains first",
     "init": "a run folder (or checkpoint) of the same variant to start from (fine-tuning), "
     "an exported .onnx, or 'bundled' (the shipped model)",
+    "joint_loss": "keypose: the head's joint loss (l1 scored 0.3-1.4 points above mse on "
+    "validation in the head study, docs/teachnet.md)",
     "teacher": "auto: train a single-robot teacher first (two-branch variants); a run "
     "folder: use its robot branch; '': train both branches together (the paper)",
 }
@@ -35,12 +37,13 @@ HELP = {
 
 def choices() -> dict[str, tuple[str, ...]]:
     """The fixed sets among TrainConfig's fields (``model`` is not: tests add sizes)."""
-    from shadowmap.learning.choices import ALL_VARIANTS, BOUND_MODES
+    from shadowmap.learning.choices import ALL_VARIANTS, BOUND_MODES, JOINT_LOSSES
 
     return {
         "variant": ALL_VARIANTS,
         "lr_schedule": ("cosine", "step"),
         "bound": BOUND_MODES,
+        "joint_loss": JOINT_LOSSES,
         "amp": ("auto", "off", "bf16", "fp16"),
     }
 

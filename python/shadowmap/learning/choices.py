@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 BOUND_MODES = ("sigmoid", "clamp")  # models.Bounded
+JOINT_LOSSES = ("mse", "l1")  # keypose's joint loss (learning/keypose.py)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from typing import Any
 
 from shadowmap.spec import CROP
 
-from .choices import ALL_VARIANTS, BOUND_MODES, KEYPOSE
+from .choices import ALL_VARIANTS, BOUND_MODES, JOINT_LOSSES, KEYPOSE
 
 CONFIG_FILE = "config.json"  # runs.CONFIG_FILE (this module imports no torch: the CLI reads it)
 
@@ -38,6 +38,7 @@ class ModelConfig:
     keypoint_scale_mm: float = CROP.cube_mm / 2  # HandIK target scale (half the crop cube)
     head_context: bool = True  # keypose: the head also reads vote spread and features
     head_members: int = 1  # keypose: an ensemble of this many head MLPs, outputs averaged
+    joint_loss: str = "mse"  # keypose: the head's joint loss, mse or l1 (docs/teachnet.md)
 
     def validate(self) -> None:
         from .models import branch_config  # torch: only when a run is configured
@@ -49,11 +50,15 @@ class ModelConfig:
             raise ValueError(f"keypoint_weight must be >= 0, got {self.keypoint_weight}")
         if self.head_members < 1:
             raise ValueError(f"head_members must be >= 1, got {self.head_members}")
+        if self.joint_loss not in JOINT_LOSSES:
+            raise ValueError(
+                f"joint_loss must be one of {list(JOINT_LOSSES)}, got {self.joint_loss!r}"
+            )
 
     #: what a missing key meant in the flat configs runs recorded before `ModelConfig`
     LEGACY = {"upright": False}
     #: fields added since, and what their absence means in any stored config
-    ADDED = {"head_context": False, "head_members": 1}
+    ADDED = {"head_context": False, "head_members": 1, "joint_loss": "mse"}
 
 
 #: flat (CLI) key -> ModelConfig field; every other ModelConfig field keeps its name
@@ -119,6 +124,8 @@ class TrainConfig:
             raise ValueError(f"freeze must be '' or keypoints, got {self.freeze!r}")
         if self.cache_passes < 0 or (self.cache_passes and not self.freeze):
             raise ValueError(f"cache_passes needs --freeze and >= 0, got {self.cache_passes}")
+        if self.model.joint_loss != "mse" and self.variant != KEYPOSE:
+            raise ValueError(f"--joint-loss {self.model.joint_loss}: only keypose has the choice")
         if self.freeze and self.variant != KEYPOSE:
             raise ValueError(f"--freeze {self.freeze}: only keypose has a part to freeze")
         if self.amp not in ("auto", "off", "bf16", "fp16"):

@@ -48,7 +48,13 @@ def build_model(
     if variant == HANDIK:
         return KeypointNet(cfg, scale_mm=mc.keypoint_scale_mm)
     if variant == KEYPOSE:
-        return Keypose(space, upright=mc.upright, context=mc.head_context, members=mc.head_members)
+        return Keypose(
+            space,
+            upright=mc.upright,
+            context=mc.head_context,
+            members=mc.head_members,
+            joint_loss=mc.joint_loss,
+        )
     return TeachNet(get_variant(variant), cfg, space, mc, frozen_teacher=frozen_teacher)
 
 
