@@ -97,18 +97,29 @@ def test_the_joint_loss_trains_the_head_only():
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in m.head.parameters())
 
 
-def test_the_joint_loss_is_mse_or_l1_as_configured(tmp_path):
+def test_the_joint_loss_is_the_one_configured(tmp_path):
     ds = FakePairs(8)
     b = {k: torch.stack([ds[i][k] for i in range(8)]) for k in Keypose.input_keys}
     target = ds.joint_space.select(b["joints"]).float()
-    for name, loss in (("mse", torch.nn.functional.mse_loss), ("l1", torch.nn.functional.l1_loss)):
+    F = torch.nn.functional
+    for name, loss in (
+        ("mse", F.mse_loss),
+        ("l1", F.l1_loss),
+        ("huber", lambda q, t: F.smooth_l1_loss(q, t, beta=0.05)),
+    ):
         torch.manual_seed(0)
         m = Keypose(ds.joint_space, joint_loss=name)
         out = m.run(m, b)
         got = m.loss(out, b)["joints"]
         assert torch.allclose(got, loss(out["q_human"], target))
+    # huber: half the squared error within 0.05 rad, the absolute error less 0.025 beyond
+    q = torch.tensor([0.0, 0.0]), torch.tensor([0.02, 0.3])
+    assert torch.allclose(
+        Keypose(ds.joint_space, joint_loss="huber").joint_loss(*q),
+        torch.tensor((0.5 * 0.02**2 / 0.05 + (0.3 - 0.025)) / 2),
+    )
     with pytest.raises(ValueError, match="joint_loss must be one of"):
-        Keypose(ds.joint_space, joint_loss="huber")
+        Keypose(ds.joint_space, joint_loss="cauchy")
     with pytest.raises(ValueError, match="only keypose has the choice"):
         TrainConfig.of(data="d", out="o", variant="hard-late", joint_loss="l1").validate()
     run = tmp_path / "l1"

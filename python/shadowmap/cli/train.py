@@ -29,7 +29,7 @@ HELP = {
     "init": "a run folder (or checkpoint) of the same variant to start from (fine-tuning), "
     "an exported .onnx, or 'bundled' (the shipped model)",
     "joint_loss": "keypose: the head's joint loss (l1 scored 0.3-1.4 points above mse on "
-    "validation in the head study, docs/teachnet.md)",
+    "validation in the head study, docs/teachnet.md; huber: quadratic within 0.05 rad)",
     "teacher": "auto: train a single-robot teacher first (two-branch variants); a run "
     "folder: use its robot branch; '': train both branches together (the paper)",
 }

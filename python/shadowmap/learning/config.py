@@ -38,7 +38,7 @@ class ModelConfig:
     keypoint_scale_mm: float = CROP.cube_mm / 2  # HandIK target scale (half the crop cube)
     head_context: bool = True  # keypose: the head also reads vote spread and features
     head_members: int = 1  # keypose: an ensemble of this many head MLPs, outputs averaged
-    joint_loss: str = "mse"  # keypose: the head's joint loss, mse or l1 (docs/teachnet.md)
+    joint_loss: str = "mse"  # keypose: the head's joint loss, JOINT_LOSSES (docs/teachnet.md)
 
     def validate(self) -> None:
         from .models import branch_config  # torch: only when a run is configured

@@ -23,6 +23,8 @@ was trained on the estimator's own predictions maps them to joints.
 
 from __future__ import annotations
 
+from functools import partial
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -165,6 +167,15 @@ class _Chain(nn.Module):
         return self.head.raw(self.keypoints(x))
 
 
+#: the head's joint losses by name (JOINT_LOSSES). l1 scored 0.3-1.4 points above mse
+#: under every threshold on validation; huber is quadratic within 0.05 rad, l1 beyond
+JOINT_LOSS = {
+    "mse": F.mse_loss,
+    "l1": F.l1_loss,
+    "huber": partial(F.smooth_l1_loss, beta=0.05),
+}
+
+
 class Keypose(Family):
     """The model of the ``keypose`` variant; one human branch, no robot branch.
 
@@ -191,8 +202,7 @@ class Keypose(Family):
         if joint_loss not in JOINT_LOSSES:
             raise ValueError(f"joint_loss must be one of {JOINT_LOSSES}, got {joint_loss!r}")
         self.space = space
-        # l1 scored 0.3-1.4 points above mse under every threshold on validation
-        self.joint_loss = F.l1_loss if joint_loss == "l1" else F.mse_loss
+        self.joint_loss = JOINT_LOSS[joint_loss]
         self.keypoints = DenseKeypoints(width, upright)
         self.head = JointHead(space, context=2 * width if context else 0, members=members)
         self.human = _Chain(self.keypoints, self.head)
