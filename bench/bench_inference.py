@@ -16,15 +16,15 @@ import tempfile
 import time
 from pathlib import Path
 
-import onnx
 import torch
 
+from shadowmap.learning.choices import ONNX_WEIGHTS
 from shadowmap.learning.config import ModelConfig
 from shadowmap.learning.export import export_onnx
 from shadowmap.learning.fake import shadow_space
 from shadowmap.learning.keypose import Keypose
 from shadowmap.learning.models import branch_config, count_params
-from shadowmap.learning.quantize import quantize_weights
+from shadowmap.learning.quantize import quantize_file
 from shadowmap.learning.variants import TeachNet, get_variant
 
 
@@ -53,7 +53,7 @@ def main() -> None:
         help="keypose: the joint head's ensemble sizes to time (train --head-members)",
     )  # fmt: skip
     ap.add_argument(
-        "--weights", nargs="+", default=["float32"], choices=["float32", "int8"],
+        "--weights", nargs="+", default=["float32"], choices=ONNX_WEIGHTS,
         help="ONNX weight storage to time (export --weights; int8 dequantizes at load)",
     )  # fmt: skip
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
@@ -92,9 +92,7 @@ def main() -> None:
         for w, path in onnx_paths.items():
             export_onnx(policy, path)
             if w == "int8":
-                model = onnx.load(str(path))
-                quantize_weights(model)
-                onnx.save(model, str(path))
+                quantize_file(path)
             print(f"  ONNX {w}: {path.stat().st_size / 1e6:.2f} MB")
         for th in args.threads:
             torch.set_num_threads(th)

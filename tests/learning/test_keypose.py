@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 import torch
 
+from shadowmap.learning.choices import JOINT_LOSSES
 from shadowmap.learning.evaluate import predict
 from shadowmap.learning.export import export_run
 from shadowmap.learning.fake import FakePairs
 from shadowmap.learning.joint_head import JointHead, palm_frame
-from shadowmap.learning.keypose import GroupNorm, Keypose
+from shadowmap.learning.keypose import JOINT_LOSS, GroupNorm, Keypose
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.train import TrainConfig, train
 from tests.support.learning import toy_space
@@ -118,6 +119,7 @@ def test_the_joint_loss_is_the_one_configured(tmp_path):
         Keypose(ds.joint_space, joint_loss="huber").joint_loss(*q),
         torch.tensor((0.5 * 0.02**2 / 0.05 + (0.3 - 0.025)) / 2),
     )
+    assert set(JOINT_LOSS) == set(JOINT_LOSSES)  # what the CLI offers is what trains
     with pytest.raises(ValueError, match="joint_loss must be one of"):
         Keypose(ds.joint_space, joint_loss="cauchy")
     with pytest.raises(ValueError, match="only keypose has the choice"):

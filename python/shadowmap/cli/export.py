@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from shadowmap.learning.choices import ONNX_WEIGHTS
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -18,7 +20,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--side", choices=("human", "robot"), default="human", help="which branch (default human)"
     )
     p.add_argument(
-        "--weights", choices=("float32", "int8"), default="float32",
+        "--weights", choices=ONNX_WEIGHTS, default="float32",
         help="ONNX weight storage: int8 keeps the large matrices as int8 with a scale per "
         "column (a file about a third the size; the bundled model is stored so)",
     )  # fmt: skip

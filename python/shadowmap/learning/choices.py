@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 BOUND_MODES = ("sigmoid", "clamp")  # models.Bounded
 JOINT_LOSSES = ("mse", "l1", "huber")  # keypose's joint loss (learning/keypose.py)
+ONNX_WEIGHTS = ("float32", "int8")  # export --weights (learning/quantize.py)
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from shadowmap._core import __version__
 from shadowmap.hand import JOINT_NAMES
 from shadowmap.vision import DEFAULT_CROP
 
+from .choices import ONNX_WEIGHTS
 from .models import CROP
 from .runs import Run, run_config
 
@@ -114,24 +115,15 @@ def check_outputs(
     return diffs
 
 
-#: How `export_run` stores the ONNX weights (learning/quantize.py).
-WEIGHTS = ("float32", "int8")
-
-
 def _store_int8(policy: torch.nn.Module, path: Path) -> tuple[torch.nn.Module, float]:
     """Rewrite the ONNX at ``path`` with int8 weights; the policy with exactly those
     (rounded) weights, and how far it moved from ``policy`` on random crops (rad)."""
     import copy
 
-    import onnx
-
     from .onnx_weights import load_policy_weights
-    from .quantize import quantize_weights
+    from .quantize import quantize_file
 
-    model = onnx.load(str(path))
-    quantize_weights(model)
-    onnx.checker.check_model(model)
-    onnx.save(model, str(path))
+    quantize_file(path)
     rounded = copy.deepcopy(policy)
     load_policy_weights(rounded, path)  # checks the file against it (1e-4 rad)
     x = _example(8)
@@ -154,8 +146,8 @@ def export_run(
     ``weights="int8"`` stores the ONNX linear-layer weights as int8 (a file about
     a third the size); the TorchScript file then carries the same rounded weights,
     so both exports compute the same function."""
-    if weights not in WEIGHTS:
-        raise ValueError(f"weights must be one of {WEIGHTS}, not {weights!r}")
+    if weights not in ONNX_WEIGHTS:
+        raise ValueError(f"weights must be one of {ONNX_WEIGHTS}, not {weights!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     policy = policy_of(run, side)

@@ -32,7 +32,6 @@ from torch.utils.data import Dataset
 
 from shadowmap.vision import DEFAULT_CROP
 
-from .choices import JOINT_LOSSES
 from .family import Batch, Family
 from .joint_head import KEYPOINTS, JointHead
 from .joints import JointSpace
@@ -167,8 +166,9 @@ class _Chain(nn.Module):
         return self.head.raw(self.keypoints(x))
 
 
-#: the head's joint losses by name (JOINT_LOSSES). l1 scored 0.3-1.4 points above mse
-#: under every threshold on validation; huber is quadratic within 0.05 rad, l1 beyond
+#: the head's joint losses by name (choices.JOINT_LOSSES is what the CLI offers). l1
+#: scored 0.3-1.4 points above mse under every threshold on validation; huber is
+#: quadratic within 0.05 rad, l1 beyond
 JOINT_LOSS = {
     "mse": F.mse_loss,
     "l1": F.l1_loss,
@@ -199,8 +199,8 @@ class Keypose(Family):
         joint_loss: str = "mse",
     ) -> None:
         super().__init__()
-        if joint_loss not in JOINT_LOSSES:
-            raise ValueError(f"joint_loss must be one of {JOINT_LOSSES}, got {joint_loss!r}")
+        if joint_loss not in JOINT_LOSS:
+            raise ValueError(f"joint_loss must be one of {tuple(JOINT_LOSS)}, got {joint_loss!r}")
         self.space = space
         self.joint_loss = JOINT_LOSS[joint_loss]
         self.keypoints = DenseKeypoints(width, upright)

@@ -75,6 +75,17 @@ def quantize_weights(model, min_elements: int = MIN_ELEMENTS) -> list[str]:
     return done
 
 
+def quantize_file(path) -> list[str]:
+    """`quantize_weights` on the ONNX file at ``path``, checked and written back."""
+    import onnx
+
+    model = onnx.load(str(path))
+    done = quantize_weights(model)
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+    return done
+
+
 def float_initializers(model) -> dict[str, np.ndarray]:
     """Every float weight of ``model`` by the name its nodes read it under: float
     initializers as stored, int8 ones (`quantize_weights`) dequantized exactly as
