@@ -155,37 +155,43 @@ pub fn render_hand(
     let cams = image_cameras(n, cameras, crop)?;
     let px = cams[0].intrinsics.pixels();
     check_out("depth output", depth.len(), cams.len(), px)?;
+    if let Some(l) = labels.as_deref() {
+        check_out("label output", l.len(), cams.len(), px)?;
+    }
     let views = cameras.len();
-    let init = || {
-        (
-            Data::new(model),
-            HandScene::new(model),
-            Workspace::default(),
-        )
-    };
-    let draw = |(data, hand, ws): &mut (Data, HandScene, Workspace),
-                i: usize,
-                d: &mut [f32],
-                l: Option<&mut [i32]>| {
+    let draw = |data: &mut Data, hand: &mut HandScene, i: usize, d: &mut [f32], l| {
         let q = &qs[(i / views) * dof..][..dof];
         model.forward(q, data);
         hand.update(data);
-        render_with(ws, &hand.scene, &cams[i], d, l)
+        WORKSPACE.with_borrow_mut(|ws| render_with(ws, &hand.scene, &cams[i], d, l))
     };
+    if cams.len() == 1 {
+        // One image: on this thread (a hop to rayon's pool costs more than a
+        // small crop), with its scratch kept from the last call.
+        let (mut data, mut hand) = (Data::new(model), HandScene::new(model));
+        return draw(&mut data, &mut hand, 0, depth, labels);
+    }
+    let init = || (Data::new(model), HandScene::new(model));
     match labels {
-        Some(l) => {
-            check_out("label output", l.len(), cams.len(), px)?;
-            depth
-                .par_chunks_mut(px)
-                .zip(l.par_chunks_mut(px))
-                .enumerate()
-                .try_for_each_init(init, |ws, (i, (d, l))| draw(ws, i, d, Some(l)))
-        }
+        Some(l) => depth
+            .par_chunks_mut(px)
+            .zip(l.par_chunks_mut(px))
+            .enumerate()
+            .try_for_each_init(init, |(data, hand), (i, (d, l))| {
+                draw(data, hand, i, d, Some(l))
+            }),
         None => depth
             .par_chunks_mut(px)
             .enumerate()
-            .try_for_each_init(init, |ws, (i, d)| draw(ws, i, d, None)),
+            .try_for_each_init(init, |(data, hand), (i, d)| draw(data, hand, i, d, None)),
     }
+}
+
+thread_local! {
+    /// Each thread's render scratch, kept between calls: a mesh hand's is
+    /// a few hundred kB, which a one-crop call would otherwise allocate and
+    /// fault in afresh.
+    static WORKSPACE: std::cell::RefCell<Workspace> = Default::default();
 }
 
 /// Renders one scene from each camera (all of one resolution).

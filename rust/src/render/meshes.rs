@@ -37,7 +37,6 @@ pub fn draw(
             ws.rects.push(b);
         }
     }
-    let (near, far) = (px.near, px.far);
     let mut spans = [(0usize, 0usize); SPANS];
     for v in r.v0..=r.v1 {
         // This row's spans, sorted and merged.
@@ -55,27 +54,75 @@ pub fn draw(
             spans[j] = s;
             n += 1;
         }
-        let (base, row) = (v * px.width, px.row(v));
         let mut next = 0; // first column not yet drawn in this row
         for &(a, b) in &spans[..n] {
-            for u in a.max(next)..=b {
-                let idx = base + u;
-                let current = if depth[idx] > 0.0 { depth[idx] } else { far };
-                if current <= zmin {
-                    continue;
-                }
-                let (org, dir, inv_len) = px.ray(row, u);
-                if let Some(t) = m.cast(org, dir, (current - near) / inv_len, &mut ws.stack) {
-                    let z = near + t * inv_len;
-                    if z < current || depth[idx] == 0.0 {
-                        depth[idx] = z;
-                        if let Some((l, label)) = labels.as_mut() {
-                            l[idx] = *label;
-                        }
-                    }
+            let l = labels.as_mut().map(|(l, label)| (&mut **l, *label));
+            cast_span(m, &mut ws.stack, px, v, a.max(next), b, zmin, depth, l);
+            next = next.max(b + 1);
+        }
+    }
+}
+
+/// Casts `m` at the pixels of `r` that can see through its holes (the
+/// faces turned away from the camera were not drawn: [`super::triangles`]).
+#[allow(clippy::too_many_arguments)]
+pub fn draw_holes(
+    m: &RayMesh,
+    ws: &mut Scratch,
+    px: &Pixels,
+    view: (&Isometry3<f64>, &Camera),
+    r: Rect,
+    zmin: f32,
+    depth: &mut [f32],
+    mut labels: Option<(&mut [i32], i32)>,
+) {
+    let Some(holes) = m.raster.solid() else {
+        return;
+    };
+    for [lo, hi] in &holes.boxes {
+        let Some((b, _)) = box_rect(*lo, *hi, view.0, view.1) else {
+            continue;
+        };
+        for v in b.v0.max(r.v0)..=b.v1.min(r.v1) {
+            let l = labels.as_mut().map(|(l, label)| (&mut **l, *label));
+            let (a, b) = (b.u0.max(r.u0), b.u1.min(r.u1));
+            cast_span(m, &mut ws.stack, px, v, a, b, zmin, depth, l);
+        }
+    }
+}
+
+/// Casts the pixels `a..=b` of row `v`, keeping the nearer of each hit and
+/// what is drawn; pixels already nearer than `zmin` are skipped.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn cast_span(
+    m: &RayMesh,
+    stack: &mut Stack,
+    px: &Pixels,
+    v: usize,
+    a: usize,
+    b: usize,
+    zmin: f32,
+    depth: &mut [f32],
+    mut labels: Option<(&mut [i32], i32)>,
+) {
+    let (near, far) = (px.near, px.far);
+    let (base, row) = (v * px.width, px.row(v));
+    for u in a..=b {
+        let idx = base + u;
+        let current = if depth[idx] > 0.0 { depth[idx] } else { far };
+        if current <= zmin {
+            continue;
+        }
+        let (org, dir, inv_len) = px.ray(row, u);
+        if let Some(t) = m.cast(org, dir, (current - near) / inv_len, stack) {
+            let z = near + t * inv_len;
+            if z < current || depth[idx] == 0.0 {
+                depth[idx] = z;
+                if let Some((l, label)) = labels.as_mut() {
+                    l[idx] = *label;
                 }
             }
-            next = next.max(b + 1);
         }
     }
 }

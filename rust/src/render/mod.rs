@@ -9,11 +9,12 @@ pub mod batch;
 pub mod bvh;
 mod bvh_build;
 pub mod camera;
+mod closed;
 mod meshes;
 pub mod raster;
 pub mod rays;
 pub mod scene;
-mod triangles;
+pub mod triangles;
 
 pub use batch::{output_size, render_hand, render_scene, CropSpec};
 pub use bvh::RayMesh;

@@ -16,6 +16,11 @@ use super::scene::Scene;
 use crate::error::{Error, Result};
 use crate::model::geometry::to_parry_pose;
 
+/// Triangles a mesh may have per pixel of its screen box and still be
+/// rasterized, front faces only, rather than ray cast (measured on the
+/// Shadow hand's meshes in 100x100 crops, docs/performance.md).
+const FRONT_FACES_PER_RAY: f32 = 4.0;
+
 /// Inclusive pixel rectangle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rect {
@@ -213,12 +218,18 @@ pub fn render_with(
         };
         if let Some(m) = s.mesh.as_deref() {
             let l = labels.as_deref_mut().map(|l| (l, s.label));
-            // A triangle rasterizes in about what one pixel's ray costs, and
-            // a mesh covers only part of its box: rays win where a mesh is
-            // small on screen, as in 100x100 crops (docs/performance.md).
+            // Rays or triangles, by which costs less (docs/performance.md):
+            // a pixel's ray costs about what a triangle costs drawn both
+            // sides, or several triangles drawn front faces only.
             let pixels = (r.u1 - r.u0 + 1) * (r.v1 - r.v0 + 1);
-            if 2 * m.triangles() <= pixels && super::triangles::drawable(m, &rel, cam) {
-                super::triangles::draw(m, &mut ws.triangles, &rel, cam, r, depth, l);
+            let solid = m.raster.solid().is_some();
+            let per_pixel = if solid { FRONT_FACES_PER_RAY } else { 0.5 };
+            if m.triangles() as f32 <= per_pixel * pixels as f32
+                && super::triangles::drawable(m, &rel, cam)
+            {
+                super::triangles::draw(m, &mut ws.triangles, &rel, cam, r, solid, depth, l);
+                let l = labels.as_deref_mut().map(|l| (l, s.label));
+                super::meshes::draw_holes(m, &mut ws.mesh, &px, (&rel, cam), r, zmin, depth, l);
                 continue;
             }
             super::meshes::draw(m, &mut ws.mesh, &px, (&rel, cam), r, zmin, depth, l);

@@ -20,6 +20,7 @@ use parry3d::math::{Vec3, Vec4};
 
 use super::bvh::RayMesh;
 use super::camera::{Camera, Intrinsics};
+use super::closed::Holes;
 use super::raster::{box_corners, Rect};
 
 /// Relative rounding slack on a triangle's depth range.
@@ -32,6 +33,8 @@ const SLACK: f32 = 1e-5;
 pub struct Triangles {
     xyz: [Vec<f32>; 3],
     faces: Vec<[u32; 3]>,
+    /// Whether front faces alone may be drawn, and where not (closed.rs).
+    solid: Option<Holes>,
 }
 
 impl Triangles {
@@ -40,34 +43,47 @@ impl Triangles {
         let mut out = Triangles::default();
         // STL stores each triangle's corners apart: merge equal ones.
         let mut seen = std::collections::HashMap::new();
+        let mut points = Vec::new();
         for t in tris {
             let face = t.map(|p| {
-                let key = p.to_array().map(f32::to_bits);
+                // -0 and 0 are one corner (+ 0.0 makes -0 into 0).
+                let key = p.to_array().map(|x| (x + 0.0).to_bits());
                 *seen.entry(key).or_insert_with(|| {
                     for (axis, x) in out.xyz.iter_mut().zip(p.to_array()) {
                         axis.push(x);
                     }
+                    points.push(p);
                     out.xyz[0].len() as u32 - 1
                 })
             });
             out.faces.push(face);
         }
+        out.solid = super::closed::solid(&points, &out.faces);
+
         for axis in &mut out.xyz {
             let last = axis.last().copied().unwrap_or(0.0);
             axis.resize(axis.len().next_multiple_of(4), last);
         }
         out
     }
+
+    /// `Some` if the mesh bounds a solid (front faces alone may be drawn),
+    /// with the boxes of its holes, where rays must see both sides.
+    pub fn solid(&self) -> Option<&Holes> {
+        self.solid.as_ref()
+    }
 }
 
-/// Per-thread scratch, per vertex: camera-frame position, pixel coordinates,
-/// and the pixel centres bounding it as (ceil u, -floor u, ceil v, -floor v),
-/// so that a triangle's box of centres is one lane-wise min.
+/// Per-thread scratch, per vertex: camera-frame position, and on screen the
+/// pixel centres bounding it as (ceil u, -floor u, ceil v, -floor v), so
+/// that a triangle's box of centres is one lane-wise min, beside its pixel
+/// coordinates (u, v, 0, 0) in the same cache line.
 #[derive(Default)]
 pub struct Scratch {
     cam: Vec<Vec3>,
-    px: Vec<[f32; 2]>,
-    centres: Vec<Vec4>,
+    screen: Vec<[Vec4; 2]>,
+    /// The faces to draw.
+    live: Vec<u32>,
 }
 
 /// Whether [`draw`] can draw `m` posed at `rel` (mesh-to-camera): every
@@ -95,11 +111,13 @@ impl Edge {
     /// sign `side`, computed from the lexicographically smaller end point.
     #[inline(always)]
     fn new(p: [f32; 2], q: [f32; 2], side: f32) -> Self {
-        let (o, d, s) = if (p[0], p[1]) <= (q[0], q[1]) {
-            (p, q, side)
-        } else {
-            (q, p, -side)
-        };
+        // Selects rather than a branch: which end is first is a coin toss.
+        let swap = q[0] < p[0] || (q[0] == p[0] && q[1] < p[1]);
+        let (o, d, s) = (
+            if swap { q } else { p },
+            if swap { p } else { q },
+            if swap { -side } else { side },
+        );
         // Negation is exact, so both triangles of an edge still agree.
         Edge {
             ox: o[0],
@@ -107,11 +125,6 @@ impl Edge {
             dx: (d[0] - o[0]) * s,
             dy: (d[1] - o[1]) * s,
         }
-    }
-
-    #[inline(always)]
-    fn at(&self, u: f32, v: f32) -> f32 {
-        self.dx * (v - self.oy) - self.dy * (u - self.ox)
     }
 }
 
@@ -125,12 +138,16 @@ struct View {
 
 /// Draws `m` (posed at `rel`, mesh-to-camera; [`drawable`] must hold) into
 /// `depth` (and labels, with its label) within `r`, nearest surface kept.
+/// `cull`: only faces turned towards the camera (valid where the mesh is
+/// [`Triangles::solid`], but for its holes, which the caller ray casts).
+#[allow(clippy::too_many_arguments)]
 pub fn draw(
     m: &RayMesh,
     ws: &mut Scratch,
     rel: &Isometry3<f64>,
     cam: &Camera,
     r: Rect,
+    cull: bool,
     depth: &mut [f32],
     mut labels: Option<(&mut [i32], i32)>,
 ) {
@@ -146,16 +163,42 @@ pub fn draw(
     // The rect as (u0, -u1, v0, -v1): a box of centres meets it where
     // max(box, rect) has x + y <= 0 and z + w <= 0.
     let rect = Vec4::new(r.u0 as f32, -(r.u1 as f32), r.v0 as f32, -(r.v1 as f32));
-    for &face in &tri.faces {
-        let [a, b, c] = face.map(|i| ws.centres[i as usize]);
-        let b = a.min(b).min(c).max(rect);
-        if b.x + b.y > 0.0 || b.z + b.w > 0.0 {
-            continue;
-        }
+    let bounds = |face: &[u32; 3]| {
+        let [a, b, c] = face.map(|i| ws.screen[i as usize][0]);
+        a.min(b).min(c).max(rect)
+    };
+    // Most faces of a small image hold no pixel centre, and half of the
+    // rest face away: list the ones to draw without a branch per face.
+    ws.live.resize(tri.faces.len(), 0);
+    let mut n = 0;
+    for (f, face) in tri.faces.iter().enumerate() {
+        let b = bounds(face);
+        let area = signed_area(face.map(|i| ws.screen[i as usize][1]));
+        let meets = (b.x + b.y <= 0.0) & (b.z + b.w <= 0.0);
+        // The screen area has the sign of n . pa (n = ab x ac, the camera
+        // at 0, every z > 0): negative where the face turns to the camera.
+        let shown = if cull {
+            area < 0.0
+        } else {
+            area != 0.0 && !area.is_nan()
+        };
+        ws.live[n] = f as u32;
+        n += usize::from(meets & shown);
+    }
+    let ws = &*ws;
+    for &f in &ws.live[..n] {
+        let face = tri.faces[f as usize];
+        let b = bounds(&face);
         let bounds = [b.x as i32, -b.y as i32, b.z as i32, -b.w as i32];
         let l = labels.as_mut().map(|(l, label)| (&mut **l, *label));
         draw_triangle(&view, ws, face, bounds, k.width, depth, l);
     }
+}
+
+/// Twice the signed area of a triangle on screen, from its corners' (u, v).
+#[inline(always)]
+fn signed_area([a, b, c]: [Vec4; 3]) -> f32 {
+    (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x)
 }
 
 /// Every vertex of `tri` into the camera frame and onto the image, four at
@@ -174,8 +217,7 @@ fn project(tri: &Triangles, rel: &Isometry3<f64>, k: &Intrinsics, ws: &mut Scrat
     );
     let n = tri.xyz[0].len();
     ws.cam.resize(n, Vec3::ZERO);
-    ws.px.resize(n, [0.0; 2]);
-    ws.centres.resize(n, Vec4::ZERO);
+    ws.screen.resize(n, [Vec4::ZERO; 2]);
     let [xs, ys, zs] = &tri.xyz;
     for i in (0..n).step_by(4) {
         let load = |a: &[f32]| Vec4::from_slice(&a[i..i + 4]);
@@ -194,14 +236,23 @@ fn project(tri: &Triangles, rel: &Isometry3<f64>, k: &Intrinsics, ws: &mut Scrat
         let (u, v) = (u.to_array(), v.to_array());
         for j in 0..4 {
             ws.cam[i + j] = Vec3::new(px[j], py[j], pz[j]);
-            ws.px[i + j] = [u[j], v[j]];
-            ws.centres[i + j] = Vec4::new(lanes[0][j], lanes[1][j], lanes[2][j], lanes[3][j]);
+            ws.screen[i + j] = [
+                Vec4::new(lanes[0][j], lanes[1][j], lanes[2][j], lanes[3][j]),
+                Vec4::new(u[j], v[j], 0.0, 0.0),
+            ];
         }
     }
 }
 
 /// Draws one triangle (corner indices into `ws`) at the pixel centres
-/// `bounds` (u0, u1, v0, v1, inclusive) that its box meets.
+/// `bounds` (u0, u1, v0, v1, inclusive) that its box meets; its screen
+/// area is neither 0 nor NaN.
+///
+/// Centres are tested four of a row at a time, with the same f32
+/// operations lane by lane as one at a time (no fused multiply-adds); a
+/// box of at most 4 x 4 centres (most of them, in a crop) is tested whole
+/// before anything else, since many slivers' boxes hold centres that the
+/// triangle does not.
 #[inline(always)]
 fn draw_triangle(
     view: &View,
@@ -210,47 +261,139 @@ fn draw_triangle(
     bounds: [i32; 4],
     width: usize,
     depth: &mut [f32],
-    mut labels: Option<(&mut [i32], i32)>,
+    labels: Option<(&mut [i32], i32)>,
 ) {
     let (i, j, l) = (i as usize, j as usize, l as usize);
     let [u0, u1, v0, v1] = bounds;
-    let (a, b, c) = (ws.px[i], ws.px[j], ws.px[l]);
-    let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-    if area.is_nan() || area == 0.0 {
-        return; // seen edge-on: no pixel ray crosses it
-    }
-    let side = area.signum();
+    let [a, b, c] = [i, j, l].map(|k| ws.screen[k][1]);
+    let side = signed_area([a, b, c]).signum();
     let edges = [
-        Edge::new(b, c, side),
-        Edge::new(c, a, side),
-        Edge::new(a, b, side),
+        Edge::new([b.x, b.y], [c.x, c.y], side),
+        Edge::new([c.x, c.y], [a.x, a.y], side),
+        Edge::new([a.x, a.y], [b.x, b.y], side),
     ];
-    // Depth of pixel (u, v): where its ray d = ((u - cx) / fx, (v - cy) / fy, 1)
-    // crosses the plane n . p = n . pa; z-depth is the ray parameter.
-    let (pa, pb, pc) = (ws.cam[i], ws.cam[j], ws.cam[l]);
-    let n = (pb - pa).cross(pc - pa);
-    let na = n.dot(pa);
-    // A point of the triangle lies between its corners' depths (give or
-    // take rounding); this also drops the wild depths of grazing views.
-    let zlo = (pa.z.min(pb.z).min(pc.z) * (1.0 - SLACK)).max(view.near);
-    let zhi = (pa.z.max(pb.z).max(pc.z) * (1.0 + SLACK)).min(view.far);
-    for v in v0..=v1 {
-        let vf = v as f32;
-        let ny = n.y * ((vf - view.c[1]) * view.inv_f[1]) + n.z;
-        let base = v as usize * width;
-        for u in u0..=u1 {
-            let uf = u as f32;
-            let inside = (edges[0].at(uf, vf) >= 0.0)
-                & (edges[1].at(uf, vf) >= 0.0)
-                & (edges[2].at(uf, vf) >= 0.0);
-            if !inside {
-                continue;
+    let corners = [i, j, l].map(|k| ws.cam[k]);
+    if u1 - u0 < 4 && v1 - v0 < 4 {
+        let row = Row::new(&edges, u0);
+        let columns = 0b1111 >> (3 - (u1 - u0));
+        let hits: [u32; 4] = std::array::from_fn(|k| {
+            let v = v0 + k as i32;
+            if v <= v1 {
+                row.inside(&edges, v as f32) & columns
+            } else {
+                0
             }
-            let z = na / (n.x * ((uf - view.c[0]) * view.inv_f[0]) + ny);
-            let idx = base + u as usize;
-            if z >= zlo && z <= zhi && (depth[idx] == 0.0 || z < depth[idx]) {
-                depth[idx] = z;
-                if let Some((l, label)) = labels.as_mut() {
+        });
+        if hits.iter().all(|&h| h == 0) {
+            return;
+        }
+        let mut pixels = Pixels {
+            view,
+            plane: Plane::new(corners, view),
+            width,
+            depth,
+            labels,
+        };
+        for (k, &hit) in hits.iter().enumerate() {
+            pixels.draw(hit, u0, v0 + k as i32, &row);
+        }
+        return;
+    }
+    let mut pixels = Pixels {
+        view,
+        plane: Plane::new(corners, view),
+        width,
+        depth,
+        labels,
+    };
+    for v in v0..=v1 {
+        for u in (u0..=u1).step_by(4) {
+            let row = Row::new(&edges, u);
+            let hit = row.inside(&edges, v as f32) & (0b1111 >> (3 - (u1 - u).min(3)));
+            pixels.draw(hit, u, v, &row);
+        }
+    }
+}
+
+/// Four pixel centres of a row, from `u`: their u, and each edge's dy (u - ox).
+struct Row {
+    u: Vec4,
+    du: [Vec4; 3],
+}
+
+impl Row {
+    #[inline(always)]
+    fn new(edges: &[Edge; 3], u: i32) -> Self {
+        let u = Vec4::splat(u as f32) + Vec4::new(0.0, 1.0, 2.0, 3.0);
+        Row {
+            u,
+            du: edges.map(|e| Vec4::splat(e.dy) * (u - Vec4::splat(e.ox))),
+        }
+    }
+
+    /// Which of the four centres in row `v` the triangle holds (bits 0-3):
+    /// every edge's `dx (v - oy) - dy (u - ox) >= 0`.
+    #[inline(always)]
+    fn inside(&self, edges: &[Edge; 3], v: f32) -> u32 {
+        let at = |k: usize| Vec4::splat(edges[k].dx * (v - edges[k].oy)) - self.du[k];
+        (at(0).cmpge(Vec4::ZERO) & at(1).cmpge(Vec4::ZERO) & at(2).cmpge(Vec4::ZERO)).bitmask()
+    }
+}
+
+/// A triangle's plane, for the depth at a pixel: where the pixel's ray
+/// d = ((u - cx) / fx, (v - cy) / fy, 1) crosses n . p = n . pa (z-depth is
+/// the ray parameter), kept within the corners' depths.
+struct Plane {
+    n: Vec3,
+    na: f32,
+    zlo: f32,
+    zhi: f32,
+}
+
+impl Plane {
+    #[inline(always)]
+    fn new([pa, pb, pc]: [Vec3; 3], view: &View) -> Self {
+        let n = (pb - pa).cross(pc - pa);
+        // A point of the triangle lies between its corners' depths (give or
+        // take rounding); this also drops the wild depths of grazing views.
+        Plane {
+            n,
+            na: n.dot(pa),
+            zlo: (pa.z.min(pb.z).min(pc.z) * (1.0 - SLACK)).max(view.near),
+            zhi: (pa.z.max(pb.z).max(pc.z) * (1.0 + SLACK)).min(view.far),
+        }
+    }
+}
+
+/// Where a triangle's depths go.
+struct Pixels<'a, 'b> {
+    view: &'a View,
+    plane: Plane,
+    width: usize,
+    depth: &'b mut [f32],
+    labels: Option<(&'b mut [i32], i32)>,
+}
+
+impl Pixels<'_, '_> {
+    /// Draws the centres `hit` (bits) of the four from (u, v) in `row`.
+    #[inline(always)]
+    fn draw(&mut self, mut hit: u32, u: i32, v: i32, row: &Row) {
+        if hit == 0 {
+            return;
+        }
+        let (view, p) = (self.view, &self.plane);
+        let ny = Vec4::splat(p.n.y * ((v as f32 - view.c[1]) * view.inv_f[1]) + p.n.z);
+        let du = (row.u - Vec4::splat(view.c[0])) * Vec4::splat(view.inv_f[0]);
+        let z = (Vec4::splat(p.na) / (Vec4::splat(p.n.x) * du + ny)).to_array();
+        let base = v as usize * self.width + u as usize;
+        while hit != 0 {
+            let k = hit.trailing_zeros() as usize;
+            hit &= hit - 1;
+            let (z, idx) = (z[k], base + k);
+            let d = &mut self.depth[idx];
+            if z >= p.zlo && z <= p.zhi && (*d == 0.0 || z < *d) {
+                *d = z;
+                if let Some((l, label)) = self.labels.as_mut() {
                     l[idx] = *label;
                 }
             }

@@ -101,7 +101,16 @@ fn compare(faces: usize, check: impl Fn(&[f32], &[i32], &[f32], &[i32], &str)) {
             v1: 99,
         };
         let mut ws = triangles::Scratch::default();
-        triangles::draw(&bvh, &mut ws, &p, &cam, all, &mut da, Some((&mut la, 3)));
+        triangles::draw(
+            &bvh,
+            &mut ws,
+            &p,
+            &cam,
+            all,
+            false,
+            &mut da,
+            Some((&mut la, 3)),
+        );
         check(&da, &la, &db, &lb, &format!("pose {i}"));
     }
 }
@@ -124,4 +133,78 @@ fn rasterized_closed_meshes_are_watertight() {
         assert_eq!(holes, 0, "{what}: pinholes");
         assert_close(da, la, db, lb, what);
     });
+}
+
+/// The soup's closed sphere turned outward, less `holes` of its faces:
+/// vertices, faces.
+fn sphere(holes: &[usize]) -> (Vec<parry3d::math::Vec3>, Vec<[u32; 3]>) {
+    let (v, mut f) = soup(11);
+    f.truncate(24 * 40 * 2);
+    let mut f: Vec<[u32; 3]> = f.iter().map(|t| [t[0], t[2], t[1]]).collect();
+    for &h in holes.iter().rev() {
+        f.remove(h);
+    }
+    (v, f)
+}
+
+/// Renders the mesh from many poses through the renderer (which draws a
+/// solid front faces only, and ray casts what shows through its holes)
+/// and with parry's `TriMesh`; `check` compares each pair.
+fn render_both(v: Vec<parry3d::math::Vec3>, f: Vec<[u32; 3]>, poses: usize) {
+    let shape = SharedShape::trimesh(v.clone(), f.clone()).unwrap();
+    let bvh = Arc::new(RayMesh::new(&v, &f));
+    let k = Intrinsics::new(240.0, 250.0, 50.3, 49.7, 100, 100).unwrap();
+    let cam = Camera::new(k, Isometry3::identity(), 0.05, 2.0).unwrap();
+    let mut s = 5u64;
+    for i in 0..poses {
+        let mut r = || super::bvh_tests::lcg(&mut s) as f64;
+        let p = pose(
+            0.02 * r(),
+            0.02 * r(),
+            0.25 + 0.05 * r(),
+            Vector3::new(r(), r(), r() + 0.01),
+            3.0 * r(),
+        );
+        let n = k.pixels();
+        let mut out = [(vec![0.0; n], vec![0; n]), (vec![0.0; n], vec![0; n])];
+        for (mesh, (d, l)) in [Some(bvh.clone()), None].into_iter().zip(&mut out) {
+            let mut scene = Scene::new();
+            scene.shapes.push(SceneShape {
+                shape: shape.clone(),
+                pose: p,
+                label: 3,
+                mesh,
+            });
+            render(&scene, &cam, d, Some(l)).unwrap();
+        }
+        let [(da, la), (db, lb)] = &out;
+        assert_close(da, la, db, lb, &format!("pose {i}"));
+    }
+}
+
+#[test]
+fn solids_drawn_front_faces_only_match_ray_casts() {
+    let (v, f) = sphere(&[]);
+    let bvh = RayMesh::new(&v, &f);
+    // f32's sin(pi) is not 0: the south pole is a ring 3 nm wide, a hole.
+    let holes = bvh.raster.solid().expect("a solid");
+    assert_eq!(holes.boxes.len(), 1);
+    assert!((holes.boxes[0][1] - holes.boxes[0][0]).max_element() < 1e-6);
+    // The soup's own winding is inward: not a solid, drawn both sides.
+    let (v0, f0) = soup(11);
+    assert!(RayMesh::new(&v0, &f0[..24 * 40 * 2])
+        .raster
+        .solid()
+        .is_none());
+    render_both(v, f, 24);
+}
+
+#[test]
+fn holes_in_a_solid_are_seen_through() {
+    // Three faces out of the equator: the far wall's inside shows there.
+    let (v, f) = sphere(&[960, 961, 1001]);
+    let bvh = RayMesh::new(&v, &f);
+    let holes = bvh.raster.solid().expect("a solid with small holes");
+    assert_eq!(holes.boxes.len(), 3, "two, and the south pole's");
+    render_both(v, f, 48);
 }
