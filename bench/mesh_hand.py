@@ -97,3 +97,14 @@ class PosedMeshes:
         )
         idx = np.arange(len(verts), dtype=np.uint32).reshape(-1, 3)
         return verts.astype(np.float32), idx
+
+
+if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Writes the mesh hand's URDF (bench/render.rs).")
+    ap.add_argument("--mesh-dir", required=True, help="gymnasium-robotics' envs/assets/stls/hand")
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args()
+    Path(a.out).write_text(mesh_hand_urdf(a.mesh_dir))
+    print(f"wrote {a.out}")

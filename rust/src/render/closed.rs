@@ -8,22 +8,27 @@
 //! surface; duplicated or non-manifold faces balance too), and every
 //! connected part encloses a positive volume (outward normals). CAD meshes
 //! often have small holes (edges used once): a ray through one may see the
-//! inside, so each hole's bounding box is kept and the renderer ray casts,
-//! both sides, the pixels that can see through it (a ray through a hole
-//! crosses a surface spanning its edges, inside that box). Holes large
-//! against the mesh disqualify it.
+//! inside, so each hole is kept as a cone of triangles from one of its
+//! corners over its edges (a surface spanning it: a ray through the hole
+//! crosses one of them), and the renderer ray casts, both sides, the
+//! pixels inside those triangles on screen.
 use std::collections::HashMap;
 
 use parry3d::math::Vec3;
 
-/// Holes may span at most this fraction of the mesh's extent, summed.
-const MAX_HOLES: f32 = 0.25;
-
 /// A mesh that can be drawn front faces only, but for these holes.
 #[derive(Clone, Debug, Default)]
 pub struct Holes {
-    /// Each hole's bounds (lo, hi) in the mesh frame, padded.
-    pub boxes: Vec<[Vec3; 2]>,
+    pub holes: Vec<Hole>,
+}
+
+/// One hole, in the mesh frame: its bounds, padded, and triangles that
+/// span it (a ray through the hole crosses one of them).
+#[derive(Clone, Debug)]
+pub struct Hole {
+    pub lo: Vec3,
+    pub hi: Vec3,
+    pub cone: Vec<[Vec3; 3]>,
 }
 
 /// `Some(holes)` if `faces` (indices into `vertices`) bound a solid with
@@ -58,41 +63,46 @@ pub fn solid(vertices: &[Vec3], faces: &[[u32; 3]]) -> Option<Holes> {
     if volume.values().any(|&v| v.is_nan() || v <= 0.0) {
         return None;
     }
-    // Holes: the parts of the unbalanced edges' graph, bounded.
+    // Holes: the parts of the unbalanced edges' graph, each spanned by a
+    // cone of triangles from one of its corners over its edges.
     let mut loops = Parts::new(vertices.len());
-    let open: Vec<(u32, u32)> = balance
+    let mut open: Vec<(u32, u32)> = balance
         .iter()
         .filter(|(_, &n)| n != 0)
         .map(|(&e, _)| e)
         .collect();
+    open.sort_unstable();
     for &(a, b) in &open {
         loops.join(a, b);
     }
-    let mut bounds: HashMap<u32, [Vec3; 2]> = HashMap::new();
+    let mut holes: HashMap<u32, Hole> = HashMap::new();
     for &(a, b) in &open {
-        for i in [a, b] {
-            let p = vertices[i as usize];
-            let e = bounds.entry(loops.root(i)).or_insert([p, p]);
-            *e = [e[0].min(p), e[1].max(p)];
+        let root = loops.root(a);
+        let apex = vertices[root as usize];
+        let hole = holes.entry(root).or_insert(Hole {
+            lo: apex,
+            hi: apex,
+            cone: Vec::new(),
+        });
+        let (pa, pb) = (vertices[a as usize], vertices[b as usize]);
+        hole.lo = hole.lo.min(pa).min(pb);
+        hole.hi = hole.hi.max(pa).max(pb);
+        if a != root && b != root {
+            hole.cone.push([apex, pa, pb]);
         }
     }
+    let mut holes: Vec<Hole> = holes.into_values().collect();
+    holes.sort_by(|a, b| a.lo.x.total_cmp(&b.lo.x));
+    // Padded like the BVH's boxes: their projection must not miss a pixel.
     let (lo, hi) = vertices.iter().fold(
         (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
         |(lo, hi), &p| (lo.min(p), hi.max(p)),
     );
-    let extent = (hi - lo).max_element();
-    let spans: f32 = bounds.values().map(|[l, h]| (*h - *l).max_element()).sum();
-    if spans.is_nan() || spans > MAX_HOLES * extent {
-        return None;
-    }
-    // Padded like the BVH's boxes: their projection must not miss a pixel.
     let pad = Vec3::splat(lo.abs().max(hi.abs()).max_element() * 1e-5 + 1e-9);
-    let mut boxes: Vec<[Vec3; 2]> = bounds
-        .into_values()
-        .map(|[l, h]| [l - pad, h + pad])
-        .collect();
-    boxes.sort_by(|a, b| a[0].x.total_cmp(&b[0].x));
-    Some(Holes { boxes })
+    for h in &mut holes {
+        (h.lo, h.hi) = (h.lo - pad, h.hi + pad);
+    }
+    Some(Holes { holes })
 }
 
 /// Union-find over vertex indices.
@@ -161,44 +171,57 @@ mod tests {
     fn a_closed_outward_cube_is_solid_without_holes() {
         let (v, f) = cube(1);
         assert_eq!((v.len(), f.len()), (8, 12));
-        assert!(solid(&v, &f).unwrap().boxes.is_empty());
+        assert!(solid(&v, &f).unwrap().holes.is_empty());
         let (v, f) = cube(4);
-        assert!(solid(&v, &f).unwrap().boxes.is_empty());
+        assert!(solid(&v, &f).unwrap().holes.is_empty());
     }
 
     #[test]
-    fn inward_normals_and_open_surfaces_are_not_solid() {
+    fn inward_normals_are_not_solid_and_open_edges_are_holes() {
         let (v, f) = cube(1);
         let inward: Vec<[u32; 3]> = f.iter().map(|t| [t[0], t[2], t[1]]).collect();
         assert!(solid(&v, &inward).is_none());
-        // A lid off: a hole as wide as the mesh.
-        assert!(solid(&v, &f[2..]).is_none());
-        // One face flipped: edges unbalanced all round it, a large hole.
+        assert!(solid(&v, &[]).is_none());
+        // The lid off: one hole, its square spanned by two triangles.
+        let holes = solid(&v, &f[2..]).unwrap().holes;
+        assert_eq!(holes.len(), 1);
+        assert_eq!(holes[0].cone.len(), 2);
+        let area: f32 = holes[0]
+            .cone
+            .iter()
+            .map(|[a, b, c]| (*b - *a).cross(*c - *a).length() / 2.0)
+            .sum();
+        assert!((area - 1.0).abs() < 1e-6, "{area}");
+        // One face flipped: its edges are all unbalanced, a hole that it fills.
         let mut flipped = f.clone();
         flipped[0] = [f[0][0], f[0][2], f[0][1]];
-        assert!(solid(&v, &flipped).is_none());
-        assert!(solid(&v, &[]).is_none());
+        let holes = solid(&v, &flipped).unwrap().holes;
+        assert_eq!(holes.len(), 1);
+        assert_eq!(holes[0].cone.len(), 1);
     }
 
     #[test]
-    fn a_small_hole_is_kept_with_its_box() {
-        // One unit triangle missing from a cube of side 8: a hole 1/8 as wide.
+    fn a_small_hole_is_spanned_by_its_cone() {
+        // One unit triangle missing from a cube of side 8.
         let (v, mut f) = cube(8);
         let gone = f.remove(77);
-        let holes = solid(&v, &f).unwrap();
-        assert_eq!(holes.boxes.len(), 1);
-        let [lo, hi] = holes.boxes[0];
+        let holes = solid(&v, &f).unwrap().holes;
+        assert_eq!(holes.len(), 1);
+        let h = &holes[0];
+        let mut corners: Vec<[u32; 3]> = h.cone[0]
+            .iter()
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect();
+        let mut want: Vec<[u32; 3]> = gone
+            .iter()
+            .map(|&i| v[i as usize].to_array().map(f32::to_bits))
+            .collect();
+        corners.sort_unstable();
+        want.sort_unstable();
+        assert_eq!((h.cone.len(), corners), (1, want));
         for p in gone.map(|i| v[i as usize]) {
-            assert!(
-                p.cmpgt(lo).all() && p.cmplt(hi).all(),
-                "{p:?} outside {lo:?} {hi:?}"
-            );
+            assert!(p.cmpgt(h.lo).all() && p.cmplt(h.hi).all());
         }
-        assert!((hi - lo).max_element() < 1.01);
-        // Three missing in a row: too wide a hole, not solid.
-        let (v, mut f) = cube(8);
-        f.drain(64..80);
-        assert!(solid(&v, &f).is_none());
     }
 
     #[test]
@@ -206,13 +229,13 @@ mod tests {
         let (v, f) = cube(1);
         let mut twice = f.clone();
         twice.extend_from_slice(&f);
-        assert!(solid(&v, &twice).unwrap().boxes.is_empty());
+        assert!(solid(&v, &twice).unwrap().holes.is_empty());
         // Two cubes, one far off, as one mesh.
         let mut v2 = v.clone();
         v2.extend(v.iter().map(|p| *p + Vec3::splat(5.0)));
         let mut f2 = f.clone();
         f2.extend(f.iter().map(|t| t.map(|i| i + 8)));
-        assert!(solid(&v2, &f2).unwrap().boxes.is_empty());
+        assert!(solid(&v2, &f2).unwrap().holes.is_empty());
         // A degenerate face (two corners the same) changes nothing.
         f2.push([0, 0, 1]);
         assert!(solid(&v2, &f2).is_some());

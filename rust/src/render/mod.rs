@@ -13,6 +13,7 @@ mod closed;
 mod meshes;
 pub mod raster;
 pub mod rays;
+mod runs;
 pub mod scene;
 pub mod triangles;
 

@@ -22,6 +22,7 @@ use super::bvh::RayMesh;
 use super::camera::{Camera, Intrinsics};
 use super::closed::Holes;
 use super::raster::{box_corners, Rect};
+use super::runs::{Run, View as RunView};
 
 /// Relative rounding slack on a triangle's depth range.
 const SLACK: f32 = 1e-5;
@@ -33,6 +34,8 @@ const SLACK: f32 = 1e-5;
 pub struct Triangles {
     xyz: [Vec<f32>; 3],
     faces: Vec<[u32; 3]>,
+    /// The faces in runs, each skipped whole outside the rect (runs.rs).
+    runs: Vec<Run>,
     /// Whether front faces alone may be drawn, and where not (closed.rs).
     solid: Option<Holes>,
 }
@@ -59,11 +62,11 @@ impl Triangles {
             out.faces.push(face);
         }
         out.solid = super::closed::solid(&points, &out.faces);
-
         for axis in &mut out.xyz {
             let last = axis.last().copied().unwrap_or(0.0);
             axis.resize(axis.len().next_multiple_of(4), last);
         }
+        out.runs = super::runs::runs(&out.xyz, &out.faces);
         out
     }
 
@@ -84,6 +87,9 @@ pub struct Scratch {
     screen: Vec<[Vec4; 2]>,
     /// The faces to draw.
     live: Vec<u32>,
+    /// Per block of four vertices, the draw that projected it last.
+    stamp: Vec<u32>,
+    draws: u32,
 }
 
 /// Whether [`draw`] can draw `m` posed at `rel` (mesh-to-camera): every
@@ -159,36 +165,51 @@ pub fn draw(
         far: cam.far as f32,
     };
     let tri = &m.raster;
-    project(tri, rel, k, ws);
+    let projector = Projector::new(rel, k);
+    let runs = RunView::new(projector.rows(), *k, r);
+    let n = tri.xyz[0].len();
+    ws.cam.resize(n, Vec3::ZERO);
+    ws.screen.resize(n, [Vec4::ZERO; 2]);
+    ws.stamp.resize(n / 4, 0);
+    ws.draws = ws.draws.wrapping_add(1);
+    if ws.draws == 0 {
+        ws.stamp.fill(0);
+        ws.draws = 1;
+    }
     // The rect as (u0, -u1, v0, -v1): a box of centres meets it where
     // max(box, rect) has x + y <= 0 and z + w <= 0.
     let rect = Vec4::new(r.u0 as f32, -(r.u1 as f32), r.v0 as f32, -(r.v1 as f32));
-    let bounds = |face: &[u32; 3]| {
-        let [a, b, c] = face.map(|i| ws.screen[i as usize][0]);
-        a.min(b).min(c).max(rect)
-    };
     // Most faces of a small image hold no pixel centre, and half of the
     // rest face away: list the ones to draw without a branch per face.
     ws.live.resize(tri.faces.len(), 0);
     let mut n = 0;
-    for (f, face) in tri.faces.iter().enumerate() {
-        let b = bounds(face);
-        let area = signed_area(face.map(|i| ws.screen[i as usize][1]));
-        let meets = (b.x + b.y <= 0.0) & (b.z + b.w <= 0.0);
-        // The screen area has the sign of n . pa (n = ab x ac, the camera
-        // at 0, every z > 0): negative where the face turns to the camera.
-        let shown = if cull {
-            area < 0.0
-        } else {
-            area != 0.0 && !area.is_nan()
-        };
-        ws.live[n] = f as u32;
-        n += usize::from(meets & shown);
+    for run in tri.runs.iter().filter(|run| runs.meets(run)) {
+        for b in run.blocks.0..run.blocks.1 {
+            if ws.stamp[b as usize] != ws.draws {
+                ws.stamp[b as usize] = ws.draws;
+                projector.block(tri, 4 * b as usize, ws);
+            }
+        }
+        for f in run.faces.0..run.faces.1 {
+            let face = &tri.faces[f as usize];
+            let b = bounds(ws, face, rect);
+            let area = signed_area(face.map(|i| ws.screen[i as usize][1]));
+            let meets = (b.x + b.y <= 0.0) & (b.z + b.w <= 0.0);
+            // The screen area has the sign of n . pa (n = ab x ac, the camera
+            // at 0, every z > 0): negative where the face turns to the camera.
+            let shown = if cull {
+                area < 0.0
+            } else {
+                area != 0.0 && !area.is_nan()
+            };
+            ws.live[n] = f;
+            n += usize::from(meets & shown);
+        }
     }
     let ws = &*ws;
     for &f in &ws.live[..n] {
         let face = tri.faces[f as usize];
-        let b = bounds(&face);
+        let b = bounds(ws, &face, rect);
         let bounds = [b.x as i32, -b.y as i32, b.z as i32, -b.w as i32];
         let l = labels.as_mut().map(|(l, label)| (&mut **l, *label));
         draw_triangle(&view, ws, face, bounds, k.width, depth, l);
@@ -201,33 +222,57 @@ fn signed_area([a, b, c]: [Vec4; 3]) -> f32 {
     (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x)
 }
 
-/// Every vertex of `tri` into the camera frame and onto the image, four at
-/// a time.
-fn project(tri: &Triangles, rel: &Isometry3<f64>, k: &Intrinsics, ws: &mut Scratch) {
-    let rm = rel.rotation.to_rotation_matrix();
-    let rm = rm.matrix();
-    let t = rel.translation.vector;
-    let m = |i: usize, j: usize| Vec4::splat(rm[(i, j)] as f32);
-    let (fx, fy) = (Vec4::splat(k.fx as f32), Vec4::splat(k.fy as f32));
-    let (cx, cy) = (Vec4::splat(k.cx as f32), Vec4::splat(k.cy as f32));
-    // Far outside the image a point's centres only need to stay outside.
-    let (lo, hi) = (
-        Vec4::splat(-2.0),
-        Vec4::splat((k.width.max(k.height) + 2) as f32),
-    );
-    let n = tri.xyz[0].len();
-    ws.cam.resize(n, Vec3::ZERO);
-    ws.screen.resize(n, [Vec4::ZERO; 2]);
-    let [xs, ys, zs] = &tri.xyz;
-    for i in (0..n).step_by(4) {
+/// A face's box of pixel centres, within the rect (see [`draw`]).
+#[inline(always)]
+fn bounds(ws: &Scratch, face: &[u32; 3], rect: Vec4) -> Vec4 {
+    let [a, b, c] = face.map(|i| ws.screen[i as usize][0]);
+    a.min(b).min(c).max(rect)
+}
+
+/// Vertices into the camera frame and onto the image, four at a time.
+struct Projector {
+    m: [[Vec4; 3]; 3],
+    t: [Vec4; 3],
+    f: [Vec4; 2],
+    c: [Vec4; 2],
+    /// Far outside the image a point's centres only need to stay outside.
+    clamp: [Vec4; 2],
+}
+
+impl Projector {
+    fn new(rel: &Isometry3<f64>, k: &Intrinsics) -> Self {
+        let rm = rel.rotation.to_rotation_matrix();
+        let rm = rm.matrix();
+        let t = rel.translation.vector;
+        Projector {
+            m: [0, 1, 2].map(|i| [0, 1, 2].map(|j| Vec4::splat(rm[(i, j)] as f32))),
+            t: [t.x, t.y, t.z].map(|x| Vec4::splat(x as f32)),
+            f: [k.fx, k.fy].map(|x| Vec4::splat(x as f32)),
+            c: [k.cx, k.cy].map(|x| Vec4::splat(x as f32)),
+            clamp: [
+                Vec4::splat(-2.0),
+                Vec4::splat((k.width.max(k.height) + 2) as f32),
+            ],
+        }
+    }
+
+    /// The pose as f32 rows (rotation, translation), as the blocks use it.
+    fn rows(&self) -> [Vec4; 3] {
+        [0, 1, 2].map(|r| Vec4::new(self.m[r][0].x, self.m[r][1].x, self.m[r][2].x, self.t[r].x))
+    }
+
+    /// Vertices `i..i + 4` of `tri` into `ws`.
+    #[inline(always)]
+    fn block(&self, tri: &Triangles, i: usize, ws: &mut Scratch) {
+        let [xs, ys, zs] = &tri.xyz;
         let load = |a: &[f32]| Vec4::from_slice(&a[i..i + 4]);
         let (x, y, z) = (load(xs), load(ys), load(zs));
-        let row =
-            |r: usize, t: f64| m(r, 0) * x + m(r, 1) * y + m(r, 2) * z + Vec4::splat(t as f32);
-        let (px, py, pz) = (row(0, t.x), row(1, t.y), row(2, t.z));
+        let row = |r: usize| self.m[r][0] * x + self.m[r][1] * y + self.m[r][2] * z + self.t[r];
+        let (px, py, pz) = (row(0), row(1), row(2));
         let iz = Vec4::ONE / pz;
-        let u = cx + fx * px * iz;
-        let v = cy + fy * py * iz;
+        let u = self.c[0] + self.f[0] * px * iz;
+        let v = self.c[1] + self.f[1] * py * iz;
+        let [lo, hi] = self.clamp;
         let (cu, cv) = (u.clamp(lo, hi), v.clamp(lo, hi));
         // ceil(x) = -floor(-x); stored as (ceil u, -floor u, ceil v, -floor v).
         let lanes =

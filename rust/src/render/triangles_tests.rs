@@ -187,9 +187,9 @@ fn solids_drawn_front_faces_only_match_ray_casts() {
     let (v, f) = sphere(&[]);
     let bvh = RayMesh::new(&v, &f);
     // f32's sin(pi) is not 0: the south pole is a ring 3 nm wide, a hole.
-    let holes = bvh.raster.solid().expect("a solid");
-    assert_eq!(holes.boxes.len(), 1);
-    assert!((holes.boxes[0][1] - holes.boxes[0][0]).max_element() < 1e-6);
+    let holes = &bvh.raster.solid().expect("a solid").holes;
+    assert_eq!(holes.len(), 1);
+    assert!((holes[0].hi - holes[0].lo).max_element() < 1e-6);
     // The soup's own winding is inward: not a solid, drawn both sides.
     let (v0, f0) = soup(11);
     assert!(RayMesh::new(&v0, &f0[..24 * 40 * 2])
@@ -205,6 +205,6 @@ fn holes_in_a_solid_are_seen_through() {
     let (v, f) = sphere(&[960, 961, 1001]);
     let bvh = RayMesh::new(&v, &f);
     let holes = bvh.raster.solid().expect("a solid with small holes");
-    assert_eq!(holes.boxes.len(), 3, "two, and the south pole's");
+    assert_eq!(holes.holes.len(), 3, "two, and the south pole's");
     render_both(v, f, 48);
 }

@@ -1,0 +1,142 @@
+//! Runs of a mesh's faces, in the BVH's leaf order (so each run is a small
+//! patch of surface), with their bounds and the blocks of four vertices
+//! they use: the rasterizer skips a run whose box falls outside the image
+//! rect, and projects only the vertices of the runs it draws. That matters
+//! for a large mesh of which a crop sees a part (the forearm).
+use parry3d::math::{Vec3, Vec4};
+
+use super::camera::Intrinsics;
+use super::raster::Rect;
+
+/// Faces per run.
+const RUN: usize = 64;
+
+/// Faces `faces.0..faces.1`, their corners in vertex blocks
+/// `blocks.0..blocks.1` (of four), within the box `lo..hi`.
+#[derive(Clone, Debug)]
+pub struct Run {
+    pub faces: (u32, u32),
+    pub blocks: (u32, u32),
+    centre: Vec3,
+    half: Vec3,
+}
+
+/// The runs of `faces` (corners in `xyz`).
+pub fn runs(xyz: &[Vec<f32>; 3], faces: &[[u32; 3]]) -> Vec<Run> {
+    let p = |i: u32| Vec3::new(xyz[0][i as usize], xyz[1][i as usize], xyz[2][i as usize]);
+    (0..faces.len())
+        .step_by(RUN)
+        .map(|start| {
+            let end = (start + RUN).min(faces.len());
+            let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+            let (mut first, mut last) = (u32::MAX, 0);
+            for f in &faces[start..end] {
+                for &i in f {
+                    lo = lo.min(p(i));
+                    hi = hi.max(p(i));
+                    first = first.min(i);
+                    last = last.max(i);
+                }
+            }
+            Run {
+                faces: (start as u32, end as u32),
+                blocks: (first / 4, last / 4 + 1),
+                centre: (lo + hi) * 0.5,
+                half: (hi - lo) * 0.5,
+            }
+        })
+        .collect()
+}
+
+/// A mesh-to-camera pose (f32 rows: rotation and translation) and the rect
+/// drawn, for [`View::meets`].
+pub struct View {
+    rows: [Vec4; 3],
+    k: Intrinsics,
+    rect: Rect,
+}
+
+impl View {
+    pub fn new(rows: [Vec4; 3], k: Intrinsics, rect: Rect) -> Self {
+        View { rows, k, rect }
+    }
+
+    /// Whether the run's box may project onto a pixel centre of the rect
+    /// (conservative: the box's camera-frame bounds, a pixel of slack).
+    pub fn meets(&self, run: &Run) -> bool {
+        let c = Vec4::new(run.centre.x, run.centre.y, run.centre.z, 1.0);
+        let centre = Vec3::new(
+            self.rows[0].dot(c),
+            self.rows[1].dot(c),
+            self.rows[2].dot(c),
+        );
+        let reach =
+            |r: Vec4| r.x.abs() * run.half.x + r.y.abs() * run.half.y + r.z.abs() * run.half.z;
+        let e = Vec3::new(
+            reach(self.rows[0]),
+            reach(self.rows[1]),
+            reach(self.rows[2]),
+        ) * (1.0 + 1e-5)
+            + Vec3::splat(1e-7);
+        let (lo, hi) = (centre - e, centre + e);
+        if lo.z <= 0.0 {
+            return true;
+        }
+        let (iz0, iz1) = (1.0 / lo.z, 1.0 / hi.z);
+        // x / z over the box: extremes at its corners.
+        let span = |a: f32, b: f32| {
+            let (p, q, r, s) = (a * iz0, a * iz1, b * iz0, b * iz1);
+            (p.min(q).min(r).min(s), p.max(q).max(r).max(s))
+        };
+        let (x0, x1) = span(lo.x, hi.x);
+        let (y0, y1) = span(lo.y, hi.y);
+        let k = &self.k;
+        let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
+        let r = &self.rect;
+        !(cx + fx * x1 + 1.0 < r.u0 as f32
+            || cx + fx * x0 - 1.0 > r.u1 as f32
+            || cy + fy * y1 + 1.0 < r.v0 as f32
+            || cy + fy * y0 - 1.0 > r.v1 as f32)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_outside_the_rect_are_skipped_and_blocks_cover_the_corners() {
+        // Two squares side by side at z = 0.5, a run each (64 faces apart).
+        let (mut xyz, mut faces) = ([vec![], vec![], vec![]], vec![]);
+        for x0 in [-0.2f32, 0.2] {
+            let base = xyz[0].len() as u32;
+            for (x, y) in [(-0.01, -0.01), (0.01, -0.01), (0.01, 0.01), (-0.01, 0.01)] {
+                xyz[0].push(x0 + x);
+                xyz[1].push(y);
+                xyz[2].push(0.5);
+            }
+            for _ in 0..32 {
+                faces.push([base, base + 1, base + 2]);
+                faces.push([base, base + 2, base + 3]);
+            }
+        }
+        let runs = runs(&xyz, &faces);
+        assert_eq!(runs.len(), 2);
+        assert_eq!((runs[0].blocks, runs[1].blocks), ((0, 1), (1, 2)));
+        let k = Intrinsics::new(100.0, 100.0, 49.5, 49.5, 100, 100).unwrap();
+        let id = [Vec4::X, Vec4::Y, Vec4::Z];
+        // The left square is at u = 49.5 + 100 (-0.2 +- 0.01) / 0.5 = 7.5..11.5.
+        let left = Rect {
+            u0: 0,
+            u1: 20,
+            v0: 0,
+            v1: 99,
+        };
+        let view = View::new(id, k, left);
+        assert!(view.meets(&runs[0]) && !view.meets(&runs[1]));
+        let edge = Rect { u0: 12, ..left };
+        assert!(View::new(id, k, edge).meets(&runs[0]), "a pixel of slack");
+        let past = Rect { u0: 14, ..left };
+        assert!(!View::new(id, k, past).meets(&runs[0]));
+    }
+}
