@@ -2,11 +2,12 @@
 //! over the union of the projected boxes of its BVH root's children (at
 //! most 4), row span by row span, rather than over the whole projected
 //! bound. (Two levels down, 16 boxes, measured slower: more projecting.)
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Isometry3;
 
 use super::bvh::{RayMesh, Stack};
 use super::camera::Camera;
 use super::raster::{box_rect, Pixels, Rect};
+use super::runs::View as RunView;
 
 /// Per-thread scratch: the traversal stack and the boxes' rectangles.
 #[derive(Default)]
@@ -79,37 +80,25 @@ pub fn draw_holes(
     let Some(holes) = m.raster.solid() else {
         return;
     };
-    let (rel, cam) = view;
-    let k = &cam.intrinsics;
+    let screen = RunView::of(view.0, view.1.intrinsics, r);
+    let (u1, v1) = (r.u1 as f32, r.v1 as f32);
     for hole in &holes.holes {
-        let Some((b, _)) = box_rect(hole.lo, hole.hi, rel, cam) else {
-            continue;
-        };
-        let (u0, u1, v0, v1) = (
-            b.u0.max(r.u0),
-            b.u1.min(r.u1),
-            b.v0.max(r.v0),
-            b.v1.min(r.v1),
-        );
-        if u0 > u1 || v0 > v1 {
+        if !screen.meets_box((hole.lo + hole.hi) * 0.5, (hole.hi - hole.lo) * 0.5) {
             continue;
         }
         for t in &hole.cone {
             // Corners on screen (every one beyond the near plane: drawable).
-            let p = t.map(|c| {
-                let q = rel * Point3::new(f64::from(c.x), f64::from(c.y), f64::from(c.z));
-                [k.cx + k.fx * q.x / q.z, k.cy + k.fy * q.y / q.z]
-            });
+            let p = t.map(|c| screen.project(c));
             let lo = |a: usize| p[0][a].min(p[1][a]).min(p[2][a]) - SEE_THROUGH;
             let hi = |a: usize| p[0][a].max(p[1][a]).max(p[2][a]) + SEE_THROUGH;
-            let (tu0, tu1) = (lo(0).ceil().max(u0 as f64), hi(0).floor().min(u1 as f64));
-            let (tv0, tv1) = (lo(1).ceil().max(v0 as f64), hi(1).floor().min(v1 as f64));
+            let (tu0, tu1) = (lo(0).ceil().max(r.u0 as f32), hi(0).floor().min(u1));
+            let (tv0, tv1) = (lo(1).ceil().max(r.v0 as f32), hi(1).floor().min(v1));
             if tu0 > tu1 || tv0 > tv1 {
                 continue;
             }
             for v in tv0 as usize..=tv1 as usize {
                 for u in tu0 as usize..=tu1 as usize {
-                    if near_triangle(&p, u as f64, v as f64) {
+                    if near_triangle(&p, u as f32, v as f32) {
                         let l = labels.as_mut().map(|(l, label)| (&mut **l, *label));
                         cast_span(m, &mut ws.stack, px, v, u, u, zmin, depth, l);
                     }
@@ -121,12 +110,12 @@ pub fn draw_holes(
 
 /// How near (pixels) a centre may be to a hole's triangle on screen and
 /// still be cast: far more than the rounding of the corners' projections.
-const SEE_THROUGH: f64 = 0.05;
+const SEE_THROUGH: f32 = 0.05;
 
 /// Whether the centre (u, v) is inside triangle `p` (either winding) or
 /// within [`SEE_THROUGH`] of its edges' lines.
-fn near_triangle(p: &[[f64; 2]; 3], u: f64, v: f64) -> bool {
-    let side = |a: [f64; 2], b: [f64; 2]| {
+fn near_triangle(p: &[[f32; 2]; 3], u: f32, v: f32) -> bool {
+    let side = |a: [f32; 2], b: [f32; 2]| {
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         let e = dx * (v - a[1]) - dy * (u - a[0]);
         (e, SEE_THROUGH * dx.hypot(dy))

@@ -19,7 +19,7 @@ use crate::model::geometry::to_parry_pose;
 /// Triangles a mesh may have per pixel of its screen box and still be
 /// rasterized, front faces only, rather than ray cast (measured on the
 /// Shadow hand's meshes in 100x100 crops, docs/performance.md).
-const FRONT_FACES_PER_RAY: f32 = 4.0;
+const FRONT_FACES_PER_RAY: f64 = 4.0;
 
 /// Inclusive pixel rectangle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -103,6 +103,21 @@ pub fn box_rect(lo: Vec3, hi: Vec3, rel: &Isometry3<f64>, cam: &Camera) -> Optio
         v1: v1 as usize,
     };
     Some((r, zmin))
+}
+
+/// The area (pixels) of the box `lo..hi`'s screen bounds, unclipped; +inf
+/// if a corner is not beyond the near plane.
+fn screen_area(lo: Vec3, hi: Vec3, rel: &Isometry3<f64>, cam: &Camera) -> f64 {
+    let k = &cam.intrinsics;
+    let (mut u0, mut u1, mut v0, mut v1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for c in box_corners(lo, hi, rel) {
+        if c.z <= cam.near {
+            return f64::INFINITY;
+        }
+        let (u, v) = (k.fx * c.x / c.z, k.fy * c.y / c.z);
+        (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(v), v1.max(v));
+    }
+    (u1 - u0 + 1.0) * (v1 - v0 + 1.0)
 }
 
 /// One shape's pixel rays, in the shape's frame: origin fixed, direction
@@ -221,12 +236,18 @@ pub fn render_with(
             // Rays or triangles, by which costs less (docs/performance.md):
             // a pixel's ray costs about what a triangle costs drawn both
             // sides, or several triangles drawn front faces only.
-            let pixels = (r.u1 - r.u0 + 1) * (r.v1 - r.v0 + 1);
+            let pixels = ((r.u1 - r.u0 + 1) * (r.v1 - r.v0 + 1)) as f64;
             let solid = m.raster.solid().is_some();
-            let per_pixel = if solid { FRONT_FACES_PER_RAY } else { 0.5 };
-            if m.triangles() as f32 <= per_pixel * pixels as f32
-                && super::triangles::drawable(m, &rel, cam)
-            {
+            // Drawn front faces only, the faces in runs outside the image
+            // cost next to nothing: count those in its share of the box.
+            let (per_pixel, faces) = if solid {
+                let aabb = s.shape.compute_local_aabb();
+                let seen = (pixels / screen_area(aabb.mins, aabb.maxs, &rel, cam)).min(1.0);
+                (FRONT_FACES_PER_RAY, m.triangles() as f64 * seen)
+            } else {
+                (0.5, m.triangles() as f64)
+            };
+            if faces <= per_pixel * pixels && super::triangles::drawable(m, &rel, cam) {
                 super::triangles::draw(m, &mut ws.triangles, &rel, cam, r, solid, depth, l);
                 let l = labels.as_deref_mut().map(|l| (l, s.label));
                 super::meshes::draw_holes(m, &mut ws.mesh, &px, (&rel, cam), r, zmin, depth, l);

@@ -3,6 +3,7 @@
 //! they use: the rasterizer skips a run whose box falls outside the image
 //! rect, and projects only the vertices of the runs it draws. That matters
 //! for a large mesh of which a crop sees a part (the forearm).
+use nalgebra::Isometry3;
 use parry3d::math::{Vec3, Vec4};
 
 use super::camera::Intrinsics;
@@ -11,8 +12,8 @@ use super::raster::Rect;
 /// Faces per run.
 const RUN: usize = 64;
 
-/// Faces `faces.0..faces.1`, their corners in vertex blocks
-/// `blocks.0..blocks.1` (of four), within the box `lo..hi`.
+/// Faces `faces.0..faces.1`, their corners in the vertex blocks (of four)
+/// listed at `blocks.0..blocks.1` of [`Runs::blocks`], within a box.
 #[derive(Clone, Debug)]
 pub struct Run {
     pub faces: (u32, u32),
@@ -21,31 +22,43 @@ pub struct Run {
     half: Vec3,
 }
 
-/// The runs of `faces` (corners in `xyz`).
-pub fn runs(xyz: &[Vec<f32>; 3], faces: &[[u32; 3]]) -> Vec<Run> {
-    let p = |i: u32| Vec3::new(xyz[0][i as usize], xyz[1][i as usize], xyz[2][i as usize]);
-    (0..faces.len())
-        .step_by(RUN)
-        .map(|start| {
+/// A mesh's runs and the vertex blocks each uses (a run's own corners
+/// are mostly new, but it shares some with runs far back in the order).
+#[derive(Clone, Debug, Default)]
+pub struct Runs {
+    pub runs: Vec<Run>,
+    pub blocks: Vec<u32>,
+}
+
+impl Runs {
+    /// The runs of `faces` (corners in `xyz`).
+    pub fn new(xyz: &[Vec<f32>; 3], faces: &[[u32; 3]]) -> Self {
+        let p = |i: u32| Vec3::new(xyz[0][i as usize], xyz[1][i as usize], xyz[2][i as usize]);
+        let mut out = Runs::default();
+        for start in (0..faces.len()).step_by(RUN) {
             let end = (start + RUN).min(faces.len());
             let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-            let (mut first, mut last) = (u32::MAX, 0);
+            let first = out.blocks.len();
             for f in &faces[start..end] {
                 for &i in f {
                     lo = lo.min(p(i));
                     hi = hi.max(p(i));
-                    first = first.min(i);
-                    last = last.max(i);
+                    out.blocks.push(i / 4);
                 }
             }
-            Run {
+            let mut own = out.blocks.split_off(first);
+            own.sort_unstable();
+            own.dedup();
+            out.blocks.extend(own);
+            out.runs.push(Run {
                 faces: (start as u32, end as u32),
-                blocks: (first / 4, last / 4 + 1),
+                blocks: (first as u32, out.blocks.len() as u32),
                 centre: (lo + hi) * 0.5,
                 half: (hi - lo) * 0.5,
-            }
-        })
-        .collect()
+            });
+        }
+        out
+    }
 }
 
 /// A mesh-to-camera pose (f32 rows: rotation and translation) and the rect
@@ -61,17 +74,51 @@ impl View {
         View { rows, k, rect }
     }
 
-    /// Whether the run's box may project onto a pixel centre of the rect
-    /// (conservative: the box's camera-frame bounds, a pixel of slack).
+    /// From the mesh-to-camera pose.
+    pub fn of(rel: &Isometry3<f64>, k: Intrinsics, rect: Rect) -> Self {
+        let rm = rel.rotation.to_rotation_matrix();
+        let (m, t) = (rm.matrix(), rel.translation.vector);
+        let row = |r: usize| {
+            Vec4::new(
+                m[(r, 0)] as f32,
+                m[(r, 1)] as f32,
+                m[(r, 2)] as f32,
+                t[r] as f32,
+            )
+        };
+        View::new([row(0), row(1), row(2)], k, rect)
+    }
+
+    /// A point's pixel coordinates (u, v); it must be beyond the camera plane.
+    pub fn project(&self, p: Vec3) -> [f32; 2] {
+        let h = Vec4::new(p.x, p.y, p.z, 1.0);
+        let (x, y, z) = (
+            self.rows[0].dot(h),
+            self.rows[1].dot(h),
+            self.rows[2].dot(h),
+        );
+        let k = &self.k;
+        [
+            k.cx as f32 + k.fx as f32 * x / z,
+            k.cy as f32 + k.fy as f32 * y / z,
+        ]
+    }
+
+    /// Whether the run's box may project onto a pixel centre of the rect.
     pub fn meets(&self, run: &Run) -> bool {
-        let c = Vec4::new(run.centre.x, run.centre.y, run.centre.z, 1.0);
+        self.meets_box(run.centre, run.half)
+    }
+
+    /// Whether the box `centre +- half` may project onto a pixel centre of
+    /// the rect (conservative: the box's camera-frame bounds, a pixel of slack).
+    pub fn meets_box(&self, centre: Vec3, half: Vec3) -> bool {
+        let c = Vec4::new(centre.x, centre.y, centre.z, 1.0);
         let centre = Vec3::new(
             self.rows[0].dot(c),
             self.rows[1].dot(c),
             self.rows[2].dot(c),
         );
-        let reach =
-            |r: Vec4| r.x.abs() * run.half.x + r.y.abs() * run.half.y + r.z.abs() * run.half.z;
+        let reach = |r: Vec4| r.x.abs() * half.x + r.y.abs() * half.y + r.z.abs() * half.z;
         let e = Vec3::new(
             reach(self.rows[0]),
             reach(self.rows[1]),
@@ -120,9 +167,12 @@ mod tests {
                 faces.push([base, base + 2, base + 3]);
             }
         }
-        let runs = runs(&xyz, &faces);
+        let Runs { runs, blocks } = Runs::new(&xyz, &faces);
         assert_eq!(runs.len(), 2);
-        assert_eq!((runs[0].blocks, runs[1].blocks), ((0, 1), (1, 2)));
+        assert_eq!(
+            (runs[0].blocks, runs[1].blocks, blocks),
+            ((0, 1), (1, 2), vec![0, 1])
+        );
         let k = Intrinsics::new(100.0, 100.0, 49.5, 49.5, 100, 100).unwrap();
         let id = [Vec4::X, Vec4::Y, Vec4::Z];
         // The left square is at u = 49.5 + 100 (-0.2 +- 0.01) / 0.5 = 7.5..11.5.

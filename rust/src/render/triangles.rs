@@ -22,7 +22,7 @@ use super::bvh::RayMesh;
 use super::camera::{Camera, Intrinsics};
 use super::closed::Holes;
 use super::raster::{box_corners, Rect};
-use super::runs::{Run, View as RunView};
+use super::runs::{Runs, View as RunView};
 
 /// Relative rounding slack on a triangle's depth range.
 const SLACK: f32 = 1e-5;
@@ -35,7 +35,7 @@ pub struct Triangles {
     xyz: [Vec<f32>; 3],
     faces: Vec<[u32; 3]>,
     /// The faces in runs, each skipped whole outside the rect (runs.rs).
-    runs: Vec<Run>,
+    runs: Runs,
     /// Whether front faces alone may be drawn, and where not (closed.rs).
     solid: Option<Holes>,
 }
@@ -66,7 +66,7 @@ impl Triangles {
             let last = axis.last().copied().unwrap_or(0.0);
             axis.resize(axis.len().next_multiple_of(4), last);
         }
-        out.runs = super::runs::runs(&out.xyz, &out.faces);
+        out.runs = Runs::new(&out.xyz, &out.faces);
         out
     }
 
@@ -166,7 +166,7 @@ pub fn draw(
     };
     let tri = &m.raster;
     let projector = Projector::new(rel, k);
-    let runs = RunView::new(projector.rows(), *k, r);
+    let runs = RunView::of(rel, *k, r);
     let n = tri.xyz[0].len();
     ws.cam.resize(n, Vec3::ZERO);
     ws.screen.resize(n, [Vec4::ZERO; 2]);
@@ -183,8 +183,8 @@ pub fn draw(
     // rest face away: list the ones to draw without a branch per face.
     ws.live.resize(tri.faces.len(), 0);
     let mut n = 0;
-    for run in tri.runs.iter().filter(|run| runs.meets(run)) {
-        for b in run.blocks.0..run.blocks.1 {
+    for run in tri.runs.runs.iter().filter(|run| runs.meets(run)) {
+        for &b in &tri.runs.blocks[run.blocks.0 as usize..run.blocks.1 as usize] {
             if ws.stamp[b as usize] != ws.draws {
                 ws.stamp[b as usize] = ws.draws;
                 projector.block(tri, 4 * b as usize, ws);
@@ -254,11 +254,6 @@ impl Projector {
                 Vec4::splat((k.width.max(k.height) + 2) as f32),
             ],
         }
-    }
-
-    /// The pose as f32 rows (rotation, translation), as the blocks use it.
-    fn rows(&self) -> [Vec4; 3] {
-        [0, 1, 2].map(|r| Vec4::new(self.m[r][0].x, self.m[r][1].x, self.m[r][2].x, self.t[r].x))
     }
 
     /// Vertices `i..i + 4` of `tri` into `ws`.
