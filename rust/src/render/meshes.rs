@@ -118,7 +118,7 @@ fn near_triangle(p: &[[f32; 2]; 3], u: f32, v: f32) -> bool {
     let side = |a: [f32; 2], b: [f32; 2]| {
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         let e = dx * (v - a[1]) - dy * (u - a[0]);
-        (e, SEE_THROUGH * dx.hypot(dy))
+        (e, SEE_THROUGH * (dx * dx + dy * dy).sqrt())
     };
     let e = [side(p[0], p[1]), side(p[1], p[2]), side(p[2], p[0])];
     e.iter().all(|&(e, m)| e >= -m) || e.iter().all(|&(e, m)| e <= m)

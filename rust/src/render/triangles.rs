@@ -16,6 +16,7 @@
 //! the very same f32 at a pixel centre, with opposite signs, and a centre
 //! on the edge (value 0) is drawn by both: no pixel falls between them.
 use nalgebra::Isometry3;
+use parry3d::glamx::Mat4;
 use parry3d::math::{Vec3, Vec4};
 
 use super::bvh::RayMesh;
@@ -84,13 +85,18 @@ impl Triangles {
 #[derive(Default)]
 pub struct Scratch {
     cam: Vec<Vec3>,
-    screen: Vec<[Vec4; 2]>,
+    screen: Vec<Screen>,
     /// The faces to draw.
     live: Vec<u32>,
     /// Per block of four vertices, the draw that projected it last.
     stamp: Vec<u32>,
     draws: u32,
 }
+
+/// A vertex on screen, one cache line for both halves.
+#[derive(Clone, Copy)]
+#[repr(align(32))]
+struct Screen([Vec4; 2]);
 
 /// Whether [`draw`] can draw `m` posed at `rel` (mesh-to-camera): every
 /// cover box corner beyond the near plane.
@@ -169,7 +175,7 @@ pub fn draw(
     let runs = RunView::of(rel, *k, r);
     let n = tri.xyz[0].len();
     ws.cam.resize(n, Vec3::ZERO);
-    ws.screen.resize(n, [Vec4::ZERO; 2]);
+    ws.screen.resize(n, Screen([Vec4::ZERO; 2]));
     ws.stamp.resize(n / 4, 0);
     ws.draws = ws.draws.wrapping_add(1);
     if ws.draws == 0 {
@@ -190,10 +196,14 @@ pub fn draw(
                 projector.block(tri, 4 * b as usize, ws);
             }
         }
-        for f in run.faces.0..run.faces.1 {
-            let face = &tri.faces[f as usize];
-            let b = bounds(ws, face, rect);
-            let area = signed_area(face.map(|i| ws.screen[i as usize][1]));
+        let (first, faces) = (
+            run.faces.0,
+            &tri.faces[run.faces.0 as usize..run.faces.1 as usize],
+        );
+        for (f, face) in (first..).zip(faces) {
+            let [a, b, c] = face.map(|i| &ws.screen[i as usize].0);
+            let area = signed_area([a[1], b[1], c[1]]);
+            let b = a[0].min(b[0]).min(c[0]).max(rect);
             let meets = (b.x + b.y <= 0.0) & (b.z + b.w <= 0.0);
             // The screen area has the sign of n . pa (n = ab x ac, the camera
             // at 0, every z > 0): negative where the face turns to the camera.
@@ -225,7 +235,7 @@ fn signed_area([a, b, c]: [Vec4; 3]) -> f32 {
 /// A face's box of pixel centres, within the rect (see [`draw`]).
 #[inline(always)]
 fn bounds(ws: &Scratch, face: &[u32; 3], rect: Vec4) -> Vec4 {
-    let [a, b, c] = face.map(|i| ws.screen[i as usize][0]);
+    let [a, b, c] = face.map(|i| ws.screen[i as usize].0[0]);
     a.min(b).min(c).max(rect)
 }
 
@@ -270,16 +280,16 @@ impl Projector {
         let [lo, hi] = self.clamp;
         let (cu, cv) = (u.clamp(lo, hi), v.clamp(lo, hi));
         // ceil(x) = -floor(-x); stored as (ceil u, -floor u, ceil v, -floor v).
-        let lanes =
-            [-(-cu).floor(), -cu.floor(), -(-cv).floor(), -cv.floor()].map(|l| l.to_array());
-        let (px, py, pz) = (px.to_array(), py.to_array(), pz.to_array());
-        let (u, v) = (u.to_array(), v.to_array());
+        // Lanes are vertices: transposed, columns are.
+        let boxes = Mat4::from_cols(-(-cu).floor(), -cu.floor(), -(-cv).floor(), -cv.floor());
+        let (boxes, uv) = (
+            boxes.transpose(),
+            Mat4::from_cols(u, v, Vec4::ZERO, Vec4::ZERO).transpose(),
+        );
+        let cam = Mat4::from_cols(px, py, pz, Vec4::ZERO).transpose();
         for j in 0..4 {
-            ws.cam[i + j] = Vec3::new(px[j], py[j], pz[j]);
-            ws.screen[i + j] = [
-                Vec4::new(lanes[0][j], lanes[1][j], lanes[2][j], lanes[3][j]),
-                Vec4::new(u[j], v[j], 0.0, 0.0),
-            ];
+            ws.cam[i + j] = cam.col(j).truncate();
+            ws.screen[i + j].0 = [boxes.col(j), uv.col(j)];
         }
     }
 }
@@ -305,7 +315,7 @@ fn draw_triangle(
 ) {
     let (i, j, l) = (i as usize, j as usize, l as usize);
     let [u0, u1, v0, v1] = bounds;
-    let [a, b, c] = [i, j, l].map(|k| ws.screen[k][1]);
+    let [a, b, c] = [i, j, l].map(|k| ws.screen[k].0[1]);
     let side = signed_area([a, b, c]).signum();
     let edges = [
         Edge::new([b.x, b.y], [c.x, c.y], side),
