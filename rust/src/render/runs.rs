@@ -104,14 +104,40 @@ impl View {
         ]
     }
 
-    /// Whether the run's box may project onto a pixel centre of the rect.
-    pub fn meets(&self, run: &Run) -> bool {
-        self.meets_box(run.centre, run.half)
-    }
-
     /// Whether the box `centre +- half` may project onto a pixel centre of
     /// the rect (conservative: the box's camera-frame bounds, a pixel of slack).
     pub fn meets_box(&self, centre: Vec3, half: Vec3) -> bool {
+        self.screen(centre, half).is_some()
+    }
+
+    /// Whether some face of `run` may be drawn into `depth` (row-major,
+    /// `width` wide): its box meets the rect and some pixel there is empty
+    /// or farther than the box's nearest point (the meshes nearer the
+    /// camera are drawn first).
+    pub fn shows(&self, run: &Run, depth: &[f32], width: usize) -> bool {
+        let Some((z, [u0, u1, v0, v1])) = self.screen(run.centre, run.half) else {
+            return false;
+        };
+        let r = &self.rect;
+        let (u0, u1) = (
+            (u0.max(r.u0 as f32)) as usize,
+            (u1.min(r.u1 as f32)) as usize,
+        );
+        let (v0, v1) = (
+            (v0.max(r.v0 as f32)) as usize,
+            (v1.min(r.v1 as f32)) as usize,
+        );
+        (v0..=v1).any(|v| {
+            depth[v * width + u0..=v * width + u1]
+                .iter()
+                .any(|&d| d == 0.0 || d > z)
+        })
+    }
+
+    /// The box's nearest camera z (0 if it reaches the camera plane) and
+    /// its pixel bounds (u0, u1, v0, v1) with a pixel of slack, if those
+    /// meet the rect.
+    fn screen(&self, centre: Vec3, half: Vec3) -> Option<(f32, [f32; 4])> {
         let c = Vec4::new(centre.x, centre.y, centre.z, 1.0);
         let centre = Vec3::new(
             self.rows[0].dot(c),
@@ -126,8 +152,10 @@ impl View {
         ) * (1.0 + 1e-5)
             + Vec3::splat(1e-7);
         let (lo, hi) = (centre - e, centre + e);
+        let r = &self.rect;
         if lo.z <= 0.0 {
-            return true;
+            let all = [r.u0, r.u1, r.v0, r.v1].map(|x| x as f32);
+            return Some((0.0, all));
         }
         let (iz0, iz1) = (1.0 / lo.z, 1.0 / hi.z);
         // x / z over the box: extremes at its corners.
@@ -139,11 +167,16 @@ impl View {
         let (y0, y1) = span(lo.y, hi.y);
         let k = &self.k;
         let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
-        let r = &self.rect;
-        !(cx + fx * x1 + 1.0 < r.u0 as f32
-            || cx + fx * x0 - 1.0 > r.u1 as f32
-            || cy + fy * y1 + 1.0 < r.v0 as f32
-            || cy + fy * y0 - 1.0 > r.v1 as f32)
+        let b = [
+            (cx + fx * x0 - 1.0).floor(),
+            (cx + fx * x1 + 1.0).ceil(),
+            (cy + fy * y0 - 1.0).floor(),
+            (cy + fy * y1 + 1.0).ceil(),
+        ];
+        let outside =
+            b[1] < r.u0 as f32 || b[0] > r.u1 as f32 || b[3] < r.v0 as f32 || b[2] > r.v1 as f32;
+        // The box's nearest point, less a rounding margin.
+        (!outside).then_some((lo.z * (1.0 - 1e-5), b))
     }
 }
 
@@ -182,11 +215,21 @@ mod tests {
             v0: 0,
             v1: 99,
         };
-        let view = View::new(id, k, left);
-        assert!(view.meets(&runs[0]) && !view.meets(&runs[1]));
-        let edge = Rect { u0: 12, ..left };
-        assert!(View::new(id, k, edge).meets(&runs[0]), "a pixel of slack");
-        let past = Rect { u0: 14, ..left };
-        assert!(!View::new(id, k, past).meets(&runs[0]));
+        let empty = vec![0.0f32; 100 * 100];
+        let shows =
+            |rect: Rect, run: &Run, depth: &[f32]| View::new(id, k, rect).shows(run, depth, 100);
+        assert!(shows(left, &runs[0], &empty) && !shows(left, &runs[1], &empty));
+        assert!(
+            shows(Rect { u0: 12, ..left }, &runs[0], &empty),
+            "a pixel of slack"
+        );
+        assert!(!shows(Rect { u0: 14, ..left }, &runs[0], &empty));
+        // Hidden behind what is drawn: everything nearer than z = 0.5 there.
+        let mut near = vec![0.4f32; 100 * 100];
+        assert!(!shows(left, &runs[0], &near));
+        near[50 * 100 + 9] = 0.0; // one pixel in its box still empty
+        assert!(shows(left, &runs[0], &near));
+        near[50 * 100 + 9] = 0.6; // or farther
+        assert!(shows(left, &runs[0], &near));
     }
 }

@@ -189,7 +189,12 @@ pub fn draw(
     // rest face away: list the ones to draw without a branch per face.
     ws.live.resize(tri.faces.len(), 0);
     let mut n = 0;
-    for run in tri.runs.runs.iter().filter(|run| runs.meets(run)) {
+    for run in tri
+        .runs
+        .runs
+        .iter()
+        .filter(|run| runs.shows(run, depth, k.width))
+    {
         for &b in &tri.runs.blocks[run.blocks.0 as usize..run.blocks.1 as usize] {
             if ws.stamp[b as usize] != ws.draws {
                 ws.stamp[b as usize] = ws.draws;
