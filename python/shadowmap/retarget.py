@@ -135,15 +135,14 @@ class RetargetDiagnostics:
 
     @classmethod
     def _of(cls, d: dict[str, Any]) -> RetargetDiagnostics:
-        return cls(
-            goal_names=tuple(d["goal_names"]),
-            residuals=d["residuals"],
-            cost=d["cost"],
-            iterations=d["iterations"],
-            converged=d["converged"],
-            min_distance=d["min_distance"],
-            collision_free=d["collision_free"],
-        )
+        # Every frame of a stream makes one: filled in directly rather than
+        # through the frozen dataclass's __init__ (a quarter of a warm
+        # retarget's time went there).
+        out = object.__new__(cls)
+        out.__dict__.update(d)
+        if not isinstance(out.goal_names, tuple):
+            out.__dict__["goal_names"] = tuple(out.goal_names)
+        return out
 
 
 Target = ArrayLike | Mapping[str, Any]

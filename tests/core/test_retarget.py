@@ -407,3 +407,22 @@ def test_the_options_dataclass_has_the_cores_fields():
         Retargeter(restarts=-1)
     with pytest.raises(ShadowmapError, match=r"option wrist: expected two real numbers"):
         Retargeter(wrist=0.0)
+
+
+def test_diagnostics_are_a_frozen_dataclass_with_every_field(hand, r, rng):
+    import dataclasses
+
+    kp = r.robot_keypoints(random_free(hand, rng, 1)[0]) + [0, 0, 500.0]
+    _, d = r.retarget(kp, True)
+    assert isinstance(d, shadowmap.RetargetDiagnostics)
+    names = [f.name for f in dataclasses.fields(d)]
+    assert set(vars(d)) == set(names)
+    assert d.goal_names == tuple(r.goal_names) and len(d.residuals) == len(d.goal_names)
+    assert d.iterations.shape == () and d.collision_free.dtype == np.bool_
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        d.cost = 0.0
+    # One tuple of names for the stream, not a new one per frame.
+    _, again = r.retarget(kp, True)
+    assert again.goal_names is d.goal_names
+    _, batch = r.retarget(np.stack([kp, kp]), True)
+    assert batch.residuals.shape == (2, len(d.goal_names)) and batch.cost.shape == (2,)

@@ -4,7 +4,8 @@ use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
 use numpy::{PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyTuple};
 
 use super::collision::{configs, SelfCollision};
 use super::convert::{detached, err, f64_array, filled, to_numpy, value_err, Real};
@@ -18,6 +19,10 @@ use crate::retarget::{mapping, Diagnostics, Engine, GoalSet as CoreGoalSet, Goal
 pub struct Retargeter {
     engine: Arc<Engine>,
     stream: Mutex<Stream>,
+    /// The goal names as one tuple, made on first use and shared by every
+    /// call's diagnostics (a fresh list of strings cost more than a solve's
+    /// bookkeeping).
+    names: PyOnceLock<Py<PyTuple>>,
 }
 
 /// What each call changes: the warm start.
@@ -31,6 +36,8 @@ struct Stream {
 pub struct GoalSet {
     engine: Arc<Engine>,
     set: Arc<CoreGoalSet>,
+    /// As `Retargeter::names`.
+    names: PyOnceLock<Py<PyTuple>>,
 }
 
 #[pymethods]
@@ -52,6 +59,7 @@ impl Retargeter {
         Retargeter {
             engine,
             stream: Mutex::new(Stream { state }),
+            names: PyOnceLock::new(),
         }
     }
 
@@ -70,10 +78,20 @@ impl Retargeter {
     }
 }
 
+/// `names` as a tuple, made once into `cache`.
+fn name_tuple<'py>(
+    py: Python<'py>,
+    cache: &PyOnceLock<Py<PyTuple>>,
+    names: &[String],
+) -> PyResult<Bound<'py, PyTuple>> {
+    let t = cache.get_or_try_init(py, || PyTuple::new(py, names).map(Bound::unbind))?;
+    Ok(t.bind(py).clone())
+}
+
 /// Diagnostics as a dict of arrays with the batch's leading shape.
 fn diag_dict<'py>(
     py: Python<'py>,
-    names: &[String],
+    names: Bound<'py, PyTuple>,
     lead: &[usize],
     d: &[Diagnostics],
     res: Vec<f64>,
@@ -81,7 +99,7 @@ fn diag_dict<'py>(
     let out = PyDict::new(py);
     let mut rshape = lead.to_vec();
     rshape.push(names.len());
-    out.set_item("goal_names", PyList::new(py, names)?)?;
+    out.set_item("goal_names", names)?;
     out.set_item("residuals", to_numpy(py, res, &rshape)?)?;
     out.set_item(
         "cost",
@@ -270,7 +288,8 @@ impl Retargeter {
         if !return_diagnostics {
             return Ok(q.unbind());
         }
-        let d = diag_dict(py, self.engine.goal_names(), &lead, &diags, res)?;
+        let names = name_tuple(py, &self.names, self.engine.goal_names())?;
+        let d = diag_dict(py, names, &lead, &diags, res)?;
         Ok((q, d).into_pyobject(py)?.into_any().unbind())
     }
 
@@ -306,6 +325,7 @@ impl Retargeter {
         Ok(GoalSet {
             engine: self.engine.clone(),
             set: Arc::new(set),
+            names: PyOnceLock::new(),
         })
     }
 
@@ -375,7 +395,8 @@ impl Retargeter {
         let Some(res) = res else {
             return Ok(q.unbind());
         };
-        let dg = diag_dict(py, goals.set.names(), &[], &[d], res)?;
+        let names = name_tuple(py, &goals.names, goals.set.names())?;
+        let dg = diag_dict(py, names, &[], &[d], res)?;
         Ok((q, dg).into_pyobject(py)?.into_any().unbind())
     }
 
