@@ -118,7 +118,9 @@ def floor(hand):
             call()
             quiet()
             times = []
-            for _ in range(3000):
+            # 30,000 calls (tens of ms): a shorter loop's median moved with
+            # whatever else the shared machine did for a few ms.
+            for _ in range(30_000):
                 t = time.perf_counter()
                 call()
                 times.append((time.perf_counter() - t) * 1e6)
