@@ -1,15 +1,15 @@
 //! A mesh drawn triangle by triangle (z-buffer rasterization) rather than
 //! ray by ray: each triangle's depth at the pixel centres it covers, the
 //! same depth a pixel ray would find (ray-plane crossing), with no
-//! per-pixel tree descent. The renderer uses it for meshes large on screen
-//! (full frames: many pixels per triangle); in small crops a triangle costs
-//! about what a pixel's ray through the BVH does, and there are more
-//! triangles than rays, so rays stay (docs/performance.md).
+//! per-pixel tree descent. The renderer picks it per mesh where it costs
+//! less than rays (raster.rs): a solid's front faces only (closed.rs) are
+//! about a quarter of a ray's cost each, in crops as in full frames; a
+//! mesh drawn both sides costs about a ray per triangle (docs/performance.md).
 //!
 //! Used when the whole mesh is beyond the near plane; a mesh that reaches
 //! it (the camera inside or beside it) is ray cast instead, since its
-//! triangles would need clipping. Both sides of a triangle are drawn, as
-//! the ray caster sees them.
+//! triangles would need clipping. Without `cull` both sides of a triangle
+//! are drawn, as the ray caster sees them.
 //!
 //! Watertight: each edge's function is evaluated from its two end points in
 //! a fixed (lexicographic) order, so the two triangles sharing an edge get
