@@ -57,19 +57,7 @@ pub fn box_corners(
 /// [`screen_rect`] of the box `lo..hi` in a frame posed at `rel`.
 pub fn box_rect(lo: Vec3, hi: Vec3, rel: &Isometry3<f64>, cam: &Camera) -> Option<(Rect, f64)> {
     let k = &cam.intrinsics;
-    let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    let (mut zmin, mut zmax) = (f64::MAX, f64::MIN);
-    for c in box_corners(lo, hi, rel) {
-        zmin = zmin.min(c.z);
-        zmax = zmax.max(c.z);
-        if c.z > 0.0 {
-            let (u, v) = (k.cx + k.fx * c.x / c.z, k.cy + k.fy * c.y / c.z);
-            umin = umin.min(u);
-            umax = umax.max(u);
-            vmin = vmin.min(v);
-            vmax = vmax.max(v);
-        }
-    }
+    let ([umin, umax, vmin, vmax], zmin, zmax) = corner_bounds(lo, hi, rel, cam);
     if zmax < cam.near || zmin > cam.far {
         return None;
     }
@@ -108,16 +96,28 @@ pub fn box_rect(lo: Vec3, hi: Vec3, rel: &Isometry3<f64>, cam: &Camera) -> Optio
 /// The area (pixels) of the box `lo..hi`'s screen bounds, unclipped; +inf
 /// if a corner is not beyond the near plane.
 fn screen_area(lo: Vec3, hi: Vec3, rel: &Isometry3<f64>, cam: &Camera) -> f64 {
-    let k = &cam.intrinsics;
-    let (mut u0, mut u1, mut v0, mut v1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for c in box_corners(lo, hi, rel) {
-        if c.z <= cam.near {
-            return f64::INFINITY;
-        }
-        let (u, v) = (k.fx * c.x / c.z, k.fy * c.y / c.z);
-        (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(v), v1.max(v));
+    let ([u0, u1, v0, v1], zmin, _) = corner_bounds(lo, hi, rel, cam);
+    if zmin <= cam.near {
+        return f64::INFINITY;
     }
     (u1 - u0 + 1.0) * (v1 - v0 + 1.0)
+}
+
+/// The pixel bounds (u0, u1, v0, v1) of the box `lo..hi` posed at `rel`
+/// (of its corners in front of the camera), and its corners' z range.
+fn corner_bounds(lo: Vec3, hi: Vec3, rel: &Isometry3<f64>, cam: &Camera) -> ([f64; 4], f64, f64) {
+    let k = &cam.intrinsics;
+    let mut b = [f64::MAX, f64::MIN, f64::MAX, f64::MIN];
+    let (mut zmin, mut zmax) = (f64::MAX, f64::MIN);
+    for c in box_corners(lo, hi, rel) {
+        zmin = zmin.min(c.z);
+        zmax = zmax.max(c.z);
+        if c.z > 0.0 {
+            let (u, v) = (k.cx + k.fx * c.x / c.z, k.cy + k.fy * c.y / c.z);
+            b = [b[0].min(u), b[1].max(u), b[2].min(v), b[3].max(v)];
+        }
+    }
+    (b, zmin, zmax)
 }
 
 /// One shape's pixel rays, in the shape's frame: origin fixed, direction

@@ -327,8 +327,9 @@ fn draw_triangle(
         Edge::new([c.x, c.y], [a.x, a.y], side),
         Edge::new([a.x, a.y], [b.x, b.y], side),
     ];
-    let corners = [i, j, l].map(|k| ws.cam[k]);
-    if u1 - u0 < 4 && v1 - v0 < 4 {
+    // A box of at most 4 x 4 centres: all of them first, since many a
+    // sliver's box holds centres that the triangle does not.
+    let small = (u1 - u0 < 4 && v1 - v0 < 4).then(|| {
         let row = Row::new(&edges, u0);
         let columns = 0b1111 >> (3 - (u1 - u0));
         let hits: [u32; 4] = std::array::from_fn(|k| {
@@ -339,28 +340,27 @@ fn draw_triangle(
                 0
             }
         });
-        if hits.iter().all(|&h| h == 0) {
-            return;
-        }
-        let mut pixels = Pixels {
-            view,
-            plane: Plane::new(corners, view),
-            width,
-            depth,
-            labels,
-        };
+        (row, hits)
+    });
+    if small
+        .as_ref()
+        .is_some_and(|(_, hits)| hits.iter().all(|&h| h == 0))
+    {
+        return;
+    }
+    let mut pixels = Pixels {
+        view,
+        plane: Plane::new([i, j, l].map(|k| ws.cam[k]), view),
+        width,
+        depth,
+        labels,
+    };
+    if let Some((row, hits)) = small {
         for (k, &hit) in hits.iter().enumerate() {
             pixels.draw(hit, u0, v0 + k as i32, &row);
         }
         return;
     }
-    let mut pixels = Pixels {
-        view,
-        plane: Plane::new(corners, view),
-        width,
-        depth,
-        labels,
-    };
     for v in v0..=v1 {
         for u in (u0..=u1).step_by(4) {
             let row = Row::new(&edges, u);

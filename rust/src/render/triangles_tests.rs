@@ -63,6 +63,18 @@ fn pose(x: f64, y: f64, z: f64, axis: Vector3<f64>, a: f64) -> Isometry3<f64> {
     )
 }
 
+/// `n` random poses of a mesh 0.2-0.3 m in front of the camera, from `seed`.
+fn poses(seed: u64, n: usize) -> Vec<Isometry3<f64>> {
+    let mut s = seed;
+    let mut r = || super::bvh_tests::lcg(&mut s) as f64;
+    (0..n)
+        .map(|_| {
+            let (x, y, z) = (0.02 * r(), 0.02 * r(), 0.25 + 0.05 * r());
+            pose(x, y, z, Vector3::new(r(), r(), r() + 0.01), 3.0 * r())
+        })
+        .collect()
+}
+
 /// Renders `faces` of the soup from many poses, rasterized and with parry.
 fn compare(faces: usize, check: impl Fn(&[f32], &[i32], &[f32], &[i32], &str)) {
     let (v, mut f) = soup(11);
@@ -70,16 +82,7 @@ fn compare(faces: usize, check: impl Fn(&[f32], &[i32], &[f32], &[i32], &str)) {
     let shape = SharedShape::trimesh(v.clone(), f.clone()).unwrap();
     let bvh = Arc::new(RayMesh::new(&v, &f));
     let k = Intrinsics::new(240.0, 250.0, 50.3, 49.7, 100, 100).unwrap();
-    let mut s = 7u64;
-    for i in 0..24 {
-        let mut r = || super::bvh_tests::lcg(&mut s) as f64;
-        let p = pose(
-            0.02 * r(),
-            0.02 * r(),
-            0.25 + 0.05 * r(),
-            Vector3::new(r(), r(), r() + 0.01),
-            3.0 * r(),
-        );
+    for (i, p) in poses(7, 24).into_iter().enumerate() {
         let mut slow = Scene::new();
         slow.shapes.push(SceneShape {
             shape: shape.clone(),
@@ -155,16 +158,7 @@ fn render_both(v: Vec<parry3d::math::Vec3>, f: Vec<[u32; 3]>, poses: usize) {
     let bvh = Arc::new(RayMesh::new(&v, &f));
     let k = Intrinsics::new(240.0, 250.0, 50.3, 49.7, 100, 100).unwrap();
     let cam = Camera::new(k, Isometry3::identity(), 0.05, 2.0).unwrap();
-    let mut s = 5u64;
-    for i in 0..poses {
-        let mut r = || super::bvh_tests::lcg(&mut s) as f64;
-        let p = pose(
-            0.02 * r(),
-            0.02 * r(),
-            0.25 + 0.05 * r(),
-            Vector3::new(r(), r(), r() + 0.01),
-            3.0 * r(),
-        );
+    for (i, p) in self::poses(5, poses).into_iter().enumerate() {
         let n = k.pixels();
         let mut out = [(vec![0.0; n], vec![0; n]), (vec![0.0; n], vec![0; n])];
         for (mesh, (d, l)) in [Some(bvh.clone()), None].into_iter().zip(&mut out) {
