@@ -53,6 +53,10 @@ def main() -> None:
         help="keypose: the joint head's ensemble sizes to time (train --head-members)",
     )  # fmt: skip
     ap.add_argument(
+        "--head-width", nargs="+", type=int, default=[512],
+        help="keypose: the head MLPs' hidden widths to time (train --head-width)",
+    )  # fmt: skip
+    ap.add_argument(
         "--weights", nargs="+", default=["float32"], choices=ONNX_WEIGHTS,
         help="ONNX weight storage to time (export --weights; int8 dequantizes at load)",
     )  # fmt: skip
@@ -66,15 +70,19 @@ def main() -> None:
     x = torch.rand(1, 1, 100, 100) * 2 - 1
     print(f"torch {torch.__version__}, {torch.get_num_threads()} default threads")
     runs = [
-        (name, k)
+        (name, k, w)
         for name in args.models
         for k in (args.head_members if name.startswith("keypose") else [1])
+        for w in (args.head_width if name.startswith("keypose") else [512])
     ]
-    for name, members in runs:
+    for name, members, width in runs:
         torch.manual_seed(0)
         if name.startswith("keypose"):
             context = name == "keypose"
-            kp = Keypose(shadow_space(), upright=args.upright, context=context, members=members)
+            kp = Keypose(
+                shadow_space(), upright=args.upright, context=context, members=members,
+                head_width=width,
+            )  # fmt: skip
             policy = kp.policy()
         else:
             policy = TeachNet(
@@ -86,6 +94,7 @@ def main() -> None:
         policy.eval()
         turn = "with Upright" if args.upright else "no Upright"
         what = f"{name}, {members} head members" if members > 1 else name
+        what += f", heads {width} wide" if width != 512 else ""
         print(f"\n{what} ({turn}): {count_params(policy) / 1e6:.2f} M parameters")
         reps = args.reps if name != "faithful" else max(args.reps // 5, 20)
         onnx_paths = {w: Path(tempfile.mkdtemp()) / f"{w}.onnx" for w in args.weights}

@@ -363,6 +363,37 @@ def test_each_member_learns_on_its_own_loss(tmp_path):
         TrainConfig.of(data="d", out="o", variant="keypose", head_members=0).validate()
 
 
+def test_the_head_width_is_a_setting_that_export_and_init_respect(keypose_run, tmp_path):
+    from shadowmap.learning.exported import onnx_metadata
+    from shadowmap.learning.runs import init_weights
+
+    run = tmp_path / "narrow"
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(run), variant="keypose", epochs=1, batch_size=16,
+        threads=1, init=str(keypose_run), freeze="keypoints", head_members=2,
+        head_width=24, cache_passes=1,
+    )  # fmt: skip
+    train(cfg)
+    loaded = load_run(run, "last.pt")
+    assert loaded.model.head.hidden == 24
+    assert loaded.model.head.mlp[0].weight.shape[-1] == 24
+    export_run(loaded, tmp_path / "export", torchscript=False)
+    onnx = tmp_path / "export" / "policy.onnx"
+    assert onnx_metadata(onnx)["model"]["head_width"] == 24
+    with pytest.raises(ValueError, match="--head-width 24 to fine-tune"):
+        init_weights(Keypose(loaded.space, members=2), onnx, "keypose", loaded.space)
+    again = Keypose(loaded.space, members=2, head_width=24)
+    init_weights(again, onnx, "keypose", loaded.space)
+    for a, b in zip(again.parameters(), loaded.model.parameters(), strict=True):
+        assert torch.equal(a, b)
+    wide = Keypose(loaded.space)  # a new, default head on the narrow model's estimator
+    init_weights(wide, onnx, "keypose", loaded.space, estimator_only=True)
+    for a, b in zip(wide.keypoints.parameters(), loaded.model.keypoints.parameters(), strict=True):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="head_width must be >= 1"):
+        TrainConfig.of(data="d", out="o", variant="keypose", head_width=0).validate()
+
+
 def test_a_frozen_estimator_takes_an_ensemble_head(keypose_run, tmp_path):
     src = load_run(keypose_run)
     assert src.model.head.members == 1
@@ -394,6 +425,11 @@ def test_the_bundled_model_loads_for_fine_tuning():
     names = [i.name for i in onnx.load(str(BUNDLED_MODEL)).graph.initializer]
     head = meta.get("model", {})  # exports before 2026-12-22 do not record it
     context = head.get("head_context", any(".head.project." in n for n in names))
-    model = Keypose(space, context=context, members=head.get("head_members", 1))
+    model = Keypose(
+        space,
+        context=context,
+        members=head.get("head_members", 1),
+        head_width=head.get("head_width", 512),
+    )
     init_weights(model, "bundled", "keypose", space)
     assert check_outputs(model.policy().eval(), BUNDLED_MODEL, None)["onnx"] < 1e-4

@@ -38,6 +38,7 @@ class ModelConfig:
     keypoint_scale_mm: float = CROP.cube_mm / 2  # HandIK target scale (half the crop cube)
     head_context: bool = True  # keypose: the head also reads vote spread and features
     head_members: int = 1  # keypose: an ensemble of this many head MLPs, outputs averaged
+    head_width: int = 512  # keypose: hidden units of each head MLP
     joint_loss: str = "mse"  # keypose: the head's joint loss, JOINT_LOSSES (docs/teachnet.md)
 
     def validate(self) -> None:
@@ -50,6 +51,8 @@ class ModelConfig:
             raise ValueError(f"keypoint_weight must be >= 0, got {self.keypoint_weight}")
         if self.head_members < 1:
             raise ValueError(f"head_members must be >= 1, got {self.head_members}")
+        if self.head_width < 1:
+            raise ValueError(f"head_width must be >= 1, got {self.head_width}")
         if self.joint_loss not in JOINT_LOSSES:
             raise ValueError(
                 f"joint_loss must be one of {list(JOINT_LOSSES)}, got {self.joint_loss!r}"
@@ -58,7 +61,7 @@ class ModelConfig:
     #: what a missing key meant in the flat configs runs recorded before `ModelConfig`
     LEGACY = {"upright": False}
     #: fields added since, and what their absence means in any stored config
-    ADDED = {"head_context": False, "head_members": 1, "joint_loss": "mse"}
+    ADDED = {"head_context": False, "head_members": 1, "head_width": 512, "joint_loss": "mse"}
 
 
 #: flat (CLI) key -> ModelConfig field; every other ModelConfig field keeps its name

@@ -88,7 +88,7 @@ class JointHead(nn.Module):
         super().__init__()
         if members < 1:
             raise ValueError(f"a joint head has at least one member, got {members}")
-        self.context, self.members = context > 0, members
+        self.context, self.members, self.hidden = context > 0, members, hidden
         # one member: plain layers, so the weights of models stored before ensembles load
         linear = nn.Linear if members == 1 else (lambda a, b: Grouped(members, a, b))
         layer_norm = nn.LayerNorm if members == 1 else (lambda d: GroupedNorm(members, d))

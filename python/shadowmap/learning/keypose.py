@@ -197,6 +197,7 @@ class Keypose(Family):
         context: bool = True,
         members: int = 1,
         joint_loss: str = "mse",
+        head_width: int = 512,
     ) -> None:
         super().__init__()
         if joint_loss not in JOINT_LOSS:
@@ -204,7 +205,9 @@ class Keypose(Family):
         self.space = space
         self.joint_loss = JOINT_LOSS[joint_loss]
         self.keypoints = DenseKeypoints(width, upright)
-        self.head = JointHead(space, context=2 * width if context else 0, members=members)
+        self.head = JointHead(
+            space, hidden=head_width, context=2 * width if context else 0, members=members
+        )
         self.human = _Chain(self.keypoints, self.head)
         self.frozen = False
 

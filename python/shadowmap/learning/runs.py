@@ -53,6 +53,7 @@ def build_model(
             upright=mc.upright,
             context=mc.head_context,
             members=mc.head_members,
+            head_width=mc.head_width,
             joint_loss=mc.joint_loss,
         )
     return TeachNet(get_variant(variant), cfg, space, mc, frozen_teacher=frozen_teacher)
@@ -146,11 +147,17 @@ def init_weights(
     except ValueError:
         if not (estimator_only and isinstance(model, Keypose)):
             raise
-        upright, own = model.keypoints.upright is not None, (model.head.context, model.head.members)
-        stored = _stored_model(path).get("head_members", 1)
-        heads = {(c, m) for c in (True, False) for m in (1, own[1], stored)} - {own}
-        for context, members in sorted(heads):
-            other = Keypose(space, upright=upright, context=context, members=members)
+        head = model.head
+        upright = model.keypoints.upright is not None
+        own = (head.context, head.members, head.hidden)
+        stored = _stored_model(path)
+        members = {1, head.members, stored.get("head_members", 1)}
+        widths = {head.hidden, stored.get("head_width", 512)}
+        heads = {(c, m, w) for c in (True, False) for m in members for w in widths} - {own}
+        for context, members, width in sorted(heads):
+            other = Keypose(
+                space, upright=upright, context=context, members=members, head_width=width
+            )
             try:
                 _init_weights(other, path, variant, space)
             except ValueError:
@@ -189,11 +196,18 @@ def _init_weights(model: Family, path: str | Path, variant: str, space: JointSpa
             raise ValueError(f"--init {path}: a {meta.get('variant')} model, not {variant}")
         if "joint_space" not in meta or JointSpace.from_dict(meta["joint_space"]) != space:
             raise ValueError(f"--init {path}: its joint space differs from this dataset's")
-        members = meta.get("model", {}).get("head_members", 1)
+        stored = meta.get("model", {})
+        members, width = stored.get("head_members", 1), stored.get("head_width", 512)
         if isinstance(model, Keypose) and members != model.head.members:
             raise ValueError(
                 f"--init {path}: its joint head has {members} member(s), this model's "
                 f"{model.head.members}: train with --head-members {members} to fine-tune it "
+                "(or --freeze keypoints for a new head on its estimator)"
+            )
+        if isinstance(model, Keypose) and width != model.head.hidden:
+            raise ValueError(
+                f"--init {path}: its joint head is {width} wide, this model's "
+                f"{model.head.hidden}: train with --head-width {width} to fine-tune it "
                 "(or --freeze keypoints for a new head on its estimator)"
             )
         from .onnx_weights import load_onnx_weights
