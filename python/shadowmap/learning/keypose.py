@@ -248,26 +248,37 @@ class Keypose(Family):
         from .data import make_loader
 
         keep = tuple(k for k in self.input_keys if k != "human")  # what the losses read
-        parts: dict[str, list[torch.Tensor]] = {k: [] for k in FEATURES + keep}
+        out: dict[str, torch.Tensor] = {}
         training, device = self.training, next(self.parameters()).device
         self.eval()
         n = len(data)
         bar = progress_bar(total=passes * n, desc=f"estimator outputs, {passes} pass(es)")
+        at = 0
         try:
             for p in range(passes):
                 torch.manual_seed(seed * 1009 + p)  # the dataset draws its augmentation from it
                 for b in make_loader(data, batch):
-                    out = self.keypoints.features(b["human"].to(device))
-                    kp, spread, context = (v.float().cpu() for v in out)
-                    for k, v in zip(FEATURES, (kp, spread, context.half()), strict=True):
-                        parts[k].append(v)  # context in half precision: half the memory
-                    for k in keep:
-                        parts[k].append(b[k])
+                    kp, spread, context = self.keypoints.features(b["human"].to(device))
+                    # context in half precision: half the memory
+                    rows = dict(
+                        zip(FEATURES, (kp.float(), spread.float(), context.half()), strict=True)
+                    )
+                    rows.update((k, b[k]) for k in keep)
+                    if not out:  # written in place: no per-batch list, no final concatenation
+                        out = {
+                            k: torch.empty((passes * n, *v.shape[1:]), dtype=v.dtype)
+                            for k, v in rows.items()
+                        }
+                    for k, v in rows.items():
+                        out[k][at : at + len(kp)] = v
+                    at += len(kp)
                     bar.update(len(kp))
         finally:
             bar.close()
             self.train(training)
-        return FeatureCache({k: torch.cat(v) for k, v in parts.items()})
+        if at != passes * n:
+            raise RuntimeError(f"the loader gave {at} items for {passes} passes of {n}")
+        return FeatureCache(out)
 
     def loss(self, out: dict, b: Batch, critic: nn.Module | None = None) -> dict[str, torch.Tensor]:
         target = (b["human_keypoints"] - b["human_center"][:, None]) / HALF_CUBE_MM
