@@ -433,3 +433,70 @@ def test_the_bundled_model_loads_for_fine_tuning():
     )
     init_weights(model, "bundled", "keypose", space)
     assert check_outputs(model.policy().eval(), BUNDLED_MODEL, None)["onnx"] < 1e-4
+
+
+def test_the_centre_term_is_the_part_of_a_point_the_crop_does_not_show():
+    from shadowmap.learning.keypose import HALF_CUBE_MM, add_center_term
+    from shadowmap.vision.crop import view_ratios
+
+    rng = np.random.default_rng(3)
+    c = np.stack(
+        [rng.uniform(-250, 250, 6), rng.uniform(-200, 200, 6), rng.uniform(350, 900, 6)], 1
+    )
+    kp = c[:, None] + rng.normal(0, 40, (6, 21, 3))  # hands around their crop centres (mm)
+    # what a crop shows of a point: its view ratio offset and its depth
+    r, z = view_ratios(kp, c), kp[..., 2:3]
+    seen = np.concatenate([r * z, z - c[:, None, 2:3]], -1) / HALF_CUBE_MM
+    full = add_center_term(torch.tensor(seen), torch.tensor(c)).numpy() * HALF_CUBE_MM
+    assert np.allclose(full, kp - c[:, None], atol=1e-6)
+    # on the optical axis there is nothing to add
+    on_axis = torch.tensor([[0.0, 0.0, 600.0]])
+    x = torch.randn(1, 21, 3)
+    assert torch.equal(add_center_term(x, on_axis), x)
+
+
+def test_a_model_that_reads_the_crop_centre_trains_exports_and_deploys(keypose_run, tmp_path):
+    from shadowmap.learning.exported import load_model, onnx_metadata
+    from shadowmap.teleop.predictor import load_predictor
+
+    run = tmp_path / "centre"
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(run), variant="keypose", epochs=1, batch_size=16,
+        threads=1, init=str(keypose_run), freeze="keypoints", crop_center=True,
+        cache_passes=1,
+    )  # fmt: skip
+    train(cfg)
+    loaded = load_run(run, "last.pt")
+    policy = loaded.model.policy()
+    assert policy.takes_center
+    crops, center = torch.rand(3, 1, 100, 100) * 2 - 1, torch.tensor([[120.0, -80.0, 500.0]] * 3)
+    with torch.no_grad():
+        q = policy(crops, center)
+        assert not torch.allclose(q, policy(crops, center * torch.tensor([0.0, 0.0, 1.0])))
+    with pytest.raises(ValueError, match="reads the crop's centre"):
+        policy(crops)
+    export_run(loaded, tmp_path / "export")  # checks ONNX and TorchScript against torch
+    onnx = tmp_path / "export" / "policy.onnx"
+    assert "center: float32 (N, 3)" in onnx_metadata(onnx)["input"]
+    # evaluation feeds the batch's centres to the exported model as to the run
+    ds = FakePairs(24, space=loaded.space)
+    a = predict(loaded, ds).q_pred
+    b = predict(load_model(onnx), ds).q_pred
+    assert np.abs(a - b).max() < 1e-4
+    # teleop's predictors take the centre, and say so when it is missing
+    for backend in ("onnx", "torch"):
+        p, _ = load_predictor(tmp_path / "export", backend=backend)
+        assert p.takes_center
+        got = p.predict(crops[0, 0].numpy(), center[0].numpy())
+        assert np.abs(got - q[0].numpy()).max() < 1e-4
+        with pytest.raises(ValueError, match="reads the crop's centre"):
+            p.predict(crops[0, 0].numpy())
+    # --init from that export: the whole model, centre and all
+    again = Keypose(loaded.space, center=True)
+    from shadowmap.learning.runs import init_weights
+
+    init_weights(again, onnx, "keypose", loaded.space)
+    for x, y in zip(again.parameters(), loaded.model.parameters(), strict=True):
+        assert torch.equal(x, y)
+    with pytest.raises(ValueError, match="only keypose reads the crop's centre"):
+        TrainConfig.of(data="d", out="o", variant="hard-late", crop_center=True).validate()

@@ -303,3 +303,28 @@ def test_memory_stays_flat_over_a_long_run(frames):
     assert set(sizes) == {300, 1500}
     # 1 kB kept per frame would exceed this; one kept crop per frame would be 48 MB
     assert sizes[300] > 0 and sizes[1500] - sizes[300] < 1024 * 1024, sizes
+
+
+class CentreProbe:
+    """A model that reads the crop's centre: records what the loop gives it."""
+
+    name, takes_center = "centre-probe", True
+
+    def __init__(self):
+        self.centers = []
+
+    def predict(self, crop, center=None):
+        self.centers.append(np.array(center, dtype=float))
+        return mid_pose()
+
+
+def test_a_model_that_reads_the_crop_centre_gets_it_in_mm(frames):
+    probe = CentreProbe()
+    loop, _, _ = make_loop(ArraySource(frames), probe, [ListSink()])
+    assert loop.run().ok
+    c = np.array(probe.centers)
+    assert c.shape == (len(frames), 3) and np.isfinite(c).all()
+    # camera-frame mm: it projects onto the blob, and its depth is the blob's there
+    for f, (u, v, z) in zip(frames, BIGHAND_INTRINSICS.project(c), strict=True):
+        d = f[int(round(v)), int(round(u))]
+        assert 0 < d and abs(float(d) - z) < 60.0

@@ -40,6 +40,7 @@ class ModelConfig:
     head_members: int = 1  # keypose: an ensemble of this many head MLPs, outputs averaged
     head_width: int = 512  # keypose: hidden units of each head MLP
     joint_loss: str = "mse"  # keypose: the head's joint loss, JOINT_LOSSES (docs/teachnet.md)
+    crop_center: bool = False  # keypose: keypoints get the crop centre's term (a 2nd input)
 
     def validate(self) -> None:
         from .models import branch_config  # torch: only when a run is configured
@@ -61,7 +62,13 @@ class ModelConfig:
     #: what a missing key meant in the flat configs runs recorded before `ModelConfig`
     LEGACY = {"upright": False}
     #: fields added since, and what their absence means in any stored config
-    ADDED = {"head_context": False, "head_members": 1, "head_width": 512, "joint_loss": "mse"}
+    ADDED = {
+        "head_context": False,
+        "head_members": 1,
+        "head_width": 512,
+        "joint_loss": "mse",
+        "crop_center": False,
+    }
 
 
 #: flat (CLI) key -> ModelConfig field; every other ModelConfig field keeps its name
@@ -127,6 +134,8 @@ class TrainConfig:
             raise ValueError(f"freeze must be '' or keypoints, got {self.freeze!r}")
         if self.cache_passes < 0 or (self.cache_passes and not self.freeze):
             raise ValueError(f"cache_passes needs --freeze and >= 0, got {self.cache_passes}")
+        if self.model.crop_center and self.variant != KEYPOSE:
+            raise ValueError("--crop-center: only keypose reads the crop's centre")
         if self.model.joint_loss != "mse" and self.variant != KEYPOSE:
             raise ValueError(f"--joint-loss {self.model.joint_loss}: only keypose has the choice")
         if self.freeze and self.variant != KEYPOSE:

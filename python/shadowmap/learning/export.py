@@ -32,6 +32,27 @@ def _example(batch: int = 2) -> torch.Tensor:
     return torch.rand(batch, 1, CROP, CROP, generator=g) * 2 - 1
 
 
+def takes_center(policy: torch.nn.Module) -> bool:
+    """Whether ``policy`` reads the crop's centre beside the crop (a second input)."""
+    return bool(getattr(policy, "takes_center", False))
+
+
+def example_inputs(policy: torch.nn.Module, batch: int = 2) -> tuple[torch.Tensor, ...]:
+    """Random crops, and for a policy that reads it a plausible crop centre (mm)."""
+    x = _example(batch)
+    if not takes_center(policy):
+        return (x,)
+    g = torch.Generator().manual_seed(1)
+    lateral = (torch.rand(batch, 2, generator=g) - 0.5) * 400.0  # within 200 mm of the axis
+    depth = 400.0 + torch.rand(batch, 1, generator=g) * 400.0
+    return x, torch.cat([lateral, depth], 1)
+
+
+def input_feed(policy: torch.nn.Module, inputs: tuple[torch.Tensor, ...]) -> dict:
+    """The onnxruntime feed for ``inputs`` (:func:`example_inputs`)."""
+    return dict(zip(INPUT_NAMES, (v.numpy() for v in inputs), strict=False))
+
+
 #: How the exported model's input is encoded (also written into every ONNX file).
 _CUBE = DEFAULT_CROP.cube[2]
 INPUT_ENCODING = (
@@ -39,6 +60,13 @@ INPUT_ENCODING = (
     f"depth-located centre (shadowmap.vision.locate_hand), depth normalised "
     f"(d - zc) / {_CUBE / 2:g} mm, clipped to [-1, 1], background and missing depth +1"
 )
+#: the second input of models that read it (train --crop-center)
+CENTER_ENCODING = (
+    "center: float32 (N, 3), the crop's centre (xc, yc, zc) in mm, camera frame "
+    "(x right, y down, z along the optical axis; shadowmap.HandTracker.crop gives it "
+    "as (u, v, z): x = (u - cx) z / fx, y = (v - cy) z / fy)"
+)
+INPUT_NAMES = ("crop", "center")
 
 
 def export_onnx(
@@ -54,7 +82,7 @@ def export_onnx(
     training = policy.training
     try:  # in eval mode: a forward pass must not move batch-norm statistics
         with torch.no_grad():
-            width = int(policy.eval()(_example()).shape[1])
+            width = int(policy.eval()(*example_inputs(policy)).shape[1])
     finally:
         policy.train(training)
     model = onnx.load(str(path))
@@ -73,13 +101,15 @@ def export_onnx(
 
 
 def _onnx_export(policy: torch.nn.Module, path: Path, opset: int) -> None:
+    inputs = example_inputs(policy)
+    names = list(INPUT_NAMES[: len(inputs)])
     torch.onnx.export(
         policy,
-        (_example(),),
+        inputs,
         str(path),
-        input_names=["crop"],
+        input_names=names,
         output_names=["joints"],
-        dynamic_axes={"crop": {0: "batch"}, "joints": {0: "batch"}},
+        dynamic_axes={**{n: {0: "batch"} for n in names}, "joints": {0: "batch"}},
         opset_version=opset,
         dynamo=False,  # the TorchScript-based exporter: no onnxscript dependency
     )
@@ -89,7 +119,7 @@ def export_torchscript(policy: torch.nn.Module, path: str | Path) -> Path:
     path = Path(path)
     with torch.no_grad(), warnings.catch_warnings():  # deprecated in torch 2.x, still supported
         warnings.simplefilter("ignore", FutureWarning)
-        torch.jit.trace(policy, (_example(),)).save(str(path))
+        torch.jit.trace(policy, example_inputs(policy)).save(str(path))
     return path
 
 
@@ -97,21 +127,21 @@ def check_outputs(
     policy: torch.nn.Module, onnx_path: Path | None, ts_path: Path | None, batch: int = 8
 ) -> dict[str, float]:
     """Largest absolute difference (rad) of each export from PyTorch on random crops."""
-    x = _example(batch)
+    x = example_inputs(policy, batch)
     with torch.no_grad():
-        ref = policy(x).numpy()
+        ref = policy(*x).numpy()
     diffs: dict[str, float] = {}
     if onnx_path is not None:
         import onnxruntime as ort
 
         sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
-        diffs["onnx"] = float(np.abs(sess.run(None, {"crop": x.numpy()})[0] - ref).max())
+        diffs["onnx"] = float(np.abs(sess.run(None, input_feed(policy, x))[0] - ref).max())
     if ts_path is not None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FutureWarning)
             ts = torch.jit.load(str(ts_path))
         with torch.no_grad():
-            diffs["torchscript"] = float(np.abs(ts(x).numpy() - ref).max())
+            diffs["torchscript"] = float(np.abs(ts(*x).numpy() - ref).max())
     return diffs
 
 
@@ -126,9 +156,9 @@ def _store_int8(policy: torch.nn.Module, path: Path) -> tuple[torch.nn.Module, f
     quantize_file(path)
     rounded = copy.deepcopy(policy)
     load_policy_weights(rounded, path)  # checks the file against it (1e-4 rad)
-    x = _example(8)
+    x = example_inputs(policy, 8)
     with torch.no_grad():
-        moved = float((policy.eval()(x) - rounded.eval()(x)).abs().max())
+        moved = float((policy.eval()(*x) - rounded.eval()(*x)).abs().max())
     return rounded, moved
 
 
@@ -157,7 +187,7 @@ def export_run(
         "joint_names": list(JOINT_NAMES),
         "units": "rad",
         "output": "joints: float32 (N, 24), shadowmap.JOINT_NAMES order, within the limits",
-        "input": INPUT_ENCODING,
+        "input": INPUT_ENCODING + ("; " + CENTER_ENCODING if takes_center(policy) else ""),
         "joint_space": run.space.to_dict(),
         "model": asdict(run_config(run.config).model),  # what `train --init FILE` rebuilds
         "version": __version__,

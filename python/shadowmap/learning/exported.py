@@ -53,9 +53,15 @@ class _OnnxPolicy:
         import onnxruntime as ort
 
         self.sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        self.takes_center = "center" in [i.name for i in self.sess.get_inputs()]
 
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        out = self.sess.run(None, {"crop": x.float().contiguous().numpy()})[0]
+    def __call__(self, x: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
+        feed = {"crop": x.float().contiguous().numpy()}
+        if self.takes_center:
+            if center is None:
+                raise ValueError("this model reads the crop's centre (mm) beside the crop")
+            feed["center"] = center.float().contiguous().numpy()
+        out = self.sess.run(None, feed)[0]
         return torch.from_numpy(np.asarray(out, np.float32))
 
     def eval(self) -> _OnnxPolicy:
@@ -76,7 +82,8 @@ class _OnnxModel:
         return self.human
 
     def joints(self, b: Mapping[str, torch.Tensor], retarget: object = None) -> np.ndarray:
-        return self.human(b["human"]).numpy()
+        center = b["human_center"] if self.human.takes_center else None
+        return self.human(b["human"], center).numpy()
 
     def eval(self) -> _OnnxModel:
         return self

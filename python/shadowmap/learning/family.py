@@ -52,7 +52,10 @@ class Family(nn.Module, abc.ABC):
 
     def joints(self, b: Batch, retarget: RetargetFn | None = None) -> np.ndarray:
         """Evaluation: (N, 24) canonical joints for a batch."""
-        return self.policy("human")(b["human"]).numpy()
+        policy = self.policy("human")
+        if getattr(policy, "takes_center", False):
+            return policy(b["human"], b["human_center"]).numpy()
+        return policy(b["human"]).numpy()
 
     def freeze(self, part: str) -> None:
         """Keep ``part``'s weights fixed while the rest trains (`train --freeze`)."""

@@ -153,17 +153,31 @@ class FeatureCache(Dataset):
         return {k: v[i] for k, v in self.tensors.items()}
 
 
+def add_center_term(kp: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
+    """Keypoints relative to the crop centre (N, 21, 3; half-cube units) with the lateral
+    term no crop shows added: ``(xc/zc, yc/zc) * (z - zc)`` from the crop's centre
+    (N, 3; mm, camera frame). A point at depth offset dz behind the centre's pixel lies
+    that much further along the centre's ray; measured, this term was 9.5 of the
+    estimator's 12.2 mm (docs/teachnet.md, "The crop centre")."""
+    ratio = (center[:, :2] / center[:, 2:3]).to(kp.dtype)
+    return torch.cat([kp[..., :2] + ratio[:, None, :] * kp[..., 2:3], kp[..., 2:]], -1)
+
+
 class _Chain(nn.Module):
-    """crop -> keypoints -> active joints (the ``branch`` a JointPolicy wraps)."""
+    """crop (and its centre) -> keypoints -> active joints (the ``branch`` a JointPolicy
+    wraps). ``takes_center``: the chain adds the centre term (:func:`add_center_term`)."""
 
-    def __init__(self, keypoints: DenseKeypoints, head: JointHead) -> None:
+    def __init__(self, keypoints: DenseKeypoints, head: JointHead, center: bool) -> None:
         super().__init__()
-        self.keypoints, self.head = keypoints, head
+        self.keypoints, self.head, self.takes_center = keypoints, head, center
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.head.context:
-            return self.head.raw(*self.keypoints.features(x))
-        return self.head.raw(self.keypoints(x))
+    def forward(self, x: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
+        kp, spread, context = self.keypoints.features(x)
+        if self.takes_center:
+            if center is None:
+                raise ValueError("this model reads the crop's centre (mm) beside the crop")
+            kp = add_center_term(kp, center)
+        return self.head.raw(kp, spread, context) if self.head.context else self.head.raw(kp)
 
 
 #: the head's joint losses by name (choices.JOINT_LOSSES is what the CLI offers). l1
@@ -198,6 +212,7 @@ class Keypose(Family):
         members: int = 1,
         joint_loss: str = "mse",
         head_width: int = 512,
+        center: bool = False,
     ) -> None:
         super().__init__()
         if joint_loss not in JOINT_LOSS:
@@ -208,7 +223,7 @@ class Keypose(Family):
         self.head = JointHead(
             space, hidden=head_width, context=2 * width if context else 0, members=members
         )
-        self.human = _Chain(self.keypoints, self.head)
+        self.human = _Chain(self.keypoints, self.head, center)
         self.frozen = False
 
     def freeze(self, part: str) -> None:
@@ -217,12 +232,29 @@ class Keypose(Family):
         self.keypoints.requires_grad_(False)
         self.frozen = True
 
-    def forward(self, human: torch.Tensor, robot: torch.Tensor | None = None) -> dict:
+    def forward(
+        self,
+        human: torch.Tensor,
+        robot: torch.Tensor | None = None,
+        center: torch.Tensor | None = None,
+    ) -> dict:
         with torch.set_grad_enabled(torch.is_grad_enabled() and not self.frozen):
             kp, spread, context = self.keypoints.features(human)
-        return self._on(kp, spread, context)
+        return self._on(kp, spread, context, center)
 
-    def _on(self, kp: torch.Tensor, spread: torch.Tensor, context: torch.Tensor) -> dict:
+    def _on(
+        self,
+        kp: torch.Tensor,
+        spread: torch.Tensor,
+        context: torch.Tensor,
+        center: torch.Tensor | None = None,
+    ) -> dict:
+        if self.human.takes_center:  # the estimator's keypoints with the term it cannot see
+            if center is None:
+                raise ValueError(
+                    "this model reads the crop's centre: the batch has no human_center"
+                )
+            kp = add_center_term(kp, center)
         extra = (spread.detach(), context.detach().float()) if self.head.context else ()
         if self.head.members == 1:
             return {"keypoints": kp, "q_human": self.head(kp.detach(), *extra)}
@@ -232,9 +264,10 @@ class Keypose(Family):
         return {"keypoints": kp, "q_human": q, "q_members": self.head.bound(members)}
 
     def run(self, net: nn.Module, b: Batch) -> dict:
+        center = b.get("human_center")
         if FEATURES[0] in b:  # a FeatureCache batch: the frozen estimator ran already
-            return self._on(*(b[k] for k in FEATURES))
-        return net(b["human"])
+            return self._on(*(b[k] for k in FEATURES), center)
+        return net(b["human"], center=center)
 
     @torch.no_grad()
     def cache(self, data: Dataset, passes: int, seed: int = 0, batch: int = 256) -> FeatureCache:

@@ -55,6 +55,7 @@ def build_model(
             members=mc.head_members,
             head_width=mc.head_width,
             joint_loss=mc.joint_loss,
+            center=mc.crop_center,
         )
     return TeachNet(get_variant(variant), cfg, space, mc, frozen_teacher=frozen_teacher)
 
@@ -149,20 +150,32 @@ def init_weights(
             raise
         head = model.head
         upright = model.keypoints.upright is not None
-        own = (head.context, head.members, head.hidden)
+        own = (head.context, head.members, head.hidden, model.human.takes_center)
         stored = _stored_model(path)
         members = {1, head.members, stored.get("head_members", 1)}
         widths = {head.hidden, stored.get("head_width", 512)}
-        heads = {(c, m, w) for c in (True, False) for m in members for w in widths} - {own}
-        for context, members, width in sorted(heads):
+        centers = {own[3], bool(stored.get("crop_center", False))}
+        heads = {
+            (c, m, w, z) for c in (True, False) for m in members for w in widths for z in centers
+        } - {own}
+        for context, members, width, center in sorted(heads):
             other = Keypose(
-                space, upright=upright, context=context, members=members, head_width=width
+                space,
+                upright=upright,
+                context=context,
+                members=members,
+                head_width=width,
+                center=center,
             )
             try:
                 _init_weights(other, path, variant, space)
             except ValueError:
                 continue
             model.keypoints.load_state_dict(other.keypoints.state_dict())
+            if (context, members, width) == own[:3]:  # the same head reading other inputs
+                model.head.load_state_dict(other.head.state_dict())
+                print(f"[train] --init {path}: its estimator and head (it reads other inputs)")
+                return
             print(f"[train] --init {path}: its estimator; a new head (its head differs)")
             return
         raise

@@ -201,9 +201,11 @@ class JointPolicy(nn.Module):
         self.register_buffer("tied_source", torch.tensor(src, dtype=torch.long))
         self.register_buffer("tied_ratio", torch.tensor(ratio, dtype=torch.float32))
         self.has_tied = bool(space.tied)
+        # a branch that reads the crop's centre (mm, camera frame) as a second input
+        self.takes_center = bool(getattr(branch, "takes_center", False))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        q = self.bound(self.branch(x))
+    def forward(self, x: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
+        q = self.bound(self.branch(x, center) if self.takes_center else self.branch(x))
         full = self.fixed.unsqueeze(0).repeat(x.shape[0], 1).index_copy(1, self.active, q)
         if self.has_tied:  # coupled J1 = ratio * J2
             full = full.index_copy(

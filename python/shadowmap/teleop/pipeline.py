@@ -34,7 +34,7 @@ class Pipeline:
         times: dict[str, float] = {}
         mark("crop")
         t0 = time.perf_counter()
-        crop, raw, reason = None, None, ""
+        crop, center, raw, reason = None, None, None, ""
         depth = self.check(frame)
         # the array read once here is what the loop thread records: no user code there
         frame = replace(
@@ -48,7 +48,8 @@ class Pipeline:
                 if found is None:
                     reason = "hand lost (no hand-sized object in range)"
                 else:
-                    crop, _ = found
+                    crop, uvz = found
+                    center = self.tracker.intrinsics.back_project(uvz)
             except Exception as e:  # noqa: BLE001
                 reason = f"crop failed ({type(e).__name__}: {e})"
         t1 = time.perf_counter()
@@ -56,7 +57,10 @@ class Pipeline:
         if crop is not None:
             mark("inference")
             try:
-                raw = self.predictor.predict(crop)
+                if getattr(self.predictor, "takes_center", False):
+                    raw = self.predictor.predict(crop, center)
+                else:
+                    raw = self.predictor.predict(crop)
                 self.errors = 0
             except Exception as e:  # noqa: BLE001
                 self.errors += 1

@@ -1,9 +1,11 @@
 """The network behind one small interface: crop in, 24 joints out.
 
-``Predictor.predict(crop)`` takes a (H, W) float32 normalised crop
-(``shadowmap.vision.normalize_depth``) and returns (24,) float64 joint
-angles in the canonical order. Adapters wrap a torch module (a checkpoint's
-human branch, or an exported TorchScript file) and an ONNX model
+``Predictor.predict(crop, center)`` takes a (H, W) float32 normalised crop
+(``shadowmap.vision.normalize_depth``) and the crop's centre ((3,) mm,
+camera frame; models that read it need it, the others ignore it) and
+returns (24,) float64 joint angles in the canonical order. Adapters wrap a
+torch module (a checkpoint's human branch, or an exported TorchScript file)
+and an ONNX model
 (onnxruntime); :func:`load_predictor` times the ones it can build and keeps
 the faster.
 """
@@ -25,7 +27,9 @@ from shadowmap.spec import BUNDLED_MODEL
 class Predictor(Protocol):
     name: str
 
-    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]: ...
+    def predict(
+        self, crop: NDArray[np.float32], center: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]: ...
 
 
 class ConstantPredictor:
@@ -35,7 +39,9 @@ class ConstantPredictor:
         self.q = np.array(q, dtype=np.float64)
         self.name = name
 
-    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:
+    def predict(
+        self, crop: NDArray[np.float32], center: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         return self.q.copy()
 
 
@@ -51,7 +57,9 @@ class SequencePredictor:
         self.name = name
         self.i = 0
 
-    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:
+    def predict(
+        self, crop: NDArray[np.float32], center: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         q = self.qs[self.i % len(self.qs)].copy()
         self.i += 1
         return q
@@ -65,7 +73,9 @@ class FunctionPredictor:
     ) -> None:
         self.fn, self.name = fn, name
 
-    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:
+    def predict(
+        self, crop: NDArray[np.float32], center: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         return np.asarray(self.fn(crop), dtype=np.float64).reshape(-1)
 
 
@@ -79,14 +89,21 @@ class TorchPredictor:
         self.module = module.eval() if hasattr(module, "eval") else module
         self.name = name
         self._x = None
+        self.takes_center = bool(getattr(module, "takes_center", False))
 
-    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:
+    def predict(
+        self, crop: NDArray[np.float32], center: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         torch = self.torch
         if self._x is None or self._x.shape[2:] != crop.shape:
             self._x = torch.empty((1, 1, *crop.shape), dtype=torch.float32)
         self._x[0, 0].copy_(torch.from_numpy(np.ascontiguousarray(crop, dtype=np.float32)))
         with torch.inference_mode():
-            y = self.module(self._x)
+            if self.takes_center:
+                c = torch.as_tensor(_center(center), dtype=torch.float32).reshape(1, 3)
+                y = self.module(self._x, c)
+            else:
+                y = self.module(self._x)
         return y.detach().numpy().astype(np.float64).reshape(-1)
 
 
@@ -109,27 +126,48 @@ class OnnxPredictor:
             self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
         except Exception as e:  # noqa: BLE001 (onnxruntime's errors derive from Exception only)
             raise ValueError(f"not a loadable ONNX model: {path} (onnxruntime said: {e})") from e
-        self.input = self.session.get_inputs()[0].name
+        inputs = [i.name for i in self.session.get_inputs()]
+        self.input = inputs[0]
+        self.center_input = "center" if "center" in inputs else None
+        self.takes_center = self.center_input is not None
         self.name = name
         self._x: NDArray[np.float32] | None = None
+        self._c = np.zeros((1, 3), np.float32)
 
-    def predict(self, crop: NDArray[np.float32]) -> NDArray[np.float64]:
+    def predict(
+        self, crop: NDArray[np.float32], center: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         if self._x is None or self._x.shape[2:] != crop.shape:
             self._x = np.empty((1, 1, *crop.shape), dtype=np.float32)
         self._x[0, 0] = crop
-        y = self.session.run(None, {self.input: self._x})[0]
+        feed = {self.input: self._x}
+        if self.center_input is not None:
+            self._c[0] = _center(center)
+            feed[self.center_input] = self._c
+        y = self.session.run(None, feed)[0]
         return np.asarray(y, dtype=np.float64).reshape(-1)
+
+
+def _center(center: ArrayLike | None) -> NDArray[np.float64]:
+    c = None if center is None else np.asarray(center, dtype=np.float64).reshape(-1)
+    if c is None or c.shape != (3,) or not np.all(np.isfinite(c)) or not c[2] > 0:
+        raise ValueError(
+            "this model reads the crop's centre: pass predict(crop, center) with a finite "
+            f"(3,) centre in mm, z > 0 (got {center!r})"
+        )
+    return c
 
 
 def time_predictor(p: Predictor, size: int = 100, warmup: int = 5, n: int = 30) -> float:
     """Median seconds per call on a random crop."""
     crop = np.random.default_rng(0).uniform(-1, 1, (size, size)).astype(np.float32)
+    center = np.array([60.0, -40.0, 550.0])
     for _ in range(warmup):
-        p.predict(crop)
+        p.predict(crop, center)
     ts = []
     for _ in range(n):
         t = time.perf_counter()
-        p.predict(crop)
+        p.predict(crop, center)
         ts.append(time.perf_counter() - t)
     return float(np.median(ts))
 
@@ -228,7 +266,9 @@ def _torchscript(path: Path) -> TorchPredictor:
     except Exception as e:  # noqa: BLE001 (torch raises RuntimeError, ValueError, pickle errors)
         said = str(e).split(". ")[0]  # its first sentence; the rest is boilerplate
         raise ValueError(f"not TorchScript: {path} (torch.jit.load said: {said})") from e
-    return TorchPredictor(module, name="torchscript")
+    p = TorchPredictor(module, name="torchscript")
+    p.takes_center = len(list(module.graph.inputs())) > 2  # self, crop (and the centre)
+    return p
 
 
 def _run_policy(path: Path):
