@@ -60,6 +60,10 @@ def main() -> None:
         "--weights", nargs="+", default=["float32"], choices=ONNX_WEIGHTS,
         help="ONNX weight storage to time (export --weights; int8 dequantizes at load)",
     )  # fmt: skip
+    ap.add_argument(
+        "--crop-center", action="store_true",
+        help="keypose: the model reads the crop's centre too (train --crop-center)",
+    )  # fmt: skip
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--reps", type=int, default=200)
     ap.add_argument(
@@ -68,6 +72,7 @@ def main() -> None:
     )  # fmt: skip
     args = ap.parse_args()
     x = torch.rand(1, 1, 100, 100) * 2 - 1
+    center = torch.tensor([[60.0, -40.0, 550.0]])  # a crop off the optical axis (mm)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} default threads")
     runs = [
         (name, k, w)
@@ -81,7 +86,7 @@ def main() -> None:
             context = name == "keypose"
             kp = Keypose(
                 shadow_space(), upright=args.upright, context=context, members=members,
-                head_width=width,
+                head_width=width, center=args.crop_center,
             )  # fmt: skip
             policy = kp.policy()
         else:
@@ -110,9 +115,11 @@ def main() -> None:
                 m = policy.to(memory_format=torch.channels_last if cl else torch.contiguous_format)
                 xi = x.contiguous(memory_format=torch.channels_last) if cl else x
 
-                def run(m=m, xi=xi):
+                args_in = (xi, center) if m.takes_center else (xi,)
+
+                def run(m=m, args_in=args_in):
                     with torch.inference_mode():
-                        m(xi)
+                        m(*args_in)
 
                 med, p90 = timeit(run, 10, reps)
                 print(f"  torch {fmt:<13} {th} thread(s): median {med:7.2f} ms  p90 {p90:7.2f} ms")
@@ -122,17 +129,19 @@ def main() -> None:
                 so = ort.SessionOptions()
                 so.intra_op_num_threads, so.inter_op_num_threads = th, 1
                 sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
-                xn = x.numpy()
-                med, p90 = timeit(lambda sess=sess, xn=xn: sess.run(None, {"crop": xn}), 10, reps)
+                feed = {"crop": x.numpy()}
+                if policy.takes_center:
+                    feed["center"] = center.numpy()
+                med, p90 = timeit(lambda sess=sess, feed=feed: sess.run(None, feed), 10, reps)
                 what = f"onnxruntime {w}"
                 print(f"  {what:<19} {th} thread(s): median {med:7.2f} ms  p90 {p90:7.2f} ms")
         if torch.cuda.is_available():
             g = policy.cuda()
-            xg = x.cuda()
+            xg = (x.cuda(), center.cuda()) if policy.takes_center else (x.cuda(),)
 
             def run_gpu(g=g, xg=xg):
                 with torch.inference_mode():
-                    g(xg)
+                    g(*xg)
                 torch.cuda.synchronize()
 
             med, p90 = timeit(run_gpu, 20, reps)

@@ -430,6 +430,7 @@ def test_the_bundled_model_loads_for_fine_tuning():
         context=context,
         members=head.get("head_members", 1),
         head_width=head.get("head_width", 512),
+        center=head.get("crop_center", False),
     )
     init_weights(model, "bundled", "keypose", space)
     assert check_outputs(model.policy().eval(), BUNDLED_MODEL, None)["onnx"] < 1e-4

@@ -30,6 +30,10 @@ HELP = {
     "an exported .onnx, or 'bundled' (the shipped model)",
     "joint_loss": "keypose: the head's joint loss (l1 scored 0.3-1.4 points above mse on "
     "validation in the head study, docs/teachnet.md; huber: quadratic within 0.05 rad)",
+    "head_width": "keypose: hidden units of each head MLP",
+    "crop_center": "keypose: add to the estimator's keypoints the lateral term no crop shows, "
+    "(xc/zc, yc/zc) * (z - zc), from the crop's centre; the model then takes the centre "
+    "(N, 3 mm) as a second input (docs/teachnet.md)",
     "teacher": "auto: train a single-robot teacher first (two-branch variants); a run "
     "folder: use its robot branch; '': train both branches together (the paper)",
 }
