@@ -26,7 +26,7 @@ import torch
 from shadowmap.dataset.torch_dataset import PairDataset
 from shadowmap.learning.data import joint_space_of, make_loader
 from shadowmap.learning.keypose import HALF_CUBE_MM, Keypose
-from shadowmap.learning.runs import _stored_model, init_weights
+from shadowmap.learning.runs import init_weights, stored_model
 from shadowmap.spec import BIGHAND_JOINTS
 
 
@@ -45,12 +45,13 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     ds = PairDataset(args.data, split=args.split)
-    stored = _stored_model(args.model)
+    stored = stored_model(args.model)
     model = Keypose(
         joint_space_of(ds),
         context=stored.get("head_context", True),
         members=stored.get("head_members", 1),
         head_width=stored.get("head_width", 512),
+        center=stored.get("crop_center", False),
     )
     init_weights(model, args.model, "keypose", model.space)
     model.eval()

@@ -151,7 +151,7 @@ def init_weights(
         head = model.head
         upright = model.keypoints.upright is not None
         own = (head.context, head.members, head.hidden, model.human.takes_center)
-        stored = _stored_model(path)
+        stored = stored_model(path)
         members = {1, head.members, stored.get("head_members", 1)}
         widths = {head.hidden, stored.get("head_width", 512)}
         centers = {own[3], bool(stored.get("crop_center", False))}
@@ -181,7 +181,7 @@ def init_weights(
         raise
 
 
-def _stored_model(path: str | Path) -> dict[str, Any]:
+def stored_model(path: str | Path) -> dict[str, Any]:
     """The ModelConfig fields recorded with the model at ``path`` (exports since
     2026-12-22 carry them; {} when unknown)."""
     from shadowmap.spec import BUNDLED_MODEL
