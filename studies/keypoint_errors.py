@@ -25,15 +25,15 @@ import torch
 
 from shadowmap.dataset.torch_dataset import PairDataset
 from shadowmap.learning.data import joint_space_of, make_loader
-from shadowmap.learning.keypose import HALF_CUBE_MM, Keypose
+from shadowmap.learning.keypose import HALF_CUBE_MM, Keypose, add_center_term
 from shadowmap.learning.runs import init_weights, stored_model
 from shadowmap.spec import BIGHAND_JOINTS
 
 
-def centre_term(kp_rel: np.ndarray, centers: np.ndarray) -> np.ndarray:
-    """(N, 21, 2) mm: ``(xc/zc, yc/zc) * (z - zc)`` for keypoints relative to the centre."""
-    ratio = centers[:, :2] / centers[:, 2:3]
-    return ratio[:, None, :] * kp_rel[..., 2:3]
+def with_term(kp_rel: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """Keypoints relative to the centre (mm) with the centre term added (the model's own
+    :func:`add_center_term`, which works in any unit shared by the three axes)."""
+    return add_center_term(torch.from_numpy(kp_rel), torch.from_numpy(centers)).numpy()
 
 
 def main() -> None:
@@ -63,9 +63,8 @@ def main() -> None:
             cen.append(b["human_center"].numpy())
     p, t, c = (np.concatenate(v).astype(np.float64) for v in (pred, true, cen))
     err = p - t
-    term = centre_term(t, c)
-    fixed = p.copy()
-    fixed[..., :2] += centre_term(p, c)  # the term from the predicted depth and known centre
+    term = (with_term(t, c) - t)[..., :2]
+    fixed = with_term(p, c)  # the term from the predicted depth and the known centre
     off = np.linalg.norm(c[:, :2] / c[:, 2:3], axis=1)
     a = float((err[..., :2] * term).sum() / (term * term).sum())
     print(f"{len(p)} crops of {args.data} ({args.split}), model {args.model}")

@@ -173,11 +173,16 @@ class _Chain(nn.Module):
 
     def forward(self, x: torch.Tensor, center: torch.Tensor | None = None) -> torch.Tensor:
         kp, spread, context = self.keypoints.features(x)
-        if self.takes_center:
-            if center is None:
-                raise ValueError("this model reads the crop's centre (mm) beside the crop")
-            kp = add_center_term(kp, center)
+        kp = self.centered(kp, center)
         return self.head.raw(kp, spread, context) if self.head.context else self.head.raw(kp)
+
+    def centered(self, kp: torch.Tensor, center: torch.Tensor | None) -> torch.Tensor:
+        """The keypoints the head reads: with the centre term when the chain takes it."""
+        if not self.takes_center:
+            return kp
+        if center is None:
+            raise ValueError("this model reads the crop's centre (mm) beside the crop")
+        return add_center_term(kp, center)
 
 
 #: the head's joint losses by name (choices.JOINT_LOSSES is what the CLI offers). l1
@@ -249,12 +254,7 @@ class Keypose(Family):
         context: torch.Tensor,
         center: torch.Tensor | None = None,
     ) -> dict:
-        if self.human.takes_center:  # the estimator's keypoints with the term it cannot see
-            if center is None:
-                raise ValueError(
-                    "this model reads the crop's centre: the batch has no human_center"
-                )
-            kp = add_center_term(kp, center)
+        kp = self.human.centered(kp, center)  # with the term the estimator cannot see
         extra = (spread.detach(), context.detach().float()) if self.head.context else ()
         if self.head.members == 1:
             return {"keypoints": kp, "q_human": self.head(kp.detach(), *extra)}

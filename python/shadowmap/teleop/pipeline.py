@@ -34,7 +34,7 @@ class Pipeline:
         times: dict[str, float] = {}
         mark("crop")
         t0 = time.perf_counter()
-        crop, center, raw, reason = None, None, None, ""
+        crop, uvz, raw, reason = None, None, None, ""
         depth = self.check(frame)
         # the array read once here is what the loop thread records: no user code there
         frame = replace(
@@ -49,7 +49,6 @@ class Pipeline:
                     reason = "hand lost (no hand-sized object in range)"
                 else:
                     crop, uvz = found
-                    center = self.tracker.intrinsics.back_project(uvz)
             except Exception as e:  # noqa: BLE001
                 reason = f"crop failed ({type(e).__name__}: {e})"
         t1 = time.perf_counter()
@@ -57,8 +56,8 @@ class Pipeline:
         if crop is not None:
             mark("inference")
             try:
-                if getattr(self.predictor, "takes_center", False):
-                    raw = self.predictor.predict(crop, center)
+                if getattr(self.predictor, "takes_center", False):  # mm, camera frame
+                    raw = self.predictor.predict(crop, self.tracker.intrinsics.back_project(uvz))
                 else:
                     raw = self.predictor.predict(crop)
                 self.errors = 0
