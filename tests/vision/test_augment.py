@@ -1,4 +1,5 @@
-"""Crop augmentation: rotation brings in background, keypoints follow the image."""
+"""Crop augmentation: rotation brings in background, keypoints follow the image,
+and the hand turns rigidly (a camera roll)."""
 
 from __future__ import annotations
 
@@ -9,13 +10,13 @@ from shadowmap.vision import BACKGROUND, augment
 
 def test_rotation_brings_in_background_not_blends():
     hand = np.full((100, 100), -0.5, np.float32)
-    img, _ = augment(hand, None, None, angle_deg=45.0, shift_mm=0.0, cube_z_mm=250.0)
+    img, _, _ = augment(hand, None, None, angle_deg=45.0, shift_mm=0.0, cube_z_mm=250.0)
     assert img[0, 0] == BACKGROUND and img[99, 99] == BACKGROUND and img[0, 99] == BACKGROUND
     assert img[50, 50] == -0.5
     assert set(np.unique(img)) == {-0.5, BACKGROUND}  # nearest neighbour: no mixed depths
-    shifted, _ = augment(hand, None, None, angle_deg=30.0, shift_mm=25.0, cube_z_mm=250.0)
+    shifted, _, _ = augment(hand, None, None, angle_deg=30.0, shift_mm=25.0, cube_z_mm=250.0)
     assert set(np.unique(shifted)) == {np.float32(-0.5 + 0.2), BACKGROUND}
-    far, _ = augment(np.full((100, 100), 0.9, np.float32), None, None, 0.0, 50.0, 250.0)
+    far, _, _ = augment(np.full((100, 100), 0.9, np.float32), None, None, 0.0, 50.0, 250.0)
     assert (far == BACKGROUND).all()  # pushed past the far face: background
 
 
@@ -33,10 +34,32 @@ def test_keypoints_follow_the_rotated_image():
     px = np.rint(pixels(kp, center)).astype(int)
     inside = ((px >= 2) & (px < n - 2)).all(1)
     img[px[inside, 1], px[inside, 0]] = -0.3
-    out, moved = augment(img, kp, center, angle_deg=37.0, shift_mm=10.0, cube_z_mm=cube)
+    out, moved, moved_c = augment(img, kp, center, angle_deg=37.0, shift_mm=10.0, cube_z_mm=cube)
     assert np.allclose(moved[:, 2], kp[:, 2] + 10.0, atol=1e-3)
-    new_px = pixels(moved.astype(np.float64), center)
+    assert np.allclose(moved_c[2], center[2])  # the shift keeps the crop centre
+    new_px = pixels(moved.astype(np.float64), moved_c.astype(np.float64))
     hand_v, hand_u = np.nonzero(out < 1)
     marks = np.stack([hand_u, hand_v], 1)
     for p in new_px[inside]:
         assert np.min(np.linalg.norm(marks - p, axis=1)) <= 1.0
+
+
+def test_rotation_is_a_rigid_camera_roll():
+    # An off-axis hand: turning only the offsets from a fixed centre would shear it.
+    center = np.array([150.0, -90.0, 450.0])
+    rng = np.random.default_rng(1)
+    kp = center + rng.uniform(-90, 90, (21, 3))
+    img = np.ones((64, 64), np.float32)
+    for angle in (90.0, 180.0, -131.0):
+        _, moved, moved_c = augment(img, kp, center, angle, 0.0, 250.0)
+        moved, moved_c = moved.astype(np.float64), moved_c.astype(np.float64)
+        d0 = np.linalg.norm(kp[:, None] - kp[None], axis=-1)
+        d1 = np.linalg.norm(moved[:, None] - moved[None], axis=-1)
+        assert np.abs(d1 - d0).max() < 1e-2  # bone lengths and all distances kept
+        assert np.allclose(moved[:, 2], kp[:, 2], atol=1e-3)  # a roll keeps depths
+        # the same turn about the optical axis for every point, the centre's too
+        t = np.radians(angle)
+        rot = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+        rot = rot if np.allclose(moved_c[:2], rot @ center[:2], atol=1e-2) else rot.T
+        assert np.allclose(moved_c[:2], rot @ center[:2], atol=1e-2)
+        assert np.allclose(moved[:, :2], kp[:, :2] @ rot.T, atol=1e-2)

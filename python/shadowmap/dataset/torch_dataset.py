@@ -15,8 +15,10 @@ deterministic. Augmentation (training only by default) is the paper's:
 in-plane rotation about the crop centre, with nearest-neighbour resampling
 (no depths invented across the silhouette) and the rotated-in corners set to
 the background value, and a depth shift of the hand pixels; the human
-keypoints get the same rotation and shift, so they stay consistent with the
-image. Joint angles are unchanged by either (``shadowmap.vision.augment``).
+keypoints get the same rotation and shift, and ``human_center`` the same
+rotation (a camera roll: the hand turns rigidly), so they stay consistent
+with the image. Joint angles are unchanged by either
+(``shadowmap.vision.augment``).
 """
 
 from __future__ import annotations
@@ -130,6 +132,7 @@ class PairDataset(torch.utils.data.Dataset):
         human_t, robot_t = _empty((n, 1, h, w)), _empty((n, nv, h, w))
         human, robot = human_t.numpy(), robot_t.numpy()
         hkp = self.human_kp[items].copy()
+        center = self.center[items].astype(np.float32)
         views = np.full(n, -1, np.int64)
         rng = self.rng() if self.augment or self.view == "random" else None
         for j, i in enumerate(items):
@@ -144,21 +147,15 @@ class PairDataset(torch.utils.data.Dataset):
         if self.augment:
             angles = rng.uniform(-self.rotation_deg, self.rotation_deg, n)
             shifts = rng.uniform(-self.depth_shift_mm, self.depth_shift_mm, n)
-            hkp = augment_batch(
-                human[:, 0], hkp, self.center[items], angles, shifts, self.cube_z_mm
-            )
+            hkp, center = augment_batch(human[:, 0], hkp, center, angles, shifts, self.cube_z_mm)
         return {
             "human": human_t,
             "robot": robot_t,
             "joints": torch.from_numpy(self.joints[items]),
             "human_keypoints": torch.from_numpy(hkp),
-            "human_center": torch.from_numpy(self.center[items].astype(np.float32)),
-            "human_crop_keypoints": torch.from_numpy(
-                crop_pixels(hkp, self.center[items], self.cube_xy_mm, w)
-            ),
-            "human_crop_depth": torch.from_numpy(
-                crop_depths(hkp, self.center[items], self.cube_z_mm)
-            ),
+            "human_center": torch.from_numpy(center),
+            "human_crop_keypoints": torch.from_numpy(crop_pixels(hkp, center, self.cube_xy_mm, w)),
+            "human_crop_depth": torch.from_numpy(crop_depths(hkp, center, self.cube_z_mm)),
             "robot_keypoints": torch.from_numpy(self.robot_kp[items]),
             "view": torch.from_numpy(views),
             "index": torch.from_numpy(self.slots[items].astype(np.int64)),

@@ -1,6 +1,7 @@
 """Training augmentation of normalised hand crops (the paper's): in-plane
 rotation about the crop centre and a depth shift of the hand pixels, with the
-camera-frame keypoints moved the same way so they stay consistent with the image.
+camera-frame keypoints and the crop centre moved the same way, so they stay
+consistent with the image and the rotation moves the hand rigidly.
 """
 
 from __future__ import annotations
@@ -19,18 +20,21 @@ def augment(
     angle_deg: float,
     shift_mm: float,
     cube_z_mm: float,
-) -> tuple[np.ndarray, np.ndarray | None]:
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Rotates the normalised crop ``human`` by ``angle_deg`` (counter-clockwise
     as displayed) and shifts its hand depths by ``shift_mm``.
 
     ``keypoints`` (21, 3) mm and the crop centre ``center`` (3,) mm, both in
     the camera frame, are moved the same way (see :func:`augment_batch`).
+    Returns (crop, keypoints, centre), the last two None when not given.
     """
     imgs = np.array(human, np.float32)[None]
     kp = None if keypoints is None else np.asarray(keypoints, np.float32)[None]
     c = None if center is None else np.asarray(center, np.float64)[None]
-    kp = augment_batch(imgs, kp, c, np.array([angle_deg]), np.array([shift_mm]), cube_z_mm)
-    return imgs[0], None if kp is None else kp[0]
+    moved = augment_batch(imgs, kp, c, np.array([angle_deg]), np.array([shift_mm]), cube_z_mm)
+    if moved is None:
+        return imgs[0], None, None
+    return imgs[0], moved[0][0], moved[1][0]
 
 
 def augment_batch(
@@ -40,8 +44,9 @@ def augment_batch(
     angles_deg: np.ndarray,
     shifts_mm: np.ndarray,
     cube_z_mm: float,
-) -> np.ndarray | None:
-    """In place on ``images`` (n, H, W); returns the moved keypoints (n, 21, 3).
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """In place on ``images`` (n, H, W); returns the moved keypoints (n, 21, 3) float32
+    and crop centres (n, 3) float32 (None without keypoints or centres).
 
     Nearest-neighbour rotation about the crop centre (no depths invented
     across the silhouette), rotated-in corners set to background, then the
@@ -50,6 +55,16 @@ def augment_batch(
     ``(x/z - xc/zc, y/z - yc/zc)`` on both axes, so rotating those ratios
     moves the keypoints exactly with the image; the shift adds to z at fixed
     pixel.
+
+    The rotation is a roll of the camera about its optical axis: every view
+    ratio ``x/z`` turns, the crop centre's too, so the hand turns rigidly and
+    its joint labels stay true. Turning only the offsets from a fixed centre
+    (as until 2026-12-23) shows the same image but shears an off-axis hand:
+    ``x - xc`` gains ``(I - R) (xc/zc) (z - zc)``, up to about 25 mm at 180
+    degrees for a crop 0.33 off the axis (docs/teachnet.md, "Rigid
+    augmentation"). The depth shift keeps the centre (it stands for the
+    tracker's depth error) and scales the hand laterally by ``(z + dz) / z``,
+    at most 4 % for 20 mm at 500 mm.
     """
     n, h, w = images.shape
     mats = np.empty((n, 2, 3))
@@ -72,8 +87,12 @@ def augment_batch(
     kp = np.asarray(keypoints, np.float64)
     c = np.asarray(centers, np.float64)
     z = kp[..., 2:3]
-    ratio = view_ratios(kp, c)
-    rotated = np.einsum("nij,nkj->nki", mats[:, :, :2], ratio)
+    rot = mats[:, :, :2]
+    # the ratios and the centre's direction turn together: a camera roll
+    center_dir = np.einsum("nij,nj->ni", rot, c[:, :2] / c[:, 2:3])
+    rotated = np.einsum("nij,nkj->nki", rot, view_ratios(kp, c))
     dz = np.asarray(shifts_mm, np.float64)[:, None, None]
-    xy = (rotated + (c[:, :2] / c[:, 2:3])[:, None, :]) * (z + dz)
-    return np.concatenate([xy, z + dz], axis=-1).astype(np.float32)
+    xy = (rotated + center_dir[:, None, :]) * (z + dz)
+    moved_kp = np.concatenate([xy, z + dz], axis=-1).astype(np.float32)
+    moved_c = np.concatenate([center_dir * c[:, 2:3], c[:, 2:3]], axis=-1).astype(np.float32)
+    return moved_kp, moved_c
