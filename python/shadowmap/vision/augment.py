@@ -60,11 +60,12 @@ def augment_batch(
     ratio ``x/z`` turns, the crop centre's too, so the hand turns rigidly and
     its joint labels stay true. Turning only the offsets from a fixed centre
     (as until 2026-12-23) shows the same image but shears an off-axis hand:
-    ``x - xc`` gains ``(I - R) (xc/zc) (z - zc)``, up to about 25 mm at 180
-    degrees for a crop 0.33 off the axis (docs/teachnet.md, "Rigid
-    augmentation"). The depth shift keeps the centre (it stands for the
-    tracker's depth error) and scales the hand laterally by ``(z + dz) / z``,
-    at most 4 % for 20 mm at 500 mm.
+    ``x - xc`` gains ``(I - R) (xc/zc) (z - zc)``, a median 9 mm per point
+    at 90 degrees and 47 mm for a hand's farthest point at 180
+    (studies/augment_shear.py; docs/teachnet.md, "Rigid augmentation").
+    The depth shift keeps the centre (it stands for the tracker's depth
+    error) and scales the hand laterally by ``(z + dz) / z``, at most 4 %
+    for 20 mm at 500 mm.
     """
     n, h, w = images.shape
     mats = np.empty((n, 2, 3))
