@@ -125,3 +125,26 @@ def test_missing_chunk_is_an_error_not_nan(tmp_path, array, key, chunk):
     if array == "robot":
         with pytest.raises(StoreError, match=r"array 'robot', chunk 1: .* is missing"):
             ImageReader(PairStore.open(out), "robot").read(150)
+
+
+def test_rotation_augmentation_turns_the_hand_rigidly(store):
+    # the batch's keypoints and centre turn together (a camera roll): the hand keeps
+    # its shape and its depths, and the centre keeps its depth and distance off the axis
+    plain = PairDataset(store, "train", augment=False)
+    turned = PairDataset(store, "train", augment=True, depth_shift_mm=0.0)
+    # the stand-in's crops sit on the optical axis, where no turn shears: move them off it
+    for d in (plain, turned):
+        d.human_kp = d.human_kp + np.float32([150.0, -90.0, 0.0])
+        d.center = d.center + np.float32([150.0, -90.0, 0.0])
+    torch.manual_seed(3)
+    items = list(range(8))
+    a, b = plain[items], turned[items]
+    ka, kb = a["human_keypoints"].double(), b["human_keypoints"].double()
+    ca, cb = a["human_center"].double(), b["human_center"].double()
+    assert torch.allclose(torch.cdist(ka, ka), torch.cdist(kb, kb), atol=0.05)
+    assert torch.allclose(kb[..., 2], ka[..., 2], atol=1e-3)
+    assert torch.allclose(cb[:, 2], ca[:, 2]) and not torch.allclose(cb, ca)
+    assert torch.allclose(cb[:, :2].norm(dim=1), ca[:, :2].norm(dim=1), atol=1e-2)
+    # the hand relative to its centre: the same turn about the optical axis as the centre
+    rel_a, rel_b = (ka - ca[:, None])[..., :2], (kb - cb[:, None])[..., :2]
+    assert torch.allclose(rel_a.norm(dim=-1), rel_b.norm(dim=-1), atol=0.05)
