@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 
+import cv2
 import numpy as np
 
 from shadowmap.dataset.torch_dataset import PairDataset
@@ -50,9 +51,8 @@ def main() -> None:
     for deg in (45.0, 90.0, 180.0):
         angles = np.full(len(idx), deg)
         rigid, rigid_c = augment_batch(blank.copy(), kp, c, angles, np.zeros(len(idx)), 250.0)
-        # the library's turn matrix, so both turns go the same way
-        t = np.radians(deg)
-        rot = np.array([[np.cos(t), np.sin(t)], [-np.sin(t), np.cos(t)]])
+        # the same turn matrix as augment_batch (OpenCV's), so both turns go the same way
+        rot = cv2.getRotationMatrix2D((0.0, 0.0), deg, 1.0)[:, :2]
         if not np.allclose(rigid_c[:, :2], c[:, :2] @ rot.T, atol=1e-2):
             raise RuntimeError("the turn's direction differs from augment_batch's")
         sheared = fixed_centre_turn(kp, c, rot)
