@@ -30,6 +30,7 @@ VERBS = (
     "train",
     "evaluate",
     "study",
+    "average",
     "export",
     "teleop",
 )

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 # Public name -> submodule. Loaded on first use (PEP 562): most submodules import
 # torch, and ``shadowmap.learning.config`` / ``.choices`` (what the CLI reads) do not.
 _LAZY = {
+    "average_runs": "average",
     "Family": "family",
     "ModelConfig": "config",
     "open_split": "data",
@@ -46,6 +47,7 @@ _LAZY = {
 }
 
 if TYPE_CHECKING:
+    from .average import average_runs
     from .choices import ALL_VARIANTS, HANDIK, VARIANTS
     from .config import ModelConfig, TrainConfig
     from .data import open_split
@@ -92,6 +94,7 @@ __all__ = [
     "TeachNet",
     "TrainConfig",
     "Trainer",
+    "average_runs",
     "branch_config",
     "compare",
     "evaluate_datasets",
