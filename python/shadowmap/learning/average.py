@@ -19,19 +19,18 @@ from typing import Any
 
 import torch
 
-from .runs import BEST, DONE_FILE, LAST, load_checkpoint, save_atomic, write_config
+from .runs import (
+    BEST,
+    DONE_FILE,
+    LAST,
+    checkpoint_file,
+    load_run_checkpoint,
+    save_atomic,
+    write_config,
+)
 
 #: What must match between the runs for their weights to mean the same thing.
 _SAME = ("joint_space", "branch")
-
-
-def _checkpoint_file(path: Path, which: str) -> Path:
-    if path.is_file():
-        return path
-    for name in (which, LAST):
-        if (path / name).is_file():
-            return path / name
-    raise FileNotFoundError(f"{path} is not a training run (no {which} or {LAST})")
 
 
 def average_runs(
@@ -56,13 +55,10 @@ def average_runs(
     out = Path(out)
     if (out / BEST).exists() or (out / LAST).exists():
         raise ValueError(f"{out} already holds a run: give a new --out")
-    files = [_checkpoint_file(Path(r), which) for r in runs]
-    cks = [load_checkpoint(f) for f in files]
+    files = [checkpoint_file(r, which) for r in runs]
+    cks = [load_run_checkpoint(f) for f in files]
     first = cks[0]
     for f, ck in zip(files[1:], cks[1:], strict=True):
-        for key in ("config", "model", *_SAME):
-            if key not in ck or key not in first:
-                raise ValueError(f"{f} lacks {key!r}: not a shadowmap training checkpoint")
         if ck["config"].get("variant") != first["config"].get("variant"):
             raise ValueError(
                 f"{f}: a {ck['config'].get('variant')} run, {files[0]} a "
@@ -81,8 +77,8 @@ def average_runs(
         if any(t.shape != t0.shape for t in ts):
             raise ValueError(f"weight {name!r} has shapes {[tuple(t.shape) for t in ts]}")
         if t0.is_floating_point():
-            acc = sum(wi * t.double() for wi, t in zip(w, ts, strict=True))
-            model[name] = torch.as_tensor(acc).to(t0.dtype)
+            acc = torch.stack([wi * t.double() for wi, t in zip(w, ts, strict=True)]).sum(0)
+            model[name] = acc.to(t0.dtype)
         else:  # counters (BatchNorm's num_batches_tracked)
             model[name] = t0.clone()
     sources = [str(f) for f in files]

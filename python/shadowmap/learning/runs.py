@@ -103,20 +103,34 @@ class Run:
         return self.config.get("name") or self.path.name
 
 
-def load_run(path: str | Path, which: str = BEST) -> Run:
-    """A trained run (its best checkpoint, else its last) as an eval-mode model on the CPU."""
+def checkpoint_file(path: str | Path, which: str = BEST) -> Path:
+    """The checkpoint a run path names: a .pt file itself, or a run folder's ``which``
+    checkpoint, else its last."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no training run at {path}")
-    ckpt_path = path / which if (path / which).is_file() else path / LAST
-    if path.is_dir() and not ckpt_path.is_file():
-        raise FileNotFoundError(f"{path} is not a training run (no {which} or {LAST})")
     if path.is_file():
-        path, ckpt_path = path.parent, path
+        return path
+    ckpt_path = path / which if (path / which).is_file() else path / LAST
+    if not ckpt_path.is_file():
+        raise FileNotFoundError(f"{path} is not a training run (no {which} or {LAST})")
+    return ckpt_path
+
+
+def load_run_checkpoint(ckpt_path: Path) -> dict[str, Any]:
+    """A checkpoint with what rebuilding its model needs (config, joint space, branch)."""
     ck = load_checkpoint(ckpt_path)
     for key in ("config", "joint_space", "branch", "model"):
         if key not in ck:
             raise ValueError(f"{ckpt_path} lacks {key!r}: not a shadowmap training checkpoint")
+    return ck
+
+
+def load_run(path: str | Path, which: str = BEST) -> Run:
+    """A trained run (its best checkpoint, else its last) as an eval-mode model on the CPU."""
+    ckpt_path = checkpoint_file(path, which)
+    path = ckpt_path.parent
+    ck = load_run_checkpoint(ckpt_path)
     space = JointSpace.from_dict(ck["joint_space"])
     cfg = BranchConfig(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in ck["branch"].items()}
