@@ -11,7 +11,7 @@ from shadowmap.learning.evaluate import predict
 from shadowmap.learning.export import export_run
 from shadowmap.learning.fake import FakePairs
 from shadowmap.learning.joint_head import JointHead, palm_frame
-from shadowmap.learning.keypose import JOINT_LOSS, GroupNorm, Keypose
+from shadowmap.learning.keypose import JOINT_LOSS, GroupNorm, Keypose, worst_joint_l1
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.train import TrainConfig, train
 from tests.support.learning import toy_space
@@ -107,6 +107,7 @@ def test_the_joint_loss_is_the_one_configured(tmp_path):
         ("mse", F.mse_loss),
         ("l1", F.l1_loss),
         ("huber", lambda q, t: F.smooth_l1_loss(q, t, beta=0.05)),
+        ("l1-worst", lambda q, t: F.l1_loss(q, t) + 0.25 * (q - t).abs().amax(-1).mean()),
     ):
         torch.manual_seed(0)
         m = Keypose(ds.joint_space, joint_loss=name)
@@ -119,6 +120,14 @@ def test_the_joint_loss_is_the_one_configured(tmp_path):
         Keypose(ds.joint_space, joint_loss="huber").joint_loss(*q),
         torch.tensor((0.5 * 0.02**2 / 0.05 + (0.3 - 0.025)) / 2),
     )
+    # l1-worst: the mean error plus each frame's largest one, averaged over frames
+    q = torch.tensor([[0.0, 0.0], [0.0, 0.0]]), torch.tensor([[0.1, -0.3], [0.2, 0.0]])
+    want = 0.6 / 4 + 0.25 * (0.3 + 0.2) / 2  # WORST_WEIGHT 0.25
+    assert torch.allclose(JOINT_LOSS["l1-worst"](*q), torch.tensor(want))
+    assert torch.allclose(worst_joint_l1(*q, weight=0.0), F.l1_loss(*q))
+    pred = torch.zeros(2, 2, requires_grad=True)  # the worst joint of a frame gets the extra pull
+    worst_joint_l1(pred, q[1], weight=1.0).backward()
+    assert torch.allclose(pred.grad, torch.tensor([[-0.25, 0.75], [-0.75, 0.0]]))
     assert set(JOINT_LOSS) == set(JOINT_LOSSES)  # what the CLI offers is what trains
     with pytest.raises(ValueError, match="joint_loss must be one of"):
         Keypose(ds.joint_space, joint_loss="cauchy")

@@ -29,7 +29,8 @@ HELP = {
     "init": "a run folder (or checkpoint) of the same variant to start from (fine-tuning), "
     "an exported .onnx, or 'bundled' (the shipped model)",
     "joint_loss": "keypose: the head's joint loss (l1 scored 0.3-1.4 points above mse on "
-    "validation in the head study, docs/teachnet.md; huber: quadratic within 0.05 rad)",
+    "validation in the head study, docs/teachnet.md; huber: quadratic within 0.05 rad; "
+    "l1-worst: l1 plus each frame's largest joint error)",
     "head_width": "keypose: hidden units of each head MLP",
     "crop_center": "keypose: add to the estimator's keypoints the lateral term no crop shows, "
     "(xc/zc, yc/zc) * (z - zc), from the crop's centre; the model then takes the centre "

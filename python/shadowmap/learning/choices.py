@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 BOUND_MODES = ("sigmoid", "clamp")  # models.Bounded
-JOINT_LOSSES = ("mse", "l1", "huber")  # keypose's joint loss (learning/keypose.py)
+JOINT_LOSSES = ("mse", "l1", "huber", "l1-worst")  # keypose's joint loss (learning/keypose.py)
 ONNX_WEIGHTS = ("float32", "int8")  # export --weights (learning/quantize.py)
 
 

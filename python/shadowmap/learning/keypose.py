@@ -185,6 +185,21 @@ class _Chain(nn.Module):
         return add_center_term(kp, center)
 
 
+#: the worst joint's weight in ``l1-worst``: of 0.25, 0.5, 1 and 2 the best under 0.2 rad
+#: on validation, a higher weight trading mean error for little (studies/worst_joint.py)
+WORST_WEIGHT = 0.25
+
+
+def worst_joint_l1(
+    pred: torch.Tensor, target: torch.Tensor, weight: float = WORST_WEIGHT
+) -> torch.Tensor:
+    """l1 plus ``weight`` times each frame's largest joint error (its mean over frames):
+    the paper's metric counts a frame only when every joint is close, so the worst
+    joint of a frame weighs beside the mean (docs/teachnet.md, "The worst joint")."""
+    err = (pred.float() - target.float()).abs()
+    return err.mean() + weight * err.amax(-1).mean()
+
+
 #: the head's joint losses by name (choices.JOINT_LOSSES is what the CLI offers). l1
 #: scored 0.3-1.4 points above mse under every threshold on validation; huber is
 #: quadratic within 0.05 rad, l1 beyond
@@ -192,6 +207,7 @@ JOINT_LOSS = {
     "mse": F.mse_loss,
     "l1": F.l1_loss,
     "huber": partial(F.smooth_l1_loss, beta=0.05),
+    "l1-worst": worst_joint_l1,
 }
 
 
