@@ -12,7 +12,7 @@ training split and once over validation (``Keypose.cache``, what ``train
 l1, the control) trains from ``--init``'s head with the same seed and
 schedule. Each is a run folder (``OUT/w<weight>``) that ``shadowmap export``
 and ``evaluate`` read; its ``study.json`` records the weight (its config
-says ``l1-worst``, which rebuilds with the library's ``WORST_WEIGHT``).
+says ``l1-worst``, which rebuilds with the library's ``choices.WORST_WEIGHT``).
 Results: docs/teachnet.md, "The worst joint".
 """
 

@@ -32,6 +32,7 @@ from torch.utils.data import Dataset
 
 from shadowmap.vision import DEFAULT_CROP
 
+from .choices import WORST_WEIGHT
 from .family import Batch, Family
 from .joint_head import KEYPOINTS, JointHead
 from .joints import JointSpace
@@ -183,11 +184,6 @@ class _Chain(nn.Module):
         if center is None:
             raise ValueError("this model reads the crop's centre (mm) beside the crop")
         return add_center_term(kp, center)
-
-
-#: the worst joint's weight in ``l1-worst``: of 0.25, 0.5, 1 and 2 the best under 0.2 rad
-#: on validation, a higher weight trading mean error for little (studies/worst_joint.py)
-WORST_WEIGHT = 0.25
 
 
 def worst_joint_l1(
