@@ -22,7 +22,8 @@ from typing import NamedTuple
 from shadowmap.learning.choices import WORST_WEIGHT  # torch-free, like --help
 
 HELP = {
-    "data": "dataset folder from `shadowmap build-dataset`, or fake:N for a synthetic smoke set",
+    "data": "dataset folder from `shadowmap build-dataset`, or fake:N for a synthetic smoke set; "
+    "several joined by commas (A,B) train as one set, their val splits as one",
     "out": "run folder (config.json, log.csv, last.pt, best.pt)",
     "variant": "single-human, single-robot, hard-early, hard-late, soft-early, soft-late, handik",
     "model": "branch size: light (real-time CPU) or faithful (the released network)",

@@ -7,6 +7,7 @@ same in crop pixels (u, v), `human_crop_depth` (21,) their depths in the
 crop's encoding, `robot_keypoints` (20, 3) m palm.
 A dataset also tells the joint mapping: `active_joints` (names) and
 `fixed_joints` (name -> value for the others).
+Several folders joined by commas (`--data A,B`) train as one set (:class:`Joined`).
 """
 
 from __future__ import annotations
@@ -24,14 +25,29 @@ from shadowmap.hand import JOINT_NAMES
 from .joints import JointSpace
 
 FAKE_PREFIX = "fake:"
+JOIN = ","  # --data A,B: the splits of several folders as one
+
+
+def data_parts(data: str) -> list[str]:
+    """The folders (or fake:N sets) that `data` names: one, or several joined by commas."""
+    parts = [p.strip() for p in data.split(JOIN)] if JOIN in data else [data]
+    if any(not p for p in parts):
+        raise ValueError(f"--data {data!r}: an empty name between commas")
+    if len(set(parts)) != len(parts):
+        raise ValueError(f"--data {data!r}: a folder named twice")
+    return parts
 
 
 def open_split(data: str, split: str, train: bool, hand: Any = None) -> Dataset:
-    """A split of `data`: a `shadowmap build-dataset` folder, or `fake:N` for the fake set.
+    """A split of `data`: a `shadowmap build-dataset` folder, or `fake:N` for the fake set;
+    several joined by commas give one :class:`Joined` set.
 
     `train` turns on augmentation and random robot views; evaluation gets the
     dataset's fixed, documented view so metrics are deterministic.
     """
+    parts = data_parts(data)
+    if len(parts) > 1:
+        return Joined([open_split(p, split, train, hand) for p in parts], parts, hand)
     if data.startswith(FAKE_PREFIX):
         try:
             n = int(data[len(FAKE_PREFIX) :])
@@ -52,7 +68,12 @@ def open_split(data: str, split: str, train: bool, hand: Any = None) -> Dataset:
 
 
 def check_data(data: str) -> None:
-    """`data` names a dataset folder (or fake:N); the message says what it is instead."""
+    """`data` names dataset folders (or fake:N); the message says what one is instead."""
+    parts = data_parts(data)
+    if len(parts) > 1:
+        for p in parts:
+            check_data(p)
+        return
     if data.startswith(FAKE_PREFIX):
         return
     from shadowmap.dataset.store import MANIFEST, PairStore
@@ -66,6 +87,63 @@ def check_data(data: str) -> None:
         hint = f"; did you mean its parent, {path.parent}?" if parent else ""
         raise FileNotFoundError(f"--data {data} is not a dataset folder (no {MANIFEST}){hint}")
     PairStore.open(path)  # a foreign or corrupted store says so (StoreError)
+
+
+class Joined(Dataset):
+    """The same split of several datasets as one: items of the first, then the second, ...
+
+    All must map the same joints (one :class:`JointSpace`); a batch (a list of
+    indices) is read part by part and concatenated in the order asked. Subject
+    ids are per folder, so a joined set has none (evaluate folders one by one).
+    """
+
+    def __init__(self, parts: Sequence[Dataset], names: Sequence[str], hand: Any = None) -> None:
+        if len(parts) < 2 or len(parts) != len(names):
+            raise ValueError("Joined: two or more datasets, each with its name")
+        spaces = [joint_space_of(p, hand) for p in parts]
+        for name, space in zip(names[1:], spaces[1:], strict=True):
+            if space != spaces[0]:
+                raise ValueError(
+                    f"--data: {name} maps other joints than {names[0]} "
+                    f"(active {[space.names[i] for i in space.active]} against "
+                    f"{[spaces[0].names[i] for i in spaces[0].active]}); "
+                    "join only folders built with the same retargeting options"
+                )
+        self.parts, self.names, self.joint_space = list(parts), list(names), spaces[0]
+        self.batched = all(batched(p) for p in parts)
+        self.starts = np.cumsum([0] + [len(p) for p in parts])
+
+    def __len__(self) -> int:
+        return int(self.starts[-1])
+
+    def _locate(self, i: int) -> tuple[int, int]:
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"index {i} out of range for {len(self)} pairs")
+        i = int(i) % len(self)
+        k = int(np.searchsorted(self.starts, i, side="right")) - 1
+        return k, i - int(self.starts[k])
+
+    def __getitem__(self, i):
+        if isinstance(i, (int, np.integer)):
+            k, j = self._locate(i)
+            return self.parts[k][j]
+        where = [self._locate(j) for j in i]
+        ks = np.array([k for k, _ in where], dtype=np.intp)
+        rows: dict[str, list[torch.Tensor]] = {}
+        for k in sorted(set(ks.tolist())):
+            items = [j for kk, j in where if kk == k]
+            part = (
+                self.parts[k][items]
+                if batched(self.parts[k])
+                else {
+                    key: torch.stack([self.parts[k][j][key] for j in items])
+                    for key in self.parts[k][items[0]]
+                }
+            )
+            for key, v in part.items():
+                rows.setdefault(key, []).append(v)
+        order = torch.from_numpy(np.argsort(np.argsort(ks, kind="stable"), kind="stable"))
+        return {key: torch.cat(v)[order] for key, v in rows.items()}
 
 
 def joint_space_of(ds: Dataset, hand: Any = None) -> JointSpace:
