@@ -109,7 +109,7 @@ class Joined(Dataset):
                     f"{[spaces[0].names[i] for i in spaces[0].active]}); "
                     "join only folders built with the same retargeting options"
                 )
-        self.parts, self.names, self.joint_space = list(parts), list(names), spaces[0]
+        self.parts, self.joint_space = list(parts), spaces[0]
         self.batched = all(batched(p) for p in parts)
         self.starts = np.cumsum([0] + [len(p) for p in parts])
 
@@ -132,14 +132,11 @@ class Joined(Dataset):
         rows: dict[str, list[torch.Tensor]] = {}
         for k in sorted(set(ks.tolist())):
             items = [j for kk, j in where if kk == k]
-            part = (
-                self.parts[k][items]
-                if batched(self.parts[k])
-                else {
-                    key: torch.stack([self.parts[k][j][key] for j in items])
-                    for key in self.parts[k][items[0]]
-                }
-            )
+            if batched(self.parts[k]):
+                part = self.parts[k][items]
+            else:  # each item read once, then stacked key by key
+                got = [self.parts[k][j] for j in items]
+                part = {key: torch.stack([g[key] for g in got]) for key in got[0]}
             for key, v in part.items():
                 rows.setdefault(key, []).append(v)
         order = torch.from_numpy(np.argsort(np.argsort(ks, kind="stable"), kind="stable"))
