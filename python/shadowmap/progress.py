@@ -1,34 +1,74 @@
-"""Progress bars: tqdm on a terminal, nothing when stderr is piped or a log file.
+"""Progress: a tqdm bar on a terminal, a plain line a minute in a log file.
 
 tqdm redraws its bar with carriage returns, which a log file keeps as one
-long line per update; every shadowmap progress bar goes through `progress_bar`,
-so ``command 2> log.txt`` and ``| tee`` logs hold only the messages.
-``SHADOWMAP_PROGRESS=1`` forces bars on (``0`` off) wherever stderr goes.
+long line per update. Every shadowmap progress bar goes through
+`progress_bar`, so when stderr is piped or a file (``command 2> log.txt``,
+``| tee``) a job that runs past `LOG_INTERVAL_S` writes one plain line per
+interval instead (count, share, elapsed, time left, rate) and a shorter one
+writes nothing. ``SHADOWMAP_PROGRESS=1`` forces bars on, ``0`` turns both off.
 """
 
 from __future__ import annotations
 
 import os
 import sys
-from typing import Any
+from typing import Any, TextIO
+
+#: seconds between progress lines in a log, and the least a job runs before its first
+LOG_INTERVAL_S = 60.0
+_LOG_FORMAT = (
+    "{desc}: {n_fmt}/{total_fmt} ({percentage:.0f} %), {elapsed} elapsed, {remaining} left, "
+    "{rate_fmt}{postfix}"
+)
+
+
+def _forced() -> str:
+    return os.environ.get("SHADOWMAP_PROGRESS", "")
 
 
 def show_progress() -> bool:
     """Whether progress bars are drawn: stderr is a terminal, unless SHADOWMAP_PROGRESS says."""
-    forced = os.environ.get("SHADOWMAP_PROGRESS", "")
-    if forced in ("0", "1"):
-        return forced == "1"
+    if _forced() in ("0", "1"):
+        return _forced() == "1"
     try:
         return sys.stderr.isatty()
     except (AttributeError, ValueError):  # replaced or closed stderr
         return False
 
 
+class _Lines:
+    """A file for tqdm that turns each redraw into one plain line (no carriage returns)."""
+
+    def __init__(self, target: TextIO) -> None:
+        self.target = target
+        self.encoding = getattr(target, "encoding", None) or "utf-8"
+
+    def write(self, s: str) -> None:
+        line = s.replace("\r", "").rstrip()
+        if line:
+            self.target.write(line + "\n")
+            self.flush()
+
+    def flush(self) -> None:
+        getattr(self.target, "flush", lambda: None)()
+
+
 def progress_bar(*, disable: bool = False, **kwargs: Any):
-    """A ``tqdm`` bar (same arguments), disabled when `show_progress` is false."""
+    """A ``tqdm`` bar (same arguments): drawn on a terminal (`show_progress`), else plain
+    log lines every `LOG_INTERVAL_S` seconds, unless ``disable`` or SHADOWMAP_PROGRESS=0."""
     from tqdm import tqdm
 
-    return tqdm(disable=disable or not show_progress(), **kwargs)
+    if disable or show_progress() or _forced() == "0":
+        return tqdm(disable=disable or not show_progress(), **kwargs)
+    target = kwargs.pop("file", None) or sys.stderr
+    return tqdm(
+        file=_Lines(target),
+        mininterval=LOG_INTERVAL_S,
+        delay=LOG_INTERVAL_S,
+        bar_format=_LOG_FORMAT if kwargs.get("total") else None,
+        ascii=True,
+        **kwargs,
+    )
 
 
 def write(message: str) -> None:

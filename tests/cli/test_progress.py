@@ -1,4 +1,5 @@
-"""Progress bars draw on a terminal only: piped or logged stderr gets no carriage returns."""
+"""Progress bars draw on a terminal only; piped or logged stderr gets plain lines, once a
+minute and only for long jobs, never carriage returns."""
 
 from __future__ import annotations
 
@@ -22,6 +23,29 @@ def test_piped_stderr_has_no_bar(monkeypatch):
         for _ in range(3):
             bar.update(1)
     assert "\r" not in err.getvalue()
+    assert err.getvalue() == ""  # shorter than a minute: nothing
+
+
+def test_a_long_job_logs_plain_lines(monkeypatch):
+    """Past the interval a logged job writes whole lines with its count, rate and time left."""
+    from shadowmap import progress
+
+    monkeypatch.delenv("SHADOWMAP_PROGRESS", raising=False)
+    monkeypatch.setattr(progress, "LOG_INTERVAL_S", 0.0)
+    err = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    with progress_bar(total=4, desc="build", unit="pair") as bar:
+        bar.set_postfix(rejects=2, refresh=False)
+        for _ in range(4):
+            bar.update(1)
+    lines = err.getvalue().splitlines()
+    assert "\r" not in err.getvalue() and lines
+    assert lines[-1].startswith("build: 4/4 (100 %)")
+    assert "pair/s" in lines[-1] and "left" in lines[-1] and "rejects=2" in lines[-1]
+    monkeypatch.setenv("SHADOWMAP_PROGRESS", "0")
+    err.truncate(0), err.seek(0)
+    with progress_bar(total=4) as bar:
+        bar.update(4)
     assert err.getvalue() == ""
 
 

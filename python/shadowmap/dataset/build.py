@@ -191,7 +191,7 @@ class _Progress:
         self.rejects = sum(sum(m["rejects"].values()) for m in done.values())
         already = sum(len(store.slots(k)) for k in done)
         self.bar = progress_bar(total=store.n_slots, initial=already, unit="pair", desc="build")
-        self.bar.set_postfix(rejects=self.rejects)
+        self.bar.set_postfix(rejects=self.rejects, refresh=False)
 
     def advance(self, summary: dict[str, Any]) -> None:
         self.rejects += sum(summary["rejects"].values())
