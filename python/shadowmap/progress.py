@@ -37,15 +37,19 @@ def show_progress() -> bool:
 
 
 class _Lines:
-    """A file for tqdm that turns each redraw into one plain line (no carriage returns)."""
+    """A file for tqdm that turns each redraw into one plain line (no carriage returns),
+    skipping a redraw at the count already written (the one ``close`` makes)."""
 
     def __init__(self, target: TextIO) -> None:
         self.target = target
         self.encoding = getattr(target, "encoding", None) or "utf-8"
+        self.last = ""
 
     def write(self, s: str) -> None:
         line = s.replace("\r", "").rstrip()
-        if line:
+        count = line.split(",")[0]
+        if line and count != self.last:
+            self.last = count
             self.target.write(line + "\n")
             self.flush()
 
@@ -64,6 +68,7 @@ def progress_bar(*, disable: bool = False, **kwargs: Any):
     return tqdm(
         file=_Lines(target),
         mininterval=LOG_INTERVAL_S,
+        maxinterval=LOG_INTERVAL_S,  # tqdm's monitor redraws a bar idle for maxinterval
         delay=LOG_INTERVAL_S,
         bar_format=_LOG_FORMAT if kwargs.get("total") else None,
         ascii=True,

@@ -41,6 +41,7 @@ def test_a_long_job_logs_plain_lines(monkeypatch):
     lines = err.getvalue().splitlines()
     assert "\r" not in err.getvalue() and lines
     assert lines[-1].startswith("build: 4/4 (100 %)")
+    assert len({line.split(",")[0] for line in lines}) == len(lines)  # no count twice
     assert "pair/s" in lines[-1] and "left" in lines[-1] and "rejects=2" in lines[-1]
     monkeypatch.setenv("SHADOWMAP_PROGRESS", "0")
     err.truncate(0), err.seek(0)
