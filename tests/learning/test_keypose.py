@@ -510,3 +510,22 @@ def test_a_model_that_reads_the_crop_centre_trains_exports_and_deploys(keypose_r
         assert torch.equal(x, y)
     with pytest.raises(ValueError, match="only keypose reads the crop's centre"):
         TrainConfig.of(data="d", out="o", variant="hard-late", crop_center=True).validate()
+
+
+def test_the_bundled_models_record_matches_its_commands():
+    """keypose.json: one entry per training command in every per-stage list, each the
+    command's own --data and --epochs, and every folder trained on among its sets."""
+    import json
+    import re
+
+    from shadowmap.spec import BUNDLED_MODEL
+
+    record = json.loads(BUNDLED_MODEL.with_name("keypose.json").read_text())
+    runs = [c for c in record["made_by"] if c.startswith("shadowmap train ")]
+    training = record["training"]
+    assert [re.search(r"--data (\S+)", c).group(1) for c in runs] == training["data"]
+    assert [int(re.search(r"--epochs (\d+)", c).group(1)) for c in runs] == training["epochs"]
+    assert len(training["minutes_2_cores"]) == len(training["best_epoch"]) == len(runs)
+    assert all(b < e for b, e in zip(training["best_epoch"], training["epochs"], strict=True))
+    folders = {f for d in training["data"] for f in d.split(",")}
+    assert folders <= set(training["sets"])
