@@ -47,7 +47,7 @@ class _Lines:
 
     def write(self, s: str) -> None:
         line = s.replace("\r", "").rstrip()
-        count = line.split(",")[0]
+        count = line.partition(" %), ")[0]  # "desc: n/total (p" (a desc may hold commas)
         if line and count != self.last:
             self.last = count
             self.target.write(line + "\n")

@@ -34,14 +34,16 @@ def test_a_long_job_logs_plain_lines(monkeypatch):
     monkeypatch.setattr(progress, "LOG_INTERVAL_S", 0.0)
     err = io.StringIO()
     monkeypatch.setattr(sys, "stderr", err)
-    with progress_bar(total=4, desc="build", unit="pair") as bar:
+    with progress_bar(total=4, desc="build, 1 pass", unit="pair") as bar:
         bar.set_postfix(rejects=2, refresh=False)
         for _ in range(4):
             bar.update(1)
     lines = err.getvalue().splitlines()
     assert "\r" not in err.getvalue() and lines
-    assert lines[-1].startswith("build: 4/4 (100 %)")
-    assert len({line.split(",")[0] for line in lines}) == len(lines)  # no count twice
+    assert lines[-1].startswith("build, 1 pass: 4/4 (100 %)")
+    assert [line.split(": ")[1].split(" ")[0] for line in lines] == [
+        f"{i}/4" for i in range(5)
+    ]  # each count once
     assert "pair/s" in lines[-1] and "left" in lines[-1] and "rejects=2" in lines[-1]
     monkeypatch.setenv("SHADOWMAP_PROGRESS", "0")
     err.truncate(0), err.seek(0)
