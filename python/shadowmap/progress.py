@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from typing import Any, TextIO
 
 #: seconds between progress lines in a log, and the least a job runs before its first
@@ -37,21 +38,29 @@ def show_progress() -> bool:
 
 
 class _Lines:
-    """A file for tqdm that turns each redraw into one plain line (no carriage returns),
-    skipping a redraw at the count already written (the one ``close`` makes)."""
+    """A file for tqdm that turns redraws into plain lines (no carriage returns): one per
+    `LOG_INTERVAL_S` at most, counted from the bar's start, so redraws that bypass
+    tqdm's own intervals (``set_postfix`` at every step) are dropped; a long job's last
+    line (100 %) is kept, and no count is written twice (``close`` redraws it)."""
 
     def __init__(self, target: TextIO) -> None:
         self.target = target
         self.encoding = getattr(target, "encoding", None) or "utf-8"
-        self.last = ""
+        self.last, self.wrote_at = "", time.monotonic()
+        self.wrote = False
 
     def write(self, s: str) -> None:
         line = s.replace("\r", "").rstrip()
         count = line.partition(" %), ")[0]  # "desc: n/total (p" (a desc may hold commas)
-        if line and count != self.last:
-            self.last = count
-            self.target.write(line + "\n")
-            self.flush()
+        if not line or count == self.last:
+            return
+        now = time.monotonic()
+        done = self.wrote and count.endswith("(100")
+        if now - self.wrote_at < LOG_INTERVAL_S and not done:
+            return
+        self.last, self.wrote_at, self.wrote = count, now, True
+        self.target.write(line + "\n")
+        self.flush()
 
     def flush(self) -> None:
         getattr(self.target, "flush", lambda: None)()

@@ -45,8 +45,14 @@ def test_a_long_job_logs_plain_lines(monkeypatch):
         f"{i}/4" for i in range(5)
     ]  # each count once
     assert "pair/s" in lines[-1] and "left" in lines[-1] and "rejects=2" in lines[-1]
-    monkeypatch.setenv("SHADOWMAP_PROGRESS", "0")
+    monkeypatch.setattr(progress, "LOG_INTERVAL_S", 60.0)
     err.truncate(0), err.seek(0)
+    with progress_bar(total=50, desc="epoch 1/1", leave=False) as bar:
+        for _ in range(50):  # as training does: a redraw at every step
+            bar.update(1)
+            bar.set_postfix(loss="0.1")
+    assert err.getvalue() == ""  # under a minute: no line, redraws or not
+    monkeypatch.setenv("SHADOWMAP_PROGRESS", "0")
     with progress_bar(total=4) as bar:
         bar.update(4)
     assert err.getvalue() == ""
