@@ -46,8 +46,7 @@ class _Lines:
     def __init__(self, target: TextIO) -> None:
         self.target = target
         self.encoding = getattr(target, "encoding", None) or "utf-8"
-        self.last, self.wrote_at = "", time.monotonic()
-        self.wrote = False
+        self.last, self.wrote_at = "", time.monotonic()  # the last count written, and when
 
     def write(self, s: str) -> None:
         line = s.replace("\r", "").rstrip()
@@ -55,10 +54,10 @@ class _Lines:
         if not line or count == self.last:
             return
         now = time.monotonic()
-        done = self.wrote and count.endswith("(100")
+        done = bool(self.last) and count.endswith("(100")
         if now - self.wrote_at < LOG_INTERVAL_S and not done:
             return
-        self.last, self.wrote_at, self.wrote = count, now, True
+        self.last, self.wrote_at = count, now
         self.target.write(line + "\n")
         self.flush()
 
@@ -76,9 +75,9 @@ def progress_bar(*, disable: bool = False, **kwargs: Any):
     target = kwargs.pop("file", None) or sys.stderr
     return tqdm(
         file=_Lines(target),
+        # _Lines keeps the interval; these spare tqdm formatting lines it would drop
         mininterval=LOG_INTERVAL_S,
-        maxinterval=LOG_INTERVAL_S,  # tqdm's monitor redraws a bar idle for maxinterval
-        delay=LOG_INTERVAL_S,
+        maxinterval=LOG_INTERVAL_S,
         bar_format=_LOG_FORMAT if kwargs.get("total") else None,
         ascii=True,
         **kwargs,
