@@ -110,6 +110,28 @@ def test_evaluation_is_deterministic(study, tmp_path):
     assert np.array_equal(predict(run, ds).q_pred, predict(run, ds).q_pred)
 
 
+def test_a_long_evaluation_logs_its_progress(study, monkeypatch):
+    """Predicting shows frames done (here every update: the interval set to 0) in a log."""
+    import io
+
+    from shadowmap import progress
+
+    monkeypatch.delenv("SHADOWMAP_PROGRESS", raising=False)
+    monkeypatch.setattr(progress, "LOG_INTERVAL_S", 0.0)
+    err = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    run = load_run(study / "runs" / "hard-late")
+    predict(run, FakePairs(40, seed=2, space=run.space), batch_size=16)
+    lines = err.getvalue().splitlines()
+    assert lines[-1].startswith("hard-late: frames predicted: 40/40 (100 %)")
+    assert [line.split(": ")[2].split(" ")[0] for line in lines] == [
+        "0/40",
+        "16/40",
+        "32/40",
+        "40/40",
+    ]
+
+
 def test_study_trains_jointly_unless_told_to_teach_first(study, tmp_path, tiny):
     joint = json.loads((study / "runs" / "hard-late" / "config.json").read_text())
     assert joint["teacher"] == "" and not (study / "runs" / "hard-late" / "teacher").exists()

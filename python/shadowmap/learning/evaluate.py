@@ -20,6 +20,7 @@ from torch.utils.data import Dataset
 
 from shadowmap._core import ShadowmapError
 from shadowmap.hand import JOINT_NAMES, KEYPOINT_LINKS, KEYPOINT_NAMES, ShadowHand
+from shadowmap.progress import progress_bar
 from shadowmap.retarget import retarget as retarget_keypoints
 
 from .data import make_loader
@@ -92,9 +93,11 @@ def predict(
     """A run's joint predictions over a dataset (human branch; robot for Single Robot)."""
     model = run.model.eval()
     preds, trues = [], []
-    for b in make_loader(data, batch_size):
-        trues.append(b["joints"].numpy())
-        preds.append(model.joints(b, retarget or shadow_retarget))
+    with progress_bar(total=len(data), desc=f"{run.name}: frames predicted") as bar:
+        for b in make_loader(data, batch_size):
+            trues.append(b["joints"].numpy())
+            preds.append(model.joints(b, retarget or shadow_retarget))
+            bar.update(len(trues[-1]))
     q_pred, q_true = (
         np.concatenate(preds).astype(np.float64),
         np.concatenate(trues).astype(np.float64),
