@@ -54,7 +54,8 @@ class _Lines:
         if not line or count == self.last:
             return
         now = time.monotonic()
-        done = bool(self.last) and count.endswith("(100")
+        n, _, total = count.rpartition(" (")[0].rpartition(": ")[2].partition("/")
+        done = bool(self.last) and n == total  # the last count, not every one rounded to 100 %
         if now - self.wrote_at < LOG_INTERVAL_S and not done:
             return
         self.last, self.wrote_at = count, now

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import io
 import sys
+import time
+from types import SimpleNamespace
 
 from shadowmap.progress import progress_bar, show_progress
 
@@ -52,6 +54,17 @@ def test_a_long_job_logs_plain_lines(monkeypatch):
             bar.update(1)
             bar.set_postfix(loss="0.1")
     assert err.getvalue() == ""  # under a minute: no line, redraws or not
+    clock = [0.0]
+    monkeypatch.setattr(progress, "time", SimpleNamespace(monotonic=lambda: clock[0]))
+    with progress_bar(total=1000, desc="epoch 1/1") as bar:
+        for i in range(1000):  # counts 995-999 print as 100 % too: only 1000 is the last
+            clock[0] = 61.0 if i else 0.0  # a minute passes after the first count
+            bar.update(1)
+            bar.set_postfix(loss="0.1")
+    lines = err.getvalue().splitlines()
+    assert [line.split(" (")[0] for line in lines] == ["epoch 1/1: 2/1000", "epoch 1/1: 1000/1000"]
+    monkeypatch.setattr(progress, "time", time)
+    err.truncate(0), err.seek(0)
     monkeypatch.setenv("SHADOWMAP_PROGRESS", "0")
     with progress_bar(total=4) as bar:
         bar.update(4)
