@@ -10,7 +10,7 @@ from shadowmap.learning.choices import JOINT_LOSSES
 from shadowmap.learning.evaluate import predict
 from shadowmap.learning.export import export_run
 from shadowmap.learning.fake import FakePairs
-from shadowmap.learning.joint_head import JointHead, palm_frame
+from shadowmap.learning.joint_head import BONES, JointHead, bone_directions, palm_frame
 from shadowmap.learning.keypose import JOINT_LOSS, GroupNorm, Keypose, worst_joint_l1
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.train import TrainConfig, train
@@ -35,6 +35,24 @@ def test_palm_frame_ignores_where_the_hand_is():
     assert torch.allclose(p[:, 0], torch.zeros(4, 3), atol=1e-6)  # wrist at the origin
     mcp = p[:, [2, 3, 4]].mean(1)  # IMCP, MMCP, RMCP: their mean lies on +z
     assert torch.allclose(mcp[:, :2], torch.zeros(4, 2), atol=1e-5) and (mcp[:, 2] > 0).all()
+
+
+def test_bone_directions_are_unit_and_blind_to_the_hands_size():
+    rng = np.random.default_rng(1)
+    kp = torch.tensor(rng.normal(0, 1, (3, 21, 3)), dtype=torch.float32)
+    p = palm_frame(kp)
+    d = bone_directions(p).reshape(3, len(BONES), 3)
+    assert len(BONES) == 20 and len({b for _, b in BONES}) == 20  # every point but the wrist
+    np.testing.assert_allclose(torch.linalg.vector_norm(d, dim=-1), 1.0, atol=1e-5)
+    wrist, imcp = BONES[0]
+    expected = (p[:, imcp] - p[:, wrist]) / torch.linalg.vector_norm(
+        p[:, imcp] - p[:, wrist], dim=-1, keepdim=True
+    )
+    np.testing.assert_allclose(d[:, 0], expected, atol=1e-6)
+    np.testing.assert_allclose(bone_directions(2.5 * p), bone_directions(p), atol=1e-5)
+    head = JointHead(toy_space(), hidden=16, bones=True)
+    assert head._inputs(kp).shape == (3, 63 + 60)
+    assert JointHead(toy_space(), hidden=16)._inputs(kp).shape == (3, 63)
 
 
 def test_group_norm_is_torchs_in_every_memory_layout():
@@ -401,6 +419,40 @@ def test_the_head_width_is_a_setting_that_export_and_init_respect(keypose_run, t
         assert torch.equal(a, b)
     with pytest.raises(ValueError, match="head_width must be >= 1"):
         TrainConfig.of(data="d", out="o", variant="keypose", head_width=0).validate()
+
+
+def test_a_head_that_reads_bones_trains_exports_and_reloads(keypose_run, tmp_path):
+    from shadowmap.learning.exported import onnx_metadata
+    from shadowmap.learning.runs import init_weights
+
+    run = tmp_path / "bones"
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(run), variant="keypose", epochs=1, batch_size=16,
+        threads=1, init=str(keypose_run), freeze="keypoints", head_bones=True,
+        cache_passes=1,
+    )  # fmt: skip
+    train(cfg)
+    loaded = load_run(run, "last.pt")
+    assert loaded.model.head.bones
+    src = load_run(keypose_run)
+    for a, b in zip(
+        loaded.model.keypoints.parameters(), src.model.keypoints.parameters(), strict=True
+    ):
+        assert torch.equal(a, b)  # the source's estimator under a new, wider-input head
+    info = export_run(loaded, tmp_path / "export", torchscript=False)
+    assert info["max_abs_diff"]["onnx"] < 1e-4
+    onnx = tmp_path / "export" / "policy.onnx"
+    assert onnx_metadata(onnx)["model"]["head_bones"] is True
+    again = Keypose(loaded.space, bones=True)
+    init_weights(again, onnx, "keypose", loaded.space)
+    for a, b in zip(again.parameters(), loaded.model.parameters(), strict=True):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError):
+        init_weights(Keypose(loaded.space), onnx, "keypose", loaded.space)
+    plain = Keypose(loaded.space)  # a positions-only head on its estimator
+    init_weights(plain, onnx, "keypose", loaded.space, estimator_only=True)
+    for a, b in zip(plain.keypoints.parameters(), src.model.keypoints.parameters(), strict=True):
+        assert torch.equal(a, b)
 
 
 def test_a_frozen_estimator_takes_an_ensemble_head(keypose_run, tmp_path):

@@ -38,6 +38,8 @@ HELP = {
     "crop_center": "keypose: add to the estimator's keypoints the lateral term no crop shows, "
     "(xc/zc, yc/zc) * (z - zc), from the crop's centre; the model then takes the centre "
     "(N, 3 mm) as a second input (docs/teachnet.md)",
+    "head_bones": "keypose: the head also reads each bone's unit direction in the palm frame "
+    "(the labels depend on directions, not lengths; docs/teachnet.md)",
     "teacher": "auto: train a single-robot teacher first (two-branch variants); a run "
     "folder: use its robot branch; '': train both branches together (the paper)",
 }

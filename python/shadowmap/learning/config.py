@@ -41,6 +41,7 @@ class ModelConfig:
     head_width: int = 512  # keypose: hidden units of each head MLP
     joint_loss: str = "mse"  # keypose: the head's joint loss, JOINT_LOSSES (docs/teachnet.md)
     crop_center: bool = False  # keypose: keypoints get the crop centre's term (a 2nd input)
+    head_bones: bool = False  # keypose: the head also reads each bone's unit direction
 
     def validate(self) -> None:
         from .models import branch_config  # torch: only when a run is configured
@@ -68,6 +69,7 @@ class ModelConfig:
         "head_width": 512,
         "joint_loss": "mse",
         "crop_center": False,
+        "head_bones": False,
     }
 
 

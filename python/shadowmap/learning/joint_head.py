@@ -9,7 +9,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from shadowmap.spec import BIGHAND_JOINTS, BIGHAND_PALM
+from shadowmap.spec import BIGHAND_JOINTS, BIGHAND_OF_FINGER, BIGHAND_PALM
 
 from .joints import JointSpace
 from .models import Bounded
@@ -17,6 +17,8 @@ from .models import Bounded
 KEYPOINTS = len(BIGHAND_JOINTS)
 # the fitted palm frame's points
 WRIST, IMCP, MMCP, RMCP = BIGHAND_PALM
+# the hand's 20 bones, (parent, child): wrist -> MCP -> PIP -> DIP -> tip per finger
+BONES = tuple((a, b) for f in BIGHAND_OF_FINGER for a, b in zip((WRIST, *f[:3]), f, strict=True))
 
 
 def palm_frame(kp: torch.Tensor) -> torch.Tensor:
@@ -32,6 +34,16 @@ def palm_frame(kp: torch.Tensor) -> torch.Tensor:
     y = torch.cross(z, x, dim=-1)
     rot = torch.stack([x, y, z], 1)  # rows: the frame's axes
     return (kp - w[:, None]) @ rot.transpose(1, 2)
+
+
+def bone_directions(palm: torch.Tensor) -> torch.Tensor:
+    """(N, 21, 3) palm-frame keypoints -> (N, 20 * 3): each bone's unit direction. The
+    labels keep the human's segment directions at the robot's lengths (docs/mapping.md),
+    so directions are what they depend on; positions also carry the hand's size."""
+    parent, child = (list(i) for i in zip(*BONES, strict=True))
+    d = palm[:, child] - palm[:, parent]
+    d = d / torch.linalg.vector_norm(d, dim=-1, keepdim=True).clamp_min(1e-6)
+    return d.reshape(palm.shape[0], -1)
 
 
 class Grouped(nn.Linear):
@@ -73,6 +85,7 @@ class JointHead(nn.Module):
     +2.9 points under 0.2 rad on validation with the estimator unchanged).
     ``members`` > 1: that many MLPs, each trained on its own loss (:meth:`members_raw`),
     their raw outputs averaged (an ensemble; docs/teachnet.md).
+    ``bones``: the head also reads each bone's unit direction (:func:`bone_directions`).
     """
 
     def __init__(
@@ -84,15 +97,17 @@ class JointHead(nn.Module):
         project: int = 16,
         dropout: float = 0.1,
         members: int = 1,
+        bones: bool = False,
     ) -> None:
         super().__init__()
         if members < 1:
             raise ValueError(f"a joint head has at least one member, got {members}")
         self.context, self.members, self.hidden = context > 0, members, hidden
+        self.bones = bones
         # one member: plain layers, so the weights of models stored before ensembles load
         linear = nn.Linear if members == 1 else (lambda a, b: Grouped(members, a, b))
         layer_norm = nn.LayerNorm if members == 1 else (lambda d: GroupedNorm(members, d))
-        d = 3 * KEYPOINTS
+        d = 3 * KEYPOINTS + (3 * len(BONES) if bones else 0)
         if self.context:
             self.project = linear(context, project)
             d += KEYPOINTS * (project + 3)
@@ -116,7 +131,7 @@ class JointHead(nn.Module):
         if self.members > 1:
             return self.members_raw(kp, spread, context).mean(0)
         n = kp.shape[0]
-        x = palm_frame(kp).reshape(n, -1) * 4.0  # x4: palm-sized to O(1)
+        x = self._inputs(kp)
         if self.context:
             sure, c = self._context(n, spread, context)
             x = torch.cat([x, self.project(c).reshape(n, -1), sure], 1)
@@ -132,12 +147,18 @@ class JointHead(nn.Module):
         n, k = kp.shape[0], self.members
         if k == 1:
             return self.raw(kp, spread, context)[None]
-        x = (palm_frame(kp).reshape(n, -1) * 4.0).expand(k, n, -1)
+        x = self._inputs(kp).expand(k, n, -1)
         if self.context:
             sure, c = self._context(n, spread, context)
             c = self.project(c.reshape(1, -1, c.shape[-1]).expand(k, -1, -1))
             x = torch.cat([x, c.reshape(k, n, -1), sure.expand(k, n, -1)], -1)
         return self.mlp(x)
+
+    def _inputs(self, kp: torch.Tensor) -> torch.Tensor:
+        """(N, 63 or 123): palm-frame positions (x4: palm-sized to O(1)), then bones."""
+        palm = palm_frame(kp)
+        x = palm.reshape(kp.shape[0], -1) * 4.0
+        return torch.cat([x, bone_directions(palm)], 1) if self.bones else x
 
     def _context(self, n: int, spread, context) -> tuple[torch.Tensor, torch.Tensor]:
         if spread is None or context is None:

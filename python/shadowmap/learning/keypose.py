@@ -230,6 +230,7 @@ class Keypose(Family):
         joint_loss: str = "mse",
         head_width: int = 512,
         center: bool = False,
+        bones: bool = False,
     ) -> None:
         super().__init__()
         if joint_loss not in JOINT_LOSS:
@@ -238,7 +239,11 @@ class Keypose(Family):
         self.joint_loss = JOINT_LOSS[joint_loss]
         self.keypoints = DenseKeypoints(width, upright)
         self.head = JointHead(
-            space, hidden=head_width, context=2 * width if context else 0, members=members
+            space,
+            hidden=head_width,
+            context=2 * width if context else 0,
+            members=members,
+            bones=bones,
         )
         self.human = _Chain(self.keypoints, self.head, center)
         self.frozen = False

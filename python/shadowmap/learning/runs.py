@@ -56,6 +56,7 @@ def build_model(
             head_width=mc.head_width,
             joint_loss=mc.joint_loss,
             center=mc.crop_center,
+            bones=mc.head_bones,
         )
     return TeachNet(get_variant(variant), cfg, space, mc, frozen_teacher=frozen_teacher)
 
@@ -164,15 +165,21 @@ def init_weights(
             raise
         head = model.head
         upright = model.keypoints.upright is not None
-        own = (head.context, head.members, head.hidden, model.human.takes_center)
+        own = (head.context, head.members, head.hidden, head.bones, model.human.takes_center)
         stored = stored_model(path)
         members = {1, head.members, stored.get("head_members", 1)}
         widths = {head.hidden, stored.get("head_width", 512)}
-        centers = {own[3], bool(stored.get("crop_center", False))}
+        bones = {head.bones, bool(stored.get("head_bones", False))}
+        centers = {own[4], bool(stored.get("crop_center", False))}
         heads = {
-            (c, m, w, z) for c in (True, False) for m in members for w in widths for z in centers
+            (c, m, w, b, z)
+            for c in (True, False)
+            for m in members
+            for w in widths
+            for b in bones
+            for z in centers
         } - {own}
-        for context, members, width, center in sorted(heads):
+        for context, members, width, bone, center in sorted(heads):
             other = Keypose(
                 space,
                 upright=upright,
@@ -180,13 +187,14 @@ def init_weights(
                 members=members,
                 head_width=width,
                 center=center,
+                bones=bone,
             )
             try:
                 _init_weights(other, path, variant, space)
             except ValueError:
                 continue
             model.keypoints.load_state_dict(other.keypoints.state_dict())
-            if (context, members, width) == own[:3]:  # the same head reading other inputs
+            if (context, members, width, bone) == own[:4]:  # the same head, other centre
                 model.head.load_state_dict(other.head.state_dict())
                 print(f"[train] --init {path}: its estimator and head (it reads other inputs)")
                 return
