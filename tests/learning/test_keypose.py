@@ -171,6 +171,20 @@ def keypose_run(tmp_path_factory):
     return out
 
 
+def same_weights(a: torch.nn.Module, b: torch.nn.Module) -> bool:
+    return all(torch.equal(x, y) for x, y in zip(a.parameters(), b.parameters(), strict=True))
+
+
+def head_on(keypose_run, out, **head):
+    """A head trained on ``keypose_run``'s frozen estimator (one cached pass), loaded."""
+    cfg = TrainConfig.of(
+        data="fake:160", out=str(out), variant="keypose", epochs=1, batch_size=16,
+        threads=1, init=str(keypose_run), freeze="keypoints", cache_passes=1, **head,
+    )  # fmt: skip
+    train(cfg)
+    return load_run(out, "last.pt")
+
+
 def test_training_lowers_both_losses_and_the_run_loads(keypose_run):
     from shadowmap.learning.runs import LOG_FILE, read_log
 
@@ -380,12 +394,10 @@ def test_each_member_learns_on_its_own_loss(tmp_path):
         init_weights(Keypose(loaded.space), onnx, "keypose", loaded.space)
     plain = Keypose(loaded.space)  # a new one-member head on the ensemble's estimator
     init_weights(plain, onnx, "keypose", loaded.space, estimator_only=True)
-    for a, b in zip(plain.keypoints.parameters(), loaded.model.keypoints.parameters(), strict=True):
-        assert torch.equal(a, b)
+    assert same_weights(plain.keypoints, loaded.model.keypoints)
     again = Keypose(loaded.space, members=2)
     init_weights(again, onnx, "keypose", loaded.space)  # the same head: every weight
-    for a, b in zip(again.parameters(), loaded.model.parameters(), strict=True):
-        assert torch.equal(a, b)
+    assert same_weights(again, loaded.model)
     with pytest.raises(ValueError, match="head_members must be >= 1"):
         TrainConfig.of(data="d", out="o", variant="keypose", head_members=0).validate()
 
@@ -394,14 +406,7 @@ def test_the_head_width_is_a_setting_that_export_and_init_respect(keypose_run, t
     from shadowmap.learning.exported import onnx_metadata
     from shadowmap.learning.runs import init_weights
 
-    run = tmp_path / "narrow"
-    cfg = TrainConfig.of(
-        data="fake:160", out=str(run), variant="keypose", epochs=1, batch_size=16,
-        threads=1, init=str(keypose_run), freeze="keypoints", head_members=2,
-        head_width=24, cache_passes=1,
-    )  # fmt: skip
-    train(cfg)
-    loaded = load_run(run, "last.pt")
+    loaded = head_on(keypose_run, tmp_path / "narrow", head_members=2, head_width=24)
     assert loaded.model.head.hidden == 24
     assert loaded.model.head.mlp[0].weight.shape[-1] == 24
     export_run(loaded, tmp_path / "export", torchscript=False)
@@ -411,12 +416,10 @@ def test_the_head_width_is_a_setting_that_export_and_init_respect(keypose_run, t
         init_weights(Keypose(loaded.space, members=2), onnx, "keypose", loaded.space)
     again = Keypose(loaded.space, members=2, head_width=24)
     init_weights(again, onnx, "keypose", loaded.space)
-    for a, b in zip(again.parameters(), loaded.model.parameters(), strict=True):
-        assert torch.equal(a, b)
+    assert same_weights(again, loaded.model)
     wide = Keypose(loaded.space)  # a new, default head on the narrow model's estimator
     init_weights(wide, onnx, "keypose", loaded.space, estimator_only=True)
-    for a, b in zip(wide.keypoints.parameters(), loaded.model.keypoints.parameters(), strict=True):
-        assert torch.equal(a, b)
+    assert same_weights(wide.keypoints, loaded.model.keypoints)
     with pytest.raises(ValueError, match="head_width must be >= 1"):
         TrainConfig.of(data="d", out="o", variant="keypose", head_width=0).validate()
 
@@ -425,51 +428,30 @@ def test_a_head_that_reads_bones_trains_exports_and_reloads(keypose_run, tmp_pat
     from shadowmap.learning.exported import onnx_metadata
     from shadowmap.learning.runs import init_weights
 
-    run = tmp_path / "bones"
-    cfg = TrainConfig.of(
-        data="fake:160", out=str(run), variant="keypose", epochs=1, batch_size=16,
-        threads=1, init=str(keypose_run), freeze="keypoints", head_bones=True,
-        cache_passes=1,
-    )  # fmt: skip
-    train(cfg)
-    loaded = load_run(run, "last.pt")
+    loaded = head_on(keypose_run, tmp_path / "bones", head_bones=True)
     assert loaded.model.head.bones
     src = load_run(keypose_run)
-    for a, b in zip(
-        loaded.model.keypoints.parameters(), src.model.keypoints.parameters(), strict=True
-    ):
-        assert torch.equal(a, b)  # the source's estimator under a new, wider-input head
+    assert same_weights(loaded.model.keypoints, src.model.keypoints)  # under a new head
     info = export_run(loaded, tmp_path / "export", torchscript=False)
     assert info["max_abs_diff"]["onnx"] < 1e-4
     onnx = tmp_path / "export" / "policy.onnx"
     assert onnx_metadata(onnx)["model"]["head_bones"] is True
     again = Keypose(loaded.space, bones=True)
     init_weights(again, onnx, "keypose", loaded.space)
-    for a, b in zip(again.parameters(), loaded.model.parameters(), strict=True):
-        assert torch.equal(a, b)
+    assert same_weights(again, loaded.model)
     with pytest.raises(ValueError):
         init_weights(Keypose(loaded.space), onnx, "keypose", loaded.space)
     plain = Keypose(loaded.space)  # a positions-only head on its estimator
     init_weights(plain, onnx, "keypose", loaded.space, estimator_only=True)
-    for a, b in zip(plain.keypoints.parameters(), src.model.keypoints.parameters(), strict=True):
-        assert torch.equal(a, b)
+    assert same_weights(plain.keypoints, src.model.keypoints)
 
 
 def test_a_frozen_estimator_takes_an_ensemble_head(keypose_run, tmp_path):
     src = load_run(keypose_run)
     assert src.model.head.members == 1
-    cfg = TrainConfig.of(
-        data="fake:160", out=str(tmp_path / "ens"), variant="keypose", epochs=1,
-        batch_size=16, threads=1, init=str(keypose_run), freeze="keypoints",
-        head_members=3, cache_passes=1,
-    )  # fmt: skip
-    train(cfg)
-    tuned = load_run(tmp_path / "ens", "last.pt")
+    tuned = head_on(keypose_run, tmp_path / "ens", head_members=3)
     assert tuned.model.head.members == 3
-    for a, b in zip(
-        tuned.model.keypoints.parameters(), src.model.keypoints.parameters(), strict=True
-    ):
-        assert torch.equal(a, b)  # the source's estimator, a new three-member head
+    assert same_weights(tuned.model.keypoints, src.model.keypoints)  # a new 3-member head
 
 
 def test_the_bundled_model_loads_for_fine_tuning():
@@ -521,14 +503,7 @@ def test_a_model_that_reads_the_crop_centre_trains_exports_and_deploys(keypose_r
     from shadowmap.learning.exported import load_model, onnx_metadata
     from shadowmap.teleop.predictor import load_predictor
 
-    run = tmp_path / "centre"
-    cfg = TrainConfig.of(
-        data="fake:160", out=str(run), variant="keypose", epochs=1, batch_size=16,
-        threads=1, init=str(keypose_run), freeze="keypoints", crop_center=True,
-        cache_passes=1,
-    )  # fmt: skip
-    train(cfg)
-    loaded = load_run(run, "last.pt")
+    loaded = head_on(keypose_run, tmp_path / "centre", crop_center=True)
     policy = loaded.model.policy()
     assert policy.takes_center
     crops, center = torch.rand(3, 1, 100, 100) * 2 - 1, torch.tensor([[120.0, -80.0, 500.0]] * 3)
@@ -558,8 +533,7 @@ def test_a_model_that_reads_the_crop_centre_trains_exports_and_deploys(keypose_r
     from shadowmap.learning.runs import init_weights
 
     init_weights(again, onnx, "keypose", loaded.space)
-    for x, y in zip(again.parameters(), loaded.model.parameters(), strict=True):
-        assert torch.equal(x, y)
+    assert same_weights(again, loaded.model)
     with pytest.raises(ValueError, match="only keypose reads the crop's centre"):
         TrainConfig.of(data="d", out="o", variant="hard-late", crop_center=True).validate()
 
