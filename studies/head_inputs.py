@@ -2,7 +2,7 @@
 
     PYTHONPATH=python python studies/head_inputs.py --data data/s32,data/s128,data/s128b \
         --val data/s32 data/s16b data/seq16 data/s128 data/s128b \
-        --passes 1 --epochs 16 --lr 1e-3 --seeds 5 6 --out runs/heads
+        --passes 2 --epochs 12 --lr 1e-3 --seeds 5 6 --out runs/heads --cache runs/heads.pt
 
 The labels keep the human's segment directions at the robot's lengths
 (docs/mapping.md), so they depend on where each bone points, not on how long
@@ -31,10 +31,12 @@ import torch
 
 from shadowmap.learning.config import ModelConfig, TrainConfig
 from shadowmap.learning.data import joint_space_of, open_split
+from shadowmap.learning.keypose import FeatureCache
 from shadowmap.learning.runs import DONE_FILE, build_model, init_weights, stored_model, write_config
 from shadowmap.learning.train import Trainer
 
 THRESHOLDS = (0.1, 0.15, 0.2)
+ARMS = ("bundled-tuned", "positions", "bones")
 
 
 def main() -> None:
@@ -49,6 +51,8 @@ def main() -> None:
     ap.add_argument("--tune-lr", type=float, default=3e-4)
     ap.add_argument("--seeds", type=int, nargs="+", default=[5])
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--arms", nargs="+", default=list(ARMS), choices=ARMS)
+    ap.add_argument("--cache", type=Path, help="a .pt file: the estimator outputs, kept")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     fields = {f.name for f in dataclasses.fields(ModelConfig)}
@@ -59,8 +63,16 @@ def main() -> None:
     init_weights(model, "bundled", "keypose", space)
     model.freeze("keypoints")
     t = time.perf_counter()
-    train_cache = model.cache(train_set, args.passes, seed=args.seeds[0])
-    vals = {v: model.cache(open_split(v, "val", train=False), 1) for v in args.val}
+    key = {"data": args.data, "passes": args.passes, "seed": args.seeds[0], "val": args.val}
+    if args.cache and args.cache.is_file() and (kept := torch.load(args.cache))["key"] == key:
+        train_cache = FeatureCache(kept["train"])
+        vals = {v: FeatureCache(c) for v, c in kept["val"].items()}
+    else:
+        train_cache = model.cache(train_set, args.passes, seed=args.seeds[0])
+        vals = {v: model.cache(open_split(v, "val", train=False), 1) for v in args.val}
+        if args.cache:
+            val = {v: c.tensors for v, c in vals.items()}
+            torch.save({"key": key, "train": train_cache.tensors, "val": val}, args.cache)
     print(f"cached {len(train_cache)} items + {sum(map(len, vals.values()))} in "
           f"{time.perf_counter() - t:.0f} s", flush=True)  # fmt: skip
     base = TrainConfig.of(
@@ -68,8 +80,13 @@ def main() -> None:
         workers=0, threads=args.threads, patience=0,
     )  # fmt: skip
     first_val = vals[args.val[0]]
-    arms = [("bundled-tuned", args.seeds[0], False, True)]
-    arms += [(a, s, a == "bones", False) for s in args.seeds for a in ("positions", "bones")]
+    arms = [("bundled-tuned", args.seeds[0], False, True)] if "bundled-tuned" in args.arms else []
+    arms += [
+        (a, s, a == "bones", False)
+        for s in args.seeds
+        for a in ("positions", "bones")
+        if a in args.arms
+    ]
     rows = []
     for name, seed, bones, tune in arms:
         out = args.out / f"{name}-s{seed}"
