@@ -64,6 +64,10 @@ def main() -> None:
         "--crop-center", action="store_true",
         help="keypose: the model reads the crop's centre too (train --crop-center)",
     )  # fmt: skip
+    ap.add_argument(
+        "--head-bones", action="store_true",
+        help="keypose: the head also reads bone directions (train --head-bones)",
+    )  # fmt: skip
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--reps", type=int, default=200)
     ap.add_argument(
@@ -86,7 +90,7 @@ def main() -> None:
             context = name == "keypose"
             kp = Keypose(
                 shadow_space(), upright=args.upright, context=context, members=members,
-                head_width=width, center=args.crop_center,
+                head_width=width, center=args.crop_center, bones=args.head_bones,
             )  # fmt: skip
             policy = kp.policy()
         else:
