@@ -13,8 +13,10 @@ Here the bundled model's estimator is frozen and run once over ``--passes``
 augmented passes of the training split and once over each ``--val`` set's
 validation split (``Keypose.cache``); then, per seed, two new heads with the
 bundled model's other settings train on that cache with the same seed and
-schedule, one without bones (the control) and one with. A reference row
-fine-tunes the bundled head itself on the same cache (the usual head stage).
+schedule, one without bones (the control) and one with. Two more arms
+fine-tune the bundled head itself on the same cache (the usual head stage):
+as it is, and widened to read bones (``JointHead.load_without_bones``: the
+bone inputs start at weight 0, so it starts as the bundled head).
 Each is a run folder (``OUT/<arm>-s<seed>``) that ``shadowmap export`` and
 ``evaluate`` read. Results: docs/teachnet.md, "Bone directions".
 """
@@ -36,7 +38,7 @@ from shadowmap.learning.runs import DONE_FILE, build_model, init_weights, stored
 from shadowmap.learning.train import Trainer
 
 THRESHOLDS = (0.1, 0.15, 0.2)
-ARMS = ("bundled-tuned", "positions", "bones")
+ARMS = ("bundled-tuned", "bones-tuned", "positions", "bones")
 
 
 def main() -> None:
@@ -80,11 +82,10 @@ def main() -> None:
         workers=0, threads=args.threads, patience=0,
     )  # fmt: skip
     first_val = vals[args.val[0]]
-    arms = [("bundled-tuned", args.seeds[0], False, True)] if "bundled-tuned" in args.arms else []
-    arms += [
-        (a, s, a == "bones", False)
-        for s in args.seeds
-        for a in ("positions", "bones")
+    arms = [
+        (a, seed, a.startswith("bones"), a.endswith("tuned"))
+        for seed in args.seeds
+        for a in ARMS
         if a in args.arms
     ]
     rows = []

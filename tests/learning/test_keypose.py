@@ -55,6 +55,22 @@ def test_bone_directions_are_unit_and_blind_to_the_hands_size():
     assert JointHead(toy_space(), hidden=16)._inputs(kp).shape == (3, 63)
 
 
+@pytest.mark.parametrize("members, context", [(1, 0), (1, 8), (3, 8)])
+def test_a_bones_head_starts_as_the_head_it_widens(members, context):
+    torch.manual_seed(0)
+    plain = JointHead(toy_space(), hidden=16, context=context, members=members)
+    wide = JointHead(toy_space(), hidden=16, context=context, members=members, bones=True)
+    wide.load_without_bones(plain)
+    plain.eval(), wide.eval()  # no dropout
+    kp, spread, ctx = torch.randn(5, 21, 3), torch.rand(5, 21, 3), torch.randn(5, 21, 8)
+    extra = (spread, ctx) if context else ()
+    assert torch.allclose(wide(kp, *extra), plain(kp, *extra), atol=1e-6)
+    w = wide.mlp[0].weight
+    assert w.shape[1] == plain.mlp[0].weight.shape[1] + 60 and w[:, 63:123].abs().sum() == 0
+    with pytest.raises(ValueError, match="from a head without bones"):
+        plain.load_without_bones(wide)
+
+
 def test_group_norm_is_torchs_in_every_memory_layout():
     torch.manual_seed(0)
     gn, ref = GroupNorm(4, 16), torch.nn.GroupNorm(4, 16)
@@ -444,6 +460,13 @@ def test_a_head_that_reads_bones_trains_exports_and_reloads(keypose_run, tmp_pat
     plain = Keypose(loaded.space)  # a positions-only head on its estimator
     init_weights(plain, onnx, "keypose", loaded.space, estimator_only=True)
     assert same_weights(plain.keypoints, src.model.keypoints)
+    # the other way: a bones head from a run without, its head widened at weight 0
+    widened = Keypose(loaded.space, bones=True)
+    init_weights(widened, keypose_run, "keypose", loaded.space, estimator_only=True)
+    crops = torch.rand(2, 1, 100, 100) * 2 - 1
+    with torch.no_grad():
+        new, old = widened.policy().eval()(crops), src.model.policy().eval()(crops)
+    assert torch.allclose(new, old, atol=1e-5)
 
 
 def test_a_frozen_estimator_takes_an_ensemble_head(keypose_run, tmp_path):

@@ -154,6 +154,20 @@ class JointHead(nn.Module):
             x = torch.cat([x, c.reshape(k, n, -1), sure.expand(k, n, -1)], -1)
         return self.mlp(x)
 
+    @torch.no_grad()
+    def load_without_bones(self, other: JointHead) -> None:
+        """Take the weights of ``other``, the same head that does not read bones: the bone
+        inputs join with zero weights, so this head starts as exactly ``other``'s function
+        and fine-tuning finds what the bones add (docs/teachnet.md, "Bone directions")."""
+        if not self.bones or other.bones:
+            raise ValueError("load_without_bones: from a head without bones into one with")
+        state = other.state_dict()
+        w = state["mlp.0.weight"]  # the input dimension is 1 for nn.Linear and Grouped
+        at, n = 3 * KEYPOINTS, 3 * len(BONES)
+        zeros = w.new_zeros((*w.shape[:1], n, *w.shape[2:]))
+        state["mlp.0.weight"] = torch.cat([w[:, :at], zeros, w[:, at:]], 1)
+        self.load_state_dict(state)
+
     def _inputs(self, kp: torch.Tensor) -> torch.Tensor:
         """(N, 63 or 123): palm-frame positions (x4: palm-sized to O(1)), then bones."""
         palm = palm_frame(kp)

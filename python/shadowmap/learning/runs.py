@@ -198,6 +198,10 @@ def init_weights(
                 model.head.load_state_dict(other.head.state_dict())
                 print(f"[train] --init {path}: its estimator and head (it reads other inputs)")
                 return
+            if (context, members, width) == own[:3] and head.bones and not bone:
+                model.head.load_without_bones(other.head)
+                print(f"[train] --init {path}: its estimator and head, bone inputs at weight 0")
+                return
             print(f"[train] --init {path}: its estimator; a new head (its head differs)")
             return
         raise
