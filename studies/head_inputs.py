@@ -16,7 +16,9 @@ bundled model's other settings train on that cache with the same seed and
 schedule, one without bones (the control) and one with. Two more arms
 fine-tune the bundled head itself on the same cache (the usual head stage):
 as it is, and widened to read bones (``JointHead.load_without_bones``: the
-bone inputs start at weight 0, so it starts as the bundled head).
+bone inputs start at weight 0, so it starts as the bundled head). A last arm
+fine-tunes the bundled head with the worst-joint term on the members' mean,
+the output the metric scores, instead of on each member's own output.
 Each is a run folder (``OUT/<arm>-s<seed>``) that ``shadowmap export`` and
 ``evaluate`` read. Results: docs/teachnet.md, "Bone directions".
 """
@@ -31,6 +33,7 @@ from pathlib import Path
 
 import torch
 
+from shadowmap.learning.choices import WORST_WEIGHT
 from shadowmap.learning.config import ModelConfig, TrainConfig
 from shadowmap.learning.data import joint_space_of, open_split
 from shadowmap.learning.keypose import FeatureCache
@@ -38,7 +41,15 @@ from shadowmap.learning.runs import DONE_FILE, build_model, init_weights, stored
 from shadowmap.learning.train import Trainer
 
 THRESHOLDS = (0.1, 0.15, 0.2)
-ARMS = ("bundled-tuned", "bones-tuned", "positions", "bones")
+ARMS = ("bundled-tuned", "bones-tuned", "mean-worst-tuned", "positions", "bones")
+
+
+def mean_worst_l1(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """l1 on each member, plus WORST_WEIGHT x the worst joint of the members' mean (the
+    output the metric scores) instead of each member's own worst joint."""
+    err = (pred.float() - target.float()).abs()
+    mean = (pred.float().mean(0) - target[0].float()).abs()
+    return err.mean() + WORST_WEIGHT * mean.amax(-1).mean()
 
 
 def main() -> None:
@@ -101,6 +112,8 @@ def main() -> None:
             model=dataclasses.replace(bundled, head_bones=bones),
         )
         trainer = Trainer(cfg, train_cache, first_val, space)
+        if name == "mean-worst-tuned":  # the objective, not the inputs (its config says l1-worst)
+            trainer.model.joint_loss = mean_worst_l1
         # a new head on the bundled estimator (kept in the run, so export reads it)
         trainer.model.keypoints.load_state_dict(model.keypoints.state_dict())
         out.mkdir(parents=True, exist_ok=True)
