@@ -33,7 +33,6 @@ from pathlib import Path
 
 import torch
 
-from shadowmap.learning.choices import WORST_WEIGHT
 from shadowmap.learning.config import ModelConfig, TrainConfig
 from shadowmap.learning.data import joint_space_of, open_split
 from shadowmap.learning.keypose import FeatureCache
@@ -42,14 +41,6 @@ from shadowmap.learning.train import Trainer
 
 THRESHOLDS = (0.1, 0.15, 0.2)
 ARMS = ("bundled-tuned", "bones-tuned", "mean-worst-tuned", "positions", "bones")
-
-
-def mean_worst_l1(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """l1 on each member, plus WORST_WEIGHT x the worst joint of the members' mean (the
-    output the metric scores) instead of each member's own worst joint."""
-    err = (pred.float() - target.float()).abs()
-    mean = (pred.float().mean(0) - target[0].float()).abs()
-    return err.mean() + WORST_WEIGHT * mean.amax(-1).mean()
 
 
 def main() -> None:
@@ -109,11 +100,13 @@ def main() -> None:
             epochs=args.tune_epochs if tune else args.epochs,
             lr=args.tune_lr if tune else args.lr,
             seed=seed,
-            model=dataclasses.replace(bundled, head_bones=bones),
+            model=dataclasses.replace(
+                bundled,
+                head_bones=bones,
+                joint_loss="l1-worst-mean" if name.startswith("mean-worst") else bundled.joint_loss,
+            ),
         )
         trainer = Trainer(cfg, train_cache, first_val, space)
-        if name == "mean-worst-tuned":  # the objective, not the inputs (its config says l1-worst)
-            trainer.model.joint_loss = mean_worst_l1
         # a new head on the bundled estimator (kept in the run, so export reads it)
         trainer.model.keypoints.load_state_dict(model.keypoints.state_dict())
         out.mkdir(parents=True, exist_ok=True)

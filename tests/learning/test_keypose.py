@@ -11,7 +11,13 @@ from shadowmap.learning.evaluate import predict
 from shadowmap.learning.export import export_run
 from shadowmap.learning.fake import FakePairs
 from shadowmap.learning.joint_head import BONES, JointHead, bone_directions, palm_frame
-from shadowmap.learning.keypose import JOINT_LOSS, GroupNorm, Keypose, worst_joint_l1
+from shadowmap.learning.keypose import (
+    JOINT_LOSS,
+    GroupNorm,
+    Keypose,
+    mean_worst_joint_l1,
+    worst_joint_l1,
+)
 from shadowmap.learning.runs import load_run
 from shadowmap.learning.train import TrainConfig, train
 from tests.support.learning import toy_space
@@ -69,6 +75,21 @@ def test_a_bones_head_starts_as_the_head_it_widens(members, context):
     assert w.shape[1] == plain.mlp[0].weight.shape[1] + 60 and w[:, 63:123].abs().sum() == 0
     with pytest.raises(ValueError, match="from a head without bones"):
         plain.load_without_bones(wide)
+
+
+def test_the_mean_worst_loss_takes_the_worst_joint_of_the_ensembles_mean():
+    target = torch.zeros(2, 3)
+    # two members whose errors cancel in the mean on joint 0, add up on joint 2
+    pred = torch.tensor([[[0.4, 0.0, 0.1], [0.0, 0.2, 0.0]], [[-0.4, 0.0, 0.1], [0.0, 0.2, 0.0]]])
+    t = target.expand_as(pred)
+    l1 = pred.abs().mean()
+    # mean output: [[0, 0, 0.1], [0, 0.2, 0]] -> worst joints 0.1 and 0.2
+    assert torch.isclose(mean_worst_joint_l1(pred, t, weight=1.0), l1 + 0.15)
+    # each member's own worst joints: 0.4, 0.2, 0.4, 0.2
+    assert torch.isclose(worst_joint_l1(pred, t, weight=1.0), l1 + 0.3)
+    one = pred[0]  # one member: the plain worst-joint loss
+    assert torch.equal(mean_worst_joint_l1(one, target), worst_joint_l1(one, target))
+    assert JOINT_LOSS["l1-worst-mean"] is mean_worst_joint_l1
 
 
 def test_group_norm_is_torchs_in_every_memory_layout():

@@ -33,7 +33,8 @@ HELP = {
     "an exported .onnx, or 'bundled' (the shipped model)",
     "joint_loss": "keypose: the head's joint loss (l1 scored 0.3-1.4 points above mse on "
     "validation in the head study, docs/teachnet.md; huber: quadratic within 0.05 rad; "
-    f"l1-worst: l1 plus {WORST_WEIGHT:g} x each frame's largest joint error)",
+    f"l1-worst: l1 plus {WORST_WEIGHT:g} x each frame's largest joint error; l1-worst-mean: "
+    "that error taken of the head ensemble's mean output)",
     "head_width": "keypose: hidden units of each head MLP",
     "crop_center": "keypose: add to the estimator's keypoints the lateral term no crop shows, "
     "(xc/zc, yc/zc) * (z - zc), from the crop's centre; the model then takes the centre "

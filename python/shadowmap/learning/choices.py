@@ -9,7 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 BOUND_MODES = ("sigmoid", "clamp")  # models.Bounded
-JOINT_LOSSES = ("mse", "l1", "huber", "l1-worst")  # keypose's joint loss (learning/keypose.py)
+# keypose's joint loss (learning/keypose.py)
+JOINT_LOSSES = ("mse", "l1", "huber", "l1-worst", "l1-worst-mean")
 #: the worst joint's weight in ``l1-worst`` (keypose.worst_joint_l1): of 0.25, 0.5, 1 and 2
 #: the best under 0.2 rad on validation; a higher weight trades mean error for nothing
 #: (studies/worst_joint.py)

@@ -196,6 +196,20 @@ def worst_joint_l1(
     return err.mean() + weight * err.amax(-1).mean()
 
 
+def mean_worst_joint_l1(
+    pred: torch.Tensor, target: torch.Tensor, weight: float = WORST_WEIGHT
+) -> torch.Tensor:
+    """:func:`worst_joint_l1` with the worst joint taken of the ensemble's mean (pred
+    (K, N, A): the output the metric scores) rather than of each member's own output;
+    l1 still on every member. One member (N, A): the same as ``worst_joint_l1``
+    (docs/teachnet.md, "The ensemble's worst joint")."""
+    if pred.ndim < 3:
+        return worst_joint_l1(pred, target, weight)
+    err = (pred.float() - target.float()).abs()
+    mean = (pred.float().mean(0) - target[0].float()).abs()
+    return err.mean() + weight * mean.amax(-1).mean()
+
+
 #: the head's joint losses by name (choices.JOINT_LOSSES is what the CLI offers). l1
 #: scored 0.3-1.4 points above mse under every threshold on validation; huber is
 #: quadratic within 0.05 rad, l1 beyond
@@ -204,6 +218,7 @@ JOINT_LOSS = {
     "l1": F.l1_loss,
     "huber": partial(F.smooth_l1_loss, beta=0.05),
     "l1-worst": worst_joint_l1,
+    "l1-worst-mean": mean_worst_joint_l1,
 }
 
 
