@@ -33,7 +33,7 @@ from pathlib import Path
 
 import torch
 
-from shadowmap.learning.config import ModelConfig, TrainConfig
+from shadowmap.learning.config import TrainConfig
 from shadowmap.learning.data import joint_space_of, open_split
 from shadowmap.learning.keypose import FeatureCache
 from shadowmap.learning.runs import DONE_FILE, build_model, init_weights, stored_model, write_config
@@ -59,8 +59,16 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, help="a .pt file: the estimator outputs, kept")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    fields = {f.name for f in dataclasses.fields(ModelConfig)}
-    bundled = ModelConfig(**{k: v for k, v in stored_model("bundled").items() if k in fields})
+    # the bundled model's settings as a run records them (missing keys: their defaults then)
+    base = TrainConfig.from_dict(
+        {
+            "data": args.data, "out": "", "variant": "keypose", "freeze": "keypoints",
+            "batch_size": 256, "workers": 0, "threads": args.threads, "patience": 0,
+            "model": stored_model("bundled"),
+        },
+        legacy=True,
+    )  # fmt: skip
+    bundled = base.model
     train_set = open_split(args.data, "train", train=True)
     space = joint_space_of(train_set)
     model = build_model("keypose", bundled, space)
@@ -79,10 +87,6 @@ def main() -> None:
             torch.save({"key": key, "train": train_cache.tensors, "val": val}, args.cache)
     print(f"cached {len(train_cache)} items + {sum(map(len, vals.values()))} in "
           f"{time.perf_counter() - t:.0f} s", flush=True)  # fmt: skip
-    base = TrainConfig.of(
-        data=args.data, out="", variant="keypose", freeze="keypoints", batch_size=256,
-        workers=0, threads=args.threads, patience=0,
-    )  # fmt: skip
     first_val = vals[args.val[0]]
     arms = [
         (a, seed, a.startswith("bones"), a.endswith("tuned"))

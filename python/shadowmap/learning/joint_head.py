@@ -19,6 +19,7 @@ KEYPOINTS = len(BIGHAND_JOINTS)
 WRIST, IMCP, MMCP, RMCP = BIGHAND_PALM
 # the hand's 20 bones, (parent, child): wrist -> MCP -> PIP -> DIP -> tip per finger
 BONES = tuple((a, b) for f in BIGHAND_OF_FINGER for a, b in zip((WRIST, *f[:3]), f, strict=True))
+_PARENT, _CHILD = (list(i) for i in zip(*BONES, strict=True))
 
 
 def palm_frame(kp: torch.Tensor) -> torch.Tensor:
@@ -40,8 +41,7 @@ def bone_directions(palm: torch.Tensor) -> torch.Tensor:
     """(N, 21, 3) palm-frame keypoints -> (N, 20 * 3): each bone's unit direction. The
     labels keep the human's segment directions at the robot's lengths (docs/mapping.md),
     so directions are what they depend on; positions also carry the hand's size."""
-    parent, child = (list(i) for i in zip(*BONES, strict=True))
-    d = palm[:, child] - palm[:, parent]
+    d = palm[:, _CHILD] - palm[:, _PARENT]
     d = d / torch.linalg.vector_norm(d, dim=-1, keepdim=True).clamp_min(1e-6)
     return d.reshape(palm.shape[0], -1)
 
