@@ -9,7 +9,9 @@ import pytest
 
 from shadowmap.cli import main
 from shadowmap.dataset import build
+from shadowmap.dataset.torch_dataset import PairDataset
 from shadowmap.learning import models
+from shadowmap.learning.data import open_split
 from shadowmap.learning.protocols import per_subject, protocol_label
 from shadowmap.learning.train import TrainConfig, train
 from tests.support.learning import TINY
@@ -88,3 +90,24 @@ def test_one_dataset_writes_into_out_as_before(setup, tmp_path, capsys):
     table = (tmp_path / "table.md").read_text()
     assert table.startswith("## ") and "Per subject:" in table
     assert "`subject` protocol" in capsys.readouterr().out
+
+
+def test_excluded_subjects_leave_the_split_and_the_title_says_so(setup, tmp_path, capsys):
+    subject, frame, run = setup
+    held_out = json.loads((subject / "summary.json").read_text())["splits"]["test"]["subjects"]
+    drop, kept = held_out[0], held_out[1:]
+    args = ["evaluate", str(run), "--data", str(subject), "--out", str(tmp_path)]
+    assert main([*args, "--exclude-subjects", str(drop)]) == 0
+    text = capsys.readouterr().out
+    assert f"## subjects16 without subjects [{drop}]: `subject` protocol" in text
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["subjects"] == kept
+    r = m["runs"][0]
+    full = PairDataset(subject, "test")
+    assert r["frames"] == int(np.isin(full.subjects, kept).sum()) < len(full)
+    assert sorted(int(s) for s in r["per_subject"]) == kept
+    for bad, why in ((held_out + [99], "not in the"), (held_out, "nothing left")):
+        with pytest.raises(ValueError, match=why):
+            PairDataset(subject, "test", exclude_subjects=bad)
+    with pytest.raises(ValueError, match="one built folder only"):
+        open_split(f"{subject},{frame}", "test", train=False, exclude_subjects=[drop])

@@ -42,6 +42,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         required=True,
         help="folder for PNG figures, table.md, metrics.json (several --data: a folder each)",
     )
+    p.add_argument(
+        "--exclude-subjects",
+        type=int,
+        nargs="+",
+        default=[],
+        metavar="ID",
+        help="leave these subjects out of the split (e.g. 0, the average hand every synthetic "
+        "build holds, where it fell in a test split)",
+    )
     p.add_argument("--batch-size", type=int, default=256, help="crops per batch (default 256)")
     p.set_defaults(func=run)
 
@@ -54,7 +63,12 @@ def run(args: argparse.Namespace) -> int:
 
     need_writable(args.out, "--out")
     scored = evaluate_datasets(
-        args.runs, args.data, args.out, split=args.split, batch_size=args.batch_size
+        args.runs,
+        args.data,
+        args.out,
+        split=args.split,
+        batch_size=args.batch_size,
+        exclude_subjects=args.exclude_subjects,
     )
     print((args.out / "table.md").read_text(), end="")
     runs = len(next(iter(scored.values())))

@@ -23,6 +23,7 @@ with the image. Joint angles are unchanged by either
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +49,9 @@ class PairDataset(torch.utils.data.Dataset):
     ``view``: ``"random"`` (default for ``split="train"``), an int (default
     ``EVAL_VIEW`` otherwise) or ``"all"``. ``augment`` defaults to training
     only; ``rotation_deg`` is the half-range of the uniform rotation,
-    ``depth_shift_mm`` that of the uniform depth shift.
+    ``depth_shift_mm`` that of the uniform depth shift. ``exclude_subjects``
+    drops those subjects' pairs (each must be in the split): a hand that
+    other builds train on, such as subject 0, the average hand.
     """
 
     batched = True  # ds[list of items] is a whole batch (learning.data.make_loader)
@@ -61,6 +64,7 @@ class PairDataset(torch.utils.data.Dataset):
         augment: bool | None = None,
         rotation_deg: float = 180.0,
         depth_shift_mm: float = 20.0,
+        exclude_subjects: Sequence[int] = (),
     ):
         self.store = PairStore.open(Path(root))
         summary = load_summary(self.store.root)
@@ -72,6 +76,8 @@ class PairDataset(torch.utils.data.Dataset):
         group = self.store.group()
         subjects, valid = group["subject"][:], group["valid"][:]
         self.slots = split_slots(summary, subjects, valid, split)
+        if len(exclude_subjects):
+            self.slots = _without(self.slots, subjects, exclude_subjects, f"{root} {split}")
         self.split = split
         self.protocol: str = summary.get("protocol", "subject")
         self.subjects = subjects[self.slots].astype(np.int64)  # per item, for per-subject scores
@@ -190,3 +196,20 @@ def loader(
         num_workers=num_workers,
         **{"persistent_workers": num_workers > 0, **kwargs},
     )
+
+
+def _without(
+    slots: np.ndarray, subjects: np.ndarray, drop: Sequence[int], where: str
+) -> np.ndarray:
+    """`slots` less those of the subjects in `drop`, each of which must be there."""
+    present = set(np.unique(subjects[slots]).tolist())
+    missing = sorted(int(s) for s in drop if int(s) not in present)
+    if missing:
+        raise ValueError(
+            f"exclude subjects {missing}: not in the {where} split "
+            f"(its subjects: {sorted(present)})"
+        )
+    kept = slots[~np.isin(subjects[slots], np.asarray(drop, dtype=subjects.dtype))]
+    if not len(kept):
+        raise ValueError(f"exclude subjects {sorted(drop)}: nothing left of the {where} split")
+    return kept

@@ -38,14 +38,22 @@ def data_parts(data: str) -> list[str]:
     return parts
 
 
-def open_split(data: str, split: str, train: bool, hand: Any = None) -> Dataset:
+def open_split(
+    data: str, split: str, train: bool, hand: Any = None, exclude_subjects: Sequence[int] = ()
+) -> Dataset:
     """A split of `data`: a `shadowmap build-dataset` folder, or `fake:N` for the fake set;
     several joined by commas give one :class:`Joined` set.
 
     `train` turns on augmentation and random robot views; evaluation gets the
     dataset's fixed, documented view so metrics are deterministic.
+    `exclude_subjects` drops those subjects' pairs from one built folder.
     """
     parts = data_parts(data)
+    if len(exclude_subjects) and (len(parts) > 1 or data.startswith(FAKE_PREFIX)):
+        raise ValueError(
+            f"--data {data!r}: subjects can be excluded from one built folder only "
+            "(subject ids are per folder)"
+        )
     if len(parts) > 1:
         return Joined([open_split(p, split, train, hand) for p in parts], parts, hand)
     if data.startswith(FAKE_PREFIX):
@@ -64,7 +72,8 @@ def open_split(data: str, split: str, train: bool, hand: Any = None) -> Dataset:
     from shadowmap.dataset.torch_dataset import PairDataset  # the zarr store (issue 6)
 
     check_data(data)
-    return PairDataset(data, split=split, view="random" if train else None, augment=train)
+    view = "random" if train else None
+    return PairDataset(data, split, view, augment=train, exclude_subjects=exclude_subjects)
 
 
 def check_data(data: str) -> None:

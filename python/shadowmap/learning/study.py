@@ -64,11 +64,14 @@ def evaluate_datasets(
     batch_size: int = 256,
     keypoint_fn: KeypointFn | None = None,
     retarget: RetargetFn | None = None,
+    exclude_subjects: Sequence[int] = (),
 ) -> dict[str, list[dict[str, Any]]]:
     """Scores of `runs` on each dataset's split, labelled by its protocol.
 
     One dataset writes into `out`; several write `out/<label>/` each and
     `out/table.md` with every dataset's tables. Returns label -> results.
+    `exclude_subjects` leaves those subjects out of every dataset's split,
+    and each table's title says so.
     """
     if not datas:
         raise ValueError("evaluate: no dataset given")
@@ -80,11 +83,14 @@ def evaluate_datasets(
     out, seen, scored, tables = Path(out), set(), {}, []
     for data in datas:
         label = _label(data, seen)
-        ds = open_split(data, split, train=False)
+        ds = open_split(data, split, train=False, exclude_subjects=exclude_subjects)
         preds = [predict(r, ds, batch_size, retarget) for r in loaded]
         where = out if len(datas) == 1 else out / label
         protocol = protocol_label(getattr(ds, "protocol", None), getattr(ds, "motion", None))
-        scored[label] = compare(preds, where, kfn, protocol, title=label, split=split)
+        title = label
+        if exclude_subjects:
+            title += f" without subjects {sorted(exclude_subjects)}"
+        scored[label] = compare(preds, where, kfn, protocol, title=title, split=split)
         tables.append((where / "table.md").read_text())
     if len(datas) > 1:
         out.mkdir(parents=True, exist_ok=True)
