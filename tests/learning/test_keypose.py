@@ -153,6 +153,38 @@ def test_the_joint_loss_trains_the_head_only():
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in m.head.parameters())
 
 
+@pytest.mark.parametrize("members", [1, 3])
+def test_joint_grad_sends_the_joint_loss_into_the_estimator_scaled(members):
+    ds = FakePairs(8)
+    b = {k: torch.stack([ds[i][k] for i in range(8)]) for k in Keypose.input_keys}
+    grads = {}
+    for scale in (1.0, 0.25):
+        torch.manual_seed(0)
+        m = Keypose(ds.joint_space, members=members, joint_grad=scale)
+        out = m(b["human"])
+        m.loss(out, b)["joints"].backward()
+        grads[scale] = torch.cat([p.grad.flatten() for p in m.keypoints.parameters()])
+    assert grads[1.0].abs().sum() > 0
+    assert torch.allclose(grads[0.25], 0.25 * grads[1.0], rtol=1e-4, atol=1e-9)
+    torch.manual_seed(0)
+    plain = Keypose(ds.joint_space, members=members)  # the same weights, detached
+    assert torch.equal(plain(b["human"])["q_human"], out["q_human"])  # values unchanged
+
+
+def test_joint_grad_is_refused_when_it_could_do_nothing_or_harm():
+    sp = FakePairs(1).joint_space
+    for bad in (-0.5, float("nan")):
+        with pytest.raises(ValueError, match="joint_grad"):
+            Keypose(sp, joint_grad=bad)
+        with pytest.raises(ValueError, match="joint_grad"):
+            TrainConfig.of(data="fake:8", out="x", variant="keypose", joint_grad=bad).validate()
+    with pytest.raises(ValueError, match="nothing for it to move"):
+        Keypose(sp, joint_grad=1.0).freeze("keypoints")
+    for other in (dict(variant="hard-late"), dict(variant="keypose", freeze="keypoints")):
+        with pytest.raises(ValueError, match="--joint-grad"):
+            TrainConfig.of(data="fake:8", out="x", joint_grad=1.0, **other).validate()
+
+
 def test_the_joint_loss_is_the_one_configured(tmp_path):
     ds = FakePairs(8)
     b = {k: torch.stack([ds[i][k] for i in range(8)]) for k in Keypose.input_keys}

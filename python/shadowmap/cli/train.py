@@ -41,6 +41,9 @@ HELP = {
     "(N, 3 mm) as a second input (docs/teachnet.md)",
     "head_bones": "keypose: the head also reads each bone's unit direction in the palm frame "
     "(the labels depend on directions, not lengths; docs/teachnet.md)",
+    "joint_grad": "keypose: scale of the head's joint-loss gradient into the estimator (0: "
+    "the head reads the keypoints detached; > 0 fine-tunes the estimator through the head, "
+    "beside its keypoint loss; not with --freeze keypoints)",
     "teacher": "auto: train a single-robot teacher first (two-branch variants); a run "
     "folder: use its robot branch; '': train both branches together (the paper)",
 }

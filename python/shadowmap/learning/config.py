@@ -42,6 +42,7 @@ class ModelConfig:
     joint_loss: str = "mse"  # keypose: the head's joint loss, JOINT_LOSSES (docs/teachnet.md)
     crop_center: bool = False  # keypose: keypoints get the crop centre's term (a 2nd input)
     head_bones: bool = False  # keypose: the head also reads each bone's unit direction
+    joint_grad: float = 0.0  # keypose: scale of the joint loss's gradient into the estimator
 
     def validate(self) -> None:
         from .models import branch_config  # torch: only when a run is configured
@@ -53,6 +54,8 @@ class ModelConfig:
             raise ValueError(f"keypoint_weight must be >= 0, got {self.keypoint_weight}")
         if self.head_members < 1:
             raise ValueError(f"head_members must be >= 1, got {self.head_members}")
+        if not (self.joint_grad >= 0 and math.isfinite(self.joint_grad)):
+            raise ValueError(f"joint_grad must be a finite number >= 0, got {self.joint_grad}")
         if self.head_width < 1:
             raise ValueError(f"head_width must be >= 1, got {self.head_width}")
         if self.joint_loss not in JOINT_LOSSES:
@@ -70,6 +73,7 @@ class ModelConfig:
         "joint_loss": "mse",
         "crop_center": False,
         "head_bones": False,
+        "joint_grad": 0.0,
     }
 
 
@@ -142,6 +146,11 @@ class TrainConfig:
             raise ValueError(f"--joint-loss {self.model.joint_loss}: only keypose has the choice")
         if self.freeze and self.variant != KEYPOSE:
             raise ValueError(f"--freeze {self.freeze}: only keypose has a part to freeze")
+        if self.model.joint_grad and (self.variant != KEYPOSE or self.freeze):
+            raise ValueError(
+                f"--joint-grad {self.model.joint_grad:g}: only keypose, with its estimator "
+                "trained (not --freeze), has a head to send the joint loss through"
+            )
         if self.amp not in ("auto", "off", "bf16", "fp16"):
             raise ValueError(f"amp must be auto, off, bf16 or fp16, got {self.amp!r}")
 

@@ -23,6 +23,7 @@ was trained on the estimator's own predictions maps them to joints.
 
 from __future__ import annotations
 
+import math
 from functools import partial
 
 import torch
@@ -227,7 +228,9 @@ class Keypose(Family):
 
     Trained with both losses at once: the estimator on the true keypoints, the
     head on the estimator's current predictions (detached), so the head learns
-    the error the estimator really makes. :meth:`freeze` ``"keypoints"`` trains
+    the error the estimator really makes. ``joint_grad`` > 0 lets the joint loss
+    reach the estimator too, scaled by it (`train --joint-grad`): the estimator
+    then learns the keypoint errors that cost joints (docs/teachnet.md). :meth:`freeze` ``"keypoints"`` trains
     the head alone on a fixed estimator (`train --freeze keypoints`): a new head
     on a trained estimator, at the cost of the estimator's forward pass only.
     """
@@ -246,10 +249,14 @@ class Keypose(Family):
         head_width: int = 512,
         center: bool = False,
         bones: bool = False,
+        joint_grad: float = 0.0,
     ) -> None:
         super().__init__()
         if joint_loss not in JOINT_LOSS:
             raise ValueError(f"joint_loss must be one of {tuple(JOINT_LOSS)}, got {joint_loss!r}")
+        if not (joint_grad >= 0 and math.isfinite(joint_grad)):
+            raise ValueError(f"joint_grad must be a finite number >= 0, got {joint_grad}")
+        self.joint_grad = float(joint_grad)
         self.space = space
         self.joint_loss = JOINT_LOSS[joint_loss]
         self.keypoints = DenseKeypoints(width, upright)
@@ -266,6 +273,11 @@ class Keypose(Family):
     def freeze(self, part: str) -> None:
         if part != "keypoints":
             raise ValueError(f"keypose can freeze 'keypoints' (the estimator), not {part!r}")
+        if self.joint_grad:
+            raise ValueError(
+                f"joint_grad {self.joint_grad:g} trains the estimator through the head; "
+                "with the estimator frozen there is nothing for it to move"
+            )
         self.keypoints.requires_grad_(False)
         self.frozen = True
 
@@ -287,13 +299,22 @@ class Keypose(Family):
         center: torch.Tensor | None = None,
     ) -> dict:
         kp = self.human.centered(kp, center)  # with the term the estimator cannot see
-        extra = (spread.detach(), context.detach().float()) if self.head.context else ()
+        fed = self._fed
+        extra = (fed(spread), fed(context.float())) if self.head.context else ()
         if self.head.members == 1:
-            return {"keypoints": kp, "q_human": self.head(kp.detach(), *extra)}
-        members = self.head.members_raw(kp.detach(), *extra)  # (K, N, A)
+            return {"keypoints": kp, "q_human": self.head(fed(kp), *extra)}
+        members = self.head.members_raw(fed(kp), *extra)  # (K, N, A)
         # each member learns on its own loss (an ensemble); the policy averages them
         q = self.head.bound(members.mean(0))
         return {"keypoints": kp, "q_human": q, "q_members": self.head.bound(members)}
+
+    def _fed(self, t: torch.Tensor) -> torch.Tensor:
+        """What the head reads of an estimator output: its value, with the joint loss's
+        gradient into the estimator scaled by ``joint_grad`` (0: detached, the head
+        learns the estimator's error and the estimator learns keypoints only)."""
+        if not self.joint_grad or not t.requires_grad:
+            return t.detach()
+        return t.detach() + self.joint_grad * (t - t.detach())
 
     def run(self, net: nn.Module, b: Batch) -> dict:
         center = b.get("human_center")

@@ -57,6 +57,7 @@ def build_model(
             joint_loss=mc.joint_loss,
             center=mc.crop_center,
             bones=mc.head_bones,
+            joint_grad=mc.joint_grad,
         )
     return TeachNet(get_variant(variant), cfg, space, mc, frozen_teacher=frozen_teacher)
 
