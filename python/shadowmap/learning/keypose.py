@@ -230,9 +230,10 @@ class Keypose(Family):
     head on the estimator's current predictions (detached), so the head learns
     the error the estimator really makes. ``joint_grad`` > 0 lets the joint loss
     reach the estimator too, scaled by it (`train --joint-grad`): the estimator
-    then learns the keypoint errors that cost joints (docs/teachnet.md). :meth:`freeze` ``"keypoints"`` trains
-    the head alone on a fixed estimator (`train --freeze keypoints`): a new head
-    on a trained estimator, at the cost of the estimator's forward pass only.
+    then learns the keypoint errors that cost joints (docs/teachnet.md).
+    :meth:`freeze` ``"keypoints"`` trains the head alone on a fixed estimator
+    (`train --freeze keypoints`): a new head on a trained estimator, at the cost
+    of the estimator's forward pass only.
     """
 
     robot = None
