@@ -15,7 +15,7 @@ from shadowmap.learning.evaluate import Predictions, compare, markdown_table, pr
 from shadowmap.learning.fake import FakePairs
 from shadowmap.learning.metrics import fraction_below, joint_errors, summary
 from shadowmap.learning.runs import load_run
-from shadowmap.learning.study import evaluate_runs, run_study
+from shadowmap.learning.study import evaluate_datasets, evaluate_runs, run_study
 from shadowmap.learning.train import TrainConfig, train
 from tests.support.learning import TINY, fake_keypoint_fn, fake_retarget, toy_space
 
@@ -108,6 +108,15 @@ def test_evaluation_is_deterministic(study, tmp_path):
     run = load_run(study / "runs" / "hard-late")
     ds = FakePairs(32, seed=2, space=run.space)
     assert np.array_equal(predict(run, ds).q_pred, predict(run, ds).q_pred)
+
+
+def test_a_joined_set_is_named_by_all_its_parts(study, tmp_path):
+    run = study / "runs" / "hard-late"
+    scored = evaluate_datasets([run], ["fake:64,fake:32", "fake:48"], tmp_path)
+    assert list(scored) == ["fake-64+fake-32", "fake-48"]
+    table = (tmp_path / "table.md").read_text()
+    assert "## fake-64+fake-32: test split, 16 frames" in table
+    assert (tmp_path / "fake-64+fake-32" / "table.md").is_file()
 
 
 def test_a_long_evaluation_logs_its_progress(study, monkeypatch):

@@ -47,7 +47,10 @@ def evaluate_runs(
 
 
 def _label(data: str, seen: set[str]) -> str:
-    base = data.replace(":", "-") if data.startswith("fake:") else Path(data).name or "data"
+    # A joined set ("a,b") is named by all its parts, not by its last path's name.
+    parts = [p for p in data.split(",") if p]
+    names = [p.replace(":", "-") if p.startswith("fake:") else Path(p).name for p in parts]
+    base = "+".join(n for n in names if n) or "data"
     label, k = base, 1
     while label in seen:
         k += 1
