@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import replace
 
 import torch
 
-from shadowmap.learning.config import ModelConfig
+from shadowmap.learning.config import TrainConfig
 from shadowmap.learning.data import joint_space_of, make_loader, open_split
 from shadowmap.learning.runs import build_model, init_weights, stored_model
 
@@ -48,10 +49,12 @@ def main() -> None:
     torch.manual_seed(args.seed)
     data = open_split(args.data, "train", train=True)
     space = joint_space_of(data)
-    stored = {**ModelConfig.ADDED, **stored_model(args.init), "joint_grad": 1.0}
-    known = {f for f in ModelConfig.__dataclass_fields__}
-    mc = ModelConfig(**{k: v for k, v in stored.items() if k in known})
-    model = build_model("keypose", mc, space)
+    # the model's settings as a run records them (missing keys: their defaults then)
+    stored = TrainConfig.from_dict(
+        {"data": args.data, "out": "", "variant": "keypose", "model": stored_model(args.init)},
+        legacy=True,
+    ).model
+    model = build_model("keypose", replace(stored, joint_grad=1.0), space)
     init_weights(model, args.init, "keypose", space)
     model.train()
     params = [p for p in model.keypoints.parameters() if p.requires_grad]
