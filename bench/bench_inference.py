@@ -1,7 +1,7 @@
 """Inference latency of the deployable human branch at batch 1 (CPU; GPU when present).
 
     PYTHONPATH=python python bench/bench_inference.py [--threads 1 2] [--models keypose light]
-        [--head-members 1 4] [--weights float32 int8]
+        [--head-members 1 4] [--weights float32 int8] [--rolls 3,-3 0,3,-3]
 
 Reports median and 90th-percentile milliseconds per frame for PyTorch eager
 (NCHW and channels_last) and ONNX Runtime, on untrained weights (latency does
@@ -18,6 +18,7 @@ from pathlib import Path
 
 import torch
 
+from shadowmap.cli import roll_angles
 from shadowmap.learning.choices import ONNX_WEIGHTS
 from shadowmap.learning.config import ModelConfig
 from shadowmap.learning.export import export_onnx
@@ -26,6 +27,7 @@ from shadowmap.learning.keypose import Keypose
 from shadowmap.learning.models import branch_config, count_params
 from shadowmap.learning.quantize import quantize_file
 from shadowmap.learning.variants import TeachNet, get_variant
+from shadowmap.teleop.predictor import OnnxPredictor, RollAveraged
 
 
 def timeit(fn, warmup: int, reps: int) -> tuple[float, float]:
@@ -69,6 +71,11 @@ def main() -> None:
         help="keypose: the head also reads bone directions (train --head-bones)",
     )  # fmt: skip
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
+    ap.add_argument(
+        "--rolls", nargs="+", type=roll_angles, default=[],
+        help="also time the ONNX models averaged over these camera rolls (teleop --rolls), "
+        "each a comma-separated set, e.g. 3,-3 0,3,-3",
+    )  # fmt: skip
     ap.add_argument("--reps", type=int, default=200)
     ap.add_argument(
         "--upright", action=argparse.BooleanOptionalAction, default=True,
@@ -139,6 +146,13 @@ def main() -> None:
                 med, p90 = timeit(lambda sess=sess, feed=feed: sess.run(None, feed), 10, reps)
                 what = f"onnxruntime {w}"
                 print(f"  {what:<19} {th} thread(s): median {med:7.2f} ms  p90 {p90:7.2f} ms")
+                for rolls in args.rolls if policy.takes_center else []:
+                    # the teleop loop's predictor, rolled copies and all
+                    pred = RollAveraged(OnnxPredictor(path, threads=th), rolls)
+                    args_in = (x.numpy()[0, 0], center.numpy()[0].astype("float64"))
+                    med, p90 = timeit(lambda p=pred, a=args_in: p.predict(*a), 10, reps)
+                    what = f"  rolls {','.join(f'{a:g}' for a in rolls)}"
+                    print(f"  {what:<19} {th} thread(s): median {med:7.2f} ms  p90 {p90:7.2f} ms")
         if torch.cuda.is_available():
             g = policy.cuda()
             xg = (x.cuda(), center.cuda()) if policy.takes_center else (x.cuda(),)

@@ -140,3 +140,27 @@ def test_the_bundled_model_is_the_teleop_default_and_describes_itself(tmp_path, 
     assert rc == 0 and str(BUNDLED_MODEL) in capsys.readouterr().err
     rows = [json.loads(line) for line in out.read_text().splitlines()]
     assert rows and all(len(r["position"]) == 24 for r in rows)
+
+
+def test_evaluate_averages_over_rolls_of_each_crop(tmp_path):
+    from shadowmap.cli import main
+    from shadowmap.learning.evaluate import predict
+    from shadowmap.learning.exported import load_model
+    from shadowmap.learning.fake import FakePairs
+    from shadowmap.teleop.predictor import BUNDLED_MODEL, OnnxPredictor
+    from shadowmap.vision import rolled_copies
+
+    model = load_model(BUNDLED_MODEL)
+    ds = FakePairs(6, space=model.space)
+    got = predict(model, ds, batch_size=4, rolls=[0.0, 5.0])
+    assert got.name.endswith("rolls 0,5") and got.q_pred.shape == (6, 24)
+    plain = OnnxPredictor(BUNDLED_MODEL, threads=1)
+    for i in (0, 5):
+        b = ds[i]
+        crops, centers = rolled_copies(b["human"][0].numpy(), b["human_center"].numpy(), [0, 5])
+        want = np.mean([plain.predict(c, cc) for c, cc in zip(crops, centers, strict=True)], 0)
+        np.testing.assert_allclose(got.q_pred[i], want, atol=1e-5)
+    assert np.abs(got.q_pred - predict(model, ds).q_pred).max() > 0
+    rc = main(["evaluate", str(BUNDLED_MODEL), "--data", "fake:16", "--split", "val",
+               "--rolls", "0,3,-3", "--out", str(tmp_path / "e")])  # fmt: skip
+    assert rc == 0 and "rolls 0,3,-3" in (tmp_path / "e" / "table.md").read_text()

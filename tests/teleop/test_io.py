@@ -386,3 +386,44 @@ def test_loop_run_rejects_bad_limits():
     for kw in ({"max_frames": 0}, {"max_frames": -1}, {"duration": -1.0}, {"duration": 0.0}):
         with pytest.raises(ValueError, match="max_frames|duration"):
             loop.run(**kw)
+
+
+def test_a_rolled_predictor_averages_the_models_joints_over_the_rolled_copies():
+    from shadowmap.spec import BUNDLED_MODEL
+    from shadowmap.teleop import RollAveraged
+    from shadowmap.vision import rolled_copies
+
+    crop = np.random.default_rng(2).uniform(-1, 1, (100, 100)).astype(np.float32)
+    center = np.array([60.0, -40.0, 550.0])
+    plain = OnnxPredictor(BUNDLED_MODEL, threads=1)
+    p, times = load_predictor(BUNDLED_MODEL, "onnx", rolls=[0.0, 3.0, -3.0])
+    assert isinstance(p, RollAveraged) and "rolls 0,3,-3" in p.name and p.takes_center
+    crops, centers = rolled_copies(crop, center, [0.0, 3.0, -3.0])
+    each = np.array([plain.predict(c, cc) for c, cc in zip(crops, centers, strict=True)])
+    got = p.predict(crop, center)
+    assert got.shape == (24,) and np.all(np.isfinite(got))
+    np.testing.assert_allclose(got, each.mean(0), atol=1e-5)
+    assert np.abs(each[1] - each[0]).max() > 0  # the copies do differ
+    np.testing.assert_allclose(RollAveraged(plain, [0]).predict(crop, center),
+                               plain.predict(crop, center), atol=1e-6)  # fmt: skip
+    with pytest.raises(ValueError, match="reads the crop's centre"):
+        p.predict(crop)
+    with pytest.raises(ValueError, match="finite angles"):
+        RollAveraged(plain, [])
+    blind = ConstantPredictor(np.zeros(24))
+    with pytest.raises(ValueError, match="rolls need a model that reads the crop's centre"):
+        RollAveraged(blind, [0, 3])
+
+
+def test_teleop_takes_rolls_and_refuses_bad_ones(tmp_path, capsys):
+    from shadowmap.cli import main
+
+    out = tmp_path / "c.jsonl"
+    rc = main(["teleop", "--source", "synthetic:3", "--frames", "3", "--no-display",
+               "--rolls", "0,3,-3", "--backend", "onnx", "--sink", f"jsonl:{out}"])  # fmt: skip
+    assert rc == 0 and "rolls 0,3,-3" in capsys.readouterr().err
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert rows and all(len(r["position"]) == 24 for r in rows)
+    with pytest.raises(SystemExit) as e:
+        main(["teleop", "--rolls", "three", "--frames", "1"])
+    assert e.value.code == 2 and "comma-separated angles" in capsys.readouterr().err

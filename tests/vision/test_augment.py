@@ -63,3 +63,35 @@ def test_rotation_is_a_rigid_camera_roll():
         rot = rot if np.allclose(moved_c[:2], rot @ center[:2], atol=1e-2) else rot.T
         assert np.allclose(moved_c[:2], rot @ center[:2], atol=1e-2)
         assert np.allclose(moved[:, :2], kp[:, :2] @ rot.T, atol=1e-2)
+
+
+def test_rolled_copies_are_the_augmentations_turn_without_the_shift():
+    from shadowmap.vision import augment_batch, rolled_copies
+
+    rng = np.random.default_rng(1)
+    crop = rng.uniform(-1, 1, (100, 100)).astype(np.float32)
+    center = np.array([60.0, -40.0, 550.0])
+    angles = np.array([0.0, 3.0, -3.0, 90.0])
+    crops, centers = rolled_copies(crop, center, angles)
+    assert crops.shape == (4, 100, 100) and centers.shape == (4, 3)
+    assert np.array_equal(crops[0], crop) and np.allclose(centers[0], center)
+    ref = np.repeat(crop[None], 4, axis=0)
+    _, ref_c = augment_batch(
+        ref, np.repeat(center[None, None], 4, axis=0), np.repeat(center[None], 4, axis=0),
+        angles, np.zeros(4), 250.0,
+    )  # fmt: skip
+    assert np.array_equal(crops, ref) and np.allclose(centers, ref_c, atol=1e-3)
+    # a roll keeps the centre's distance from the optical axis and its depth
+    assert np.allclose(np.hypot(centers[:, 0], centers[:, 1]), np.hypot(60.0, 40.0), atol=1e-3)
+    assert np.allclose(centers[:, 2], 550.0)
+    assert np.array_equal(crops[3], np.rot90(crop))  # a quarter turn moves pixels exactly
+    assert not np.array_equal(crop, rolled_copies(crop, center, [5.0])[0][0])
+
+
+def test_rolled_names_a_mismatch():
+    import pytest
+
+    from shadowmap.vision import rolled
+
+    with pytest.raises(ValueError, match="2 crops, 1 centres, 2 angles"):
+        rolled(np.zeros((2, 8, 8), np.float32), np.ones((1, 3)), np.zeros(2))

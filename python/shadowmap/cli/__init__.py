@@ -193,3 +193,22 @@ def need_writable(path: str | Path, option: str) -> None:
         raise NotADirectoryError(f"{option} {path}: {base} is a file, not a folder")
     if not os.access(base, os.W_OK | os.X_OK):
         raise PermissionError(f"{option} {path}: {base} is not writable")
+
+
+def roll_angles(text: str) -> list[float]:
+    """``--rolls``: comma-separated camera rolls in degrees (``0,3,-3``)."""
+    try:
+        angles = [float(a) for a in text.split(",") if a.strip()]
+    except ValueError:
+        angles = []
+    if not angles or not all(abs(a) <= 180 for a in angles):
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated angles in degrees within +-180 (e.g. 0,3,-3), got {text!r}"
+        )
+    return angles
+
+
+ROLLS_HELP = (
+    "average the model over these camera rolls of each crop, degrees (e.g. 0,3,-3: about 1 "
+    "point more under 0.2 rad, 2.3x the inference time; docs/teachnet.md, 'Rolled copies')"
+)

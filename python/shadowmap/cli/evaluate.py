@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from shadowmap.cli import ROLLS_HELP, roll_angles
+
 SPLITS = ("train", "val", "test")  # shadowmap.dataset.splits.SPLITS, without loading zarr
 
 
@@ -52,6 +54,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "build holds, where it fell in a test split)",
     )
     p.add_argument("--batch-size", type=int, default=256, help="crops per batch (default 256)")
+    p.add_argument("--rolls", type=roll_angles, default=[], help=ROLLS_HELP)
     p.set_defaults(func=run)
 
 
@@ -69,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         split=args.split,
         batch_size=args.batch_size,
         exclude_subjects=args.exclude_subjects,
+        rolls=args.rolls,
     )
     print((args.out / "table.md").read_text(), end="")
     runs = len(next(iter(scored.values())))

@@ -8,6 +8,8 @@ import math
 import sys
 from pathlib import Path
 
+from shadowmap.cli import ROLLS_HELP, roll_angles
+
 
 def _positive(kind):
     """An argparse type: a finite number > 0 (a bad value is a usage error, exit 2)."""
@@ -43,6 +45,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--backend", choices=("auto", "torch", "onnx"), default="auto", help="auto picks the faster"
     )
+    p.add_argument("--rolls", type=roll_angles, help=ROLLS_HELP)
     p.add_argument(
         "--sink",
         action="append",
@@ -149,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         if args.model == "home":
             predictor = ConstantPredictor(guard.home, name="home")
         else:
-            predictor, times = load_predictor(args.model, args.backend)
+            predictor, times = load_predictor(args.model, args.backend, args.rolls)
             chosen = ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in times.items())
             print(f"[teleop] model {args.model}: {chosen}; using {predictor.name}", file=sys.stderr)
         try:
@@ -174,6 +177,7 @@ def run(args: argparse.Namespace) -> int:
         meta = {
             "source": getattr(source, "name", args.source),
             "model": args.model,
+            "rolls": args.rolls,
             "intrinsics": {
                 k: getattr(intr, k) for k in ("fx", "fy", "cx", "cy", "width", "height")
             },

@@ -88,15 +88,27 @@ def shadow_retarget(keypoints_mm: np.ndarray) -> np.ndarray:
 
 @torch.no_grad()
 def predict(
-    run: Run, data: Dataset, batch_size: int = 256, retarget: RetargetFn | None = None
+    run: Run,
+    data: Dataset,
+    batch_size: int = 256,
+    retarget: RetargetFn | None = None,
+    rolls: Sequence[float] = (),
 ) -> Predictions:
-    """A run's joint predictions over a dataset (human branch; robot for Single Robot)."""
+    """A run's joint predictions over a dataset (human branch; robot for Single Robot).
+
+    ``rolls`` (degrees): each crop's joints averaged over those camera rolls
+    of it (``shadowmap.vision.rolled``), named so in the tables.
+    """
     model = run.model.eval()
     preds, trues = [], []
-    with progress_bar(total=len(data), desc=f"{run.name}: frames predicted") as bar:
+    name = run.name + (f" rolls {','.join(f'{a:g}' for a in rolls)}" if rolls else "")
+    with progress_bar(total=len(data), desc=f"{name}: frames predicted") as bar:
         for b in make_loader(data, batch_size):
             trues.append(b["joints"].numpy())
-            preds.append(model.joints(b, retarget or shadow_retarget))
+            if rolls:
+                preds.append(_rolled_joints(model, b, retarget or shadow_retarget, rolls))
+            else:
+                preds.append(model.joints(b, retarget or shadow_retarget))
             bar.update(len(trues[-1]))
     q_pred, q_true = (
         np.concatenate(preds).astype(np.float64),
@@ -110,9 +122,21 @@ def predict(
     subject = getattr(data, "subjects", None)  # items in order: the loader does not shuffle
     if subject is not None and len(subject) != len(q_true):
         subject = None
-    return Predictions(
-        run.name, run.variant, q_pred, q_true, list(sp.active), list(sp.names), subject
-    )
+    return Predictions(name, run.variant, q_pred, q_true, list(sp.active), list(sp.names), subject)
+
+
+def _rolled_joints(model: Any, b: dict, retarget: RetargetFn, rolls: Sequence[float]) -> np.ndarray:
+    from shadowmap.vision.augment import rolled
+
+    if "human_center" not in b:
+        raise ValueError("rolls need each crop's centre (a dataset with human_center)")
+    crops, centers = b["human"].numpy()[:, 0], b["human_center"].numpy()
+    out = []
+    for a in rolls:
+        img, c = rolled(crops, centers, np.full(len(crops), float(a)))
+        moved = {**b, "human": torch.from_numpy(img[:, None]), "human_center": torch.from_numpy(c)}
+        out.append(np.asarray(model.joints(moved, retarget), np.float64))
+    return np.mean(out, axis=0)
 
 
 def score(p: Predictions, keypoint_fn: KeypointFn | None) -> dict[str, Any]:

@@ -68,13 +68,15 @@ def evaluate_datasets(
     keypoint_fn: KeypointFn | None = None,
     retarget: RetargetFn | None = None,
     exclude_subjects: Sequence[int] = (),
+    rolls: Sequence[float] = (),
 ) -> dict[str, list[dict[str, Any]]]:
     """Scores of `runs` on each dataset's split, labelled by its protocol.
 
     One dataset writes into `out`; several write `out/<label>/` each and
     `out/table.md` with every dataset's tables. Returns label -> results.
     `exclude_subjects` leaves those subjects out of every dataset's split,
-    and each table's title says so.
+    and each table's title says so. `rolls` (degrees) averages each run
+    over those camera rolls of every crop (`evaluate.predict`).
     """
     if not datas:
         raise ValueError("evaluate: no dataset given")
@@ -87,7 +89,7 @@ def evaluate_datasets(
     for data in datas:
         label = _label(data, seen)
         ds = open_split(data, split, train=False, exclude_subjects=exclude_subjects)
-        preds = [predict(r, ds, batch_size, retarget) for r in loaded]
+        preds = [predict(r, ds, batch_size, retarget, rolls) for r in loaded]
         where = out if len(datas) == 1 else out / label
         protocol = protocol_label(getattr(ds, "protocol", None), getattr(ds, "motion", None))
         title = label

@@ -106,6 +106,19 @@ class TorchPredictor:
                 y = self.module(self._x)
         return y.detach().numpy().astype(np.float64).reshape(-1)
 
+    def predict_batch(
+        self, crops: NDArray[np.float32], centers: NDArray[np.float32]
+    ) -> NDArray[np.float64]:
+        """(K, H, W) crops and (K, 3) centres -> (K, 24) joints, in one call."""
+        torch = self.torch
+        x = torch.from_numpy(np.ascontiguousarray(crops, dtype=np.float32)[:, None])
+        with torch.inference_mode():
+            if self.takes_center:
+                y = self.module(x, torch.from_numpy(np.asarray(centers, np.float32)))
+            else:
+                y = self.module(x)
+        return y.detach().numpy().astype(np.float64)
+
 
 class OnnxPredictor:
     """An ONNX model (input (N, 1, H, W) float32, output (N, 24)) through onnxruntime."""
@@ -146,6 +159,47 @@ class OnnxPredictor:
             feed[self.center_input] = self._c
         y = self.session.run(None, feed)[0]
         return np.asarray(y, dtype=np.float64).reshape(-1)
+
+    def predict_batch(
+        self, crops: NDArray[np.float32], centers: NDArray[np.float32]
+    ) -> NDArray[np.float64]:
+        """(K, H, W) crops and (K, 3) centres -> (K, 24) joints, in one call."""
+        feed = {self.input: np.ascontiguousarray(crops, dtype=np.float32)[:, None]}
+        if self.center_input is not None:
+            feed[self.center_input] = np.ascontiguousarray(centers, dtype=np.float32)
+        y = self.session.run(None, feed)[0]
+        return np.asarray(y, dtype=np.float64)
+
+
+class RollAveraged:
+    """A model's joints averaged over camera rolls of each crop.
+
+    A roll about the optical axis moves the hand rigidly (its joints stay
+    as they were), so the copies' predictions are of the same pose; their
+    mean is steadier than one. Costs about K/2 + 1/2 of one call on 2
+    cores (one batched call of K crops; docs/teachnet.md, "Rolled copies").
+    ``inner`` needs ``predict_batch`` and must read the crop's centre.
+    """
+
+    def __init__(self, inner, angles_deg: Sequence[float]) -> None:
+        self.angles = np.asarray(list(angles_deg), np.float64)
+        if self.angles.size == 0 or not np.all(np.isfinite(self.angles)):
+            raise ValueError(f"rolls: expected finite angles in degrees, got {angles_deg!r}")
+        if not hasattr(inner, "predict_batch") or not getattr(inner, "takes_center", False):
+            raise ValueError(
+                f"rolls need a model that reads the crop's centre; {inner.name} does not"
+            )
+        self.inner = inner
+        self.takes_center = True
+        self.name = f"{inner.name}, rolls {','.join(f'{a:g}' for a in self.angles)}"
+
+    def predict(
+        self, crop: NDArray[np.float32], center: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        from shadowmap.vision.augment import rolled_copies
+
+        crops, centers = rolled_copies(crop, _center(center), self.angles)
+        return self.inner.predict_batch(crops, centers).mean(axis=0)
 
 
 def _center(center: ArrayLike | None) -> NDArray[np.float64]:
@@ -190,13 +244,17 @@ def bundled_model() -> Path:
     return BUNDLED_MODEL
 
 
-def load_predictor(spec: str | Path, backend: str = "auto") -> tuple[Predictor, dict[str, float]]:
+def load_predictor(
+    spec: str | Path, backend: str = "auto", rolls: Sequence[float] | None = None
+) -> tuple[Predictor, dict[str, float]]:
     """A predictor from a path, and the timings that chose it.
 
     ``spec``: an ``.onnx`` file; a TorchScript file (``shadowmap export``'s
     ``policy.pt``); an export folder holding either; or a training run
     (folder or checkpoint) whose human branch is used directly and also
     exported to ONNX for comparison. ``backend``: auto | torch | onnx.
+    ``rolls`` (degrees): the chosen predictor averaged over those camera
+    rolls of each crop (:class:`RollAveraged`), timed as such.
     """
     if backend not in ("auto", "torch", "onnx"):
         raise ValueError(f"backend must be auto, torch or onnx, got {backend!r}")
@@ -237,6 +295,8 @@ def load_predictor(spec: str | Path, backend: str = "auto") -> tuple[Predictor, 
                 cands += _onnx_variants(_onnx_of(policy))
     if not cands:
         raise ValueError(f"{path}: no {backend} model found")
+    if rolls:
+        cands = [RollAveraged(c, rolls) for c in cands]
     return fastest(cands)
 
 

@@ -7,7 +7,7 @@ The crop definition and the cameras come from ``shadowmap.spec``.
 """
 
 from .._core import Camera
-from .augment import augment, augment_batch
+from .augment import augment, augment_batch, rolled, rolled_copies
 from .camera import BIGHAND_INTRINSICS, TEACHNET_INTRINSICS, Intrinsics
 from .crop import (
     DEFAULT_CROP,
@@ -44,5 +44,7 @@ __all__ = [
     "keypoint_center",
     "locate_hand",
     "normalize_depth",
+    "rolled",
+    "rolled_copies",
     "view_ratios",
 ]

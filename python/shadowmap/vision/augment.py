@@ -90,10 +90,63 @@ def augment_batch(
     z = kp[..., 2:3]
     rot = mats[:, :, :2]
     # the ratios and the centre's direction turn together: a camera roll
-    center_dir = np.einsum("nij,nj->ni", rot, c[:, :2] / c[:, 2:3])
+    center_dir = _turned_direction(rot, c)
     rotated = np.einsum("nij,nkj->nki", rot, view_ratios(kp, c))
     dz = np.asarray(shifts_mm, np.float64)[:, None, None]
     xy = (rotated + center_dir[:, None, :]) * (z + dz)
     moved_kp = np.concatenate([xy, z + dz], axis=-1).astype(np.float32)
     moved_c = np.concatenate([center_dir * c[:, 2:3], c[:, 2:3]], axis=-1).astype(np.float32)
     return moved_kp, moved_c
+
+
+def _turned_direction(rot: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The crop centres' view ratios (x/z, y/z) turned by the (n, 2, 2) matrices."""
+    return np.einsum("nij,nj->ni", rot, c[:, :2] / c[:, 2:3])
+
+
+def rolled(
+    crops: np.ndarray, centers: np.ndarray, angles_deg: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised crops (N, H, W) and their centres (N, 3) mm as the camera
+    would see them rolled by ``angles_deg`` (N,) about its optical axis:
+    new (N, H, W) float32 crops and (N, 3) float32 centres.
+
+    A roll moves the hand rigidly, so each rolled crop has the joint angles
+    of its original, and a model's joints over rolled copies of a crop may
+    be averaged (``--rolls`` of ``teleop`` and ``evaluate``). The turn is
+    :func:`augment_batch`'s without its depth shift; angle 0 copies the crop.
+    """
+    angles = np.asarray(angles_deg, np.float64).reshape(-1)
+    images = np.array(crops, np.float32)
+    c = np.asarray(centers, np.float64).reshape(-1, 3)
+    if not len(images) == len(c) == len(angles):
+        raise ValueError(f"rolled: {len(images)} crops, {len(c)} centres, {len(angles)} angles")
+    n, h, w = images.shape
+    rot = np.empty((n, 2, 2))
+    for j in range(n):
+        m = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), float(angles[j]), 1.0)
+        rot[j] = m[:, :2]
+        if angles[j] != 0.0:
+            images[j] = cv2.warpAffine(
+                images[j],
+                m,
+                (w, h),
+                flags=cv2.INTER_NEAREST,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=BACKGROUND,
+            )
+    d = _turned_direction(rot, c)
+    moved = np.concatenate([d * c[:, 2:3], c[:, 2:3]], axis=-1).astype(np.float32)
+    return images, moved
+
+
+def rolled_copies(
+    crop: np.ndarray, center: np.ndarray, angles_deg: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """K rolled copies (:func:`rolled`) of one crop (H, W) and its centre
+    (3,) mm, one per angle: (K, H, W) float32 and (K, 3) float32."""
+    angles = np.asarray(angles_deg, np.float64).reshape(-1)
+    k = len(angles)
+    crops = np.broadcast_to(np.asarray(crop, np.float32), (k, *np.shape(crop)))
+    centers = np.broadcast_to(np.asarray(center, np.float64).reshape(1, 3), (k, 3))
+    return rolled(crops, centers, angles)
