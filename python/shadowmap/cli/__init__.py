@@ -210,5 +210,5 @@ def roll_angles(text: str) -> list[float]:
 
 ROLLS_HELP = (
     "average the model over these camera rolls of each crop, degrees (e.g. 0,3,-3: about 1 "
-    "point more under 0.2 rad, 2.3x the inference time; docs/teachnet.md, 'Rolled copies')"
+    "point more under 0.2 rad, about twice the inference time; docs/teachnet.md, 'Rolled copies')"
 )

@@ -176,8 +176,9 @@ class RollAveraged:
 
     A roll about the optical axis moves the hand rigidly (its joints stay
     as they were), so the copies' predictions are of the same pose; their
-    mean is steadier than one. Costs about K/2 + 1/2 of one call on 2
-    cores (one batched call of K crops; docs/teachnet.md, "Rolled copies").
+    mean is steadier than one. One batched call of K crops: ``3,-3`` took
+    4.0 ms against 1.6 for a single crop on 2 threads (docs/teachnet.md,
+    "Rolled copies").
     ``inner`` needs ``predict_batch`` and must read the crop's centre.
     """
 
