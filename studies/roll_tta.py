@@ -39,7 +39,7 @@ def main() -> int:
     from shadowmap.learning.data import open_split
     from shadowmap.learning.exported import load_model
     from shadowmap.learning.metrics import joint_errors
-    from shadowmap.vision.augment import augment_batch
+    from shadowmap.vision import rolled
 
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = args.threads
@@ -59,13 +59,7 @@ def main() -> int:
             crops = b["human"].numpy()[:, 0]
             centers = b["human_center"].numpy()
             for a in angles:
-                img = crops.copy()
-                c = centers.copy()
-                if a != 0.0:
-                    kp = b["human_keypoints"].numpy().copy()
-                    _, c = augment_batch(
-                        img, kp, c, np.full(len(img), a), np.zeros(len(img)), ds.cube_z_mm
-                    )
+                img, c = rolled(crops, centers, np.full(len(crops), a))
                 feed = {"crop": img[:, None].astype(np.float32), "center": c.astype(np.float32)}
                 per_angle[a].append(sess.run(None, feed)[0])
         q_true = np.concatenate(truth).astype(np.float64)

@@ -67,18 +67,7 @@ def augment_batch(
     error) and scales the hand laterally by ``(z + dz) / z``, at most 4 %
     for 20 mm at 500 mm.
     """
-    n, h, w = images.shape
-    mats = np.empty((n, 2, 3))
-    for j in range(n):
-        mats[j] = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), float(angles_deg[j]), 1.0)
-        images[j] = cv2.warpAffine(
-            images[j],
-            mats[j],
-            (w, h),
-            flags=cv2.INTER_NEAREST,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=BACKGROUND,
-        )
+    rot = _turn(images, angles_deg)
     shift = (np.asarray(shifts_mm, np.float32) / np.float32(cube_z_mm / 2.0))[:, None, None]
     hand = images < BACKGROUND
     images += np.where(hand, shift, np.float32(0.0))
@@ -88,7 +77,6 @@ def augment_batch(
     kp = np.asarray(keypoints, np.float64)
     c = np.asarray(centers, np.float64)
     z = kp[..., 2:3]
-    rot = mats[:, :, :2]
     # the ratios and the centre's direction turn together: a camera roll
     center_dir = _turned_direction(rot, c)
     rotated = np.einsum("nij,nkj->nki", rot, view_ratios(kp, c))
@@ -97,6 +85,27 @@ def augment_batch(
     moved_kp = np.concatenate([xy, z + dz], axis=-1).astype(np.float32)
     moved_c = np.concatenate([center_dir * c[:, 2:3], c[:, 2:3]], axis=-1).astype(np.float32)
     return moved_kp, moved_c
+
+
+def _turn(images: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
+    """Turns (n, H, W) ``images`` in place about their centres (nearest
+    neighbour, rotated-in corners background); returns the (n, 2, 2) turns."""
+    n, h, w = images.shape
+    angles = np.asarray(angles_deg, np.float64).reshape(-1)
+    rot = np.empty((n, 2, 2))
+    for j in range(n):
+        m = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), float(angles[j]), 1.0)
+        rot[j] = m[:, :2]
+        if angles[j] != 0.0:  # the identity turn is exact: skip it
+            images[j] = cv2.warpAffine(
+                images[j],
+                m,
+                (w, h),
+                flags=cv2.INTER_NEAREST,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=BACKGROUND,
+            )
+    return rot
 
 
 def _turned_direction(rot: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -116,25 +125,12 @@ def rolled(
     be averaged (``--rolls`` of ``teleop`` and ``evaluate``). The turn is
     :func:`augment_batch`'s without its depth shift; angle 0 copies the crop.
     """
-    angles = np.asarray(angles_deg, np.float64).reshape(-1)
     images = np.array(crops, np.float32)
     c = np.asarray(centers, np.float64).reshape(-1, 3)
-    if not len(images) == len(c) == len(angles):
-        raise ValueError(f"rolled: {len(images)} crops, {len(c)} centres, {len(angles)} angles")
-    n, h, w = images.shape
-    rot = np.empty((n, 2, 2))
-    for j in range(n):
-        m = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), float(angles[j]), 1.0)
-        rot[j] = m[:, :2]
-        if angles[j] != 0.0:
-            images[j] = cv2.warpAffine(
-                images[j],
-                m,
-                (w, h),
-                flags=cv2.INTER_NEAREST,
-                borderMode=cv2.BORDER_CONSTANT,
-                borderValue=BACKGROUND,
-            )
+    n_angles = np.size(angles_deg)
+    if not len(images) == len(c) == n_angles:
+        raise ValueError(f"rolled: {len(images)} crops, {len(c)} centres, {n_angles} angles")
+    rot = _turn(images, angles_deg)
     d = _turned_direction(rot, c)
     moved = np.concatenate([d * c[:, 2:3], c[:, 2:3]], axis=-1).astype(np.float32)
     return images, moved
